@@ -1,0 +1,32 @@
+"""User-facing errors. Each message names the file, the field and the fix.
+
+The command line prints a MoglowError without a traceback and exits with status 2.
+"""
+
+
+class MoglowError(Exception):
+    """Base class of every error a user can fix (bad file, bad option, bad config)."""
+
+
+class BVHError(MoglowError):
+    """A BVH file cannot be read or written."""
+
+
+class AudioError(MoglowError):
+    """A WAV file cannot be read or holds no usable audio."""
+
+
+class ConfigError(MoglowError):
+    """An option, preset or config field is invalid."""
+
+
+class CorpusError(MoglowError):
+    """A data folder or prepared corpus is missing, inconsistent or of another format."""
+
+
+class CheckpointError(MoglowError):
+    """A checkpoint is missing, corrupt or of another format version."""
+
+
+class StyleError(MoglowError):
+    """A style request (name, value, curve) does not fit the model."""

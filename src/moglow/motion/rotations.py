@@ -1,0 +1,122 @@
+"""Rotation conversions, vectorised over any leading shape.
+
+Quaternions are unit, scalar last (x, y, z, w). Euler angles are in degrees unless
+`degrees=False`, with BVH semantics: order 'ZYX' means R = Rz * Ry * Rx (intrinsic, the order
+the channels are listed). Exponential maps are axis * angle (radians), shape (..., 3).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX", "XYX", "XZX", "YXY", "YZY", "ZXZ", "ZYZ")
+
+
+def _flat(a: np.ndarray, width: int) -> tuple[np.ndarray, tuple[int, ...]]:
+    a = np.asarray(a, dtype=np.float64)
+    return a.reshape(-1, width), a.shape[:-1]
+
+
+def euler_to_quat(angles: np.ndarray, order: str, degrees: bool = True) -> np.ndarray:
+    """(..., 3) Euler angles in `order` (BVH/intrinsic) -> (..., 4) quaternions."""
+    flat, lead = _flat(angles, 3)
+    return Rotation.from_euler(order.upper(), flat, degrees=degrees).as_quat().reshape(lead + (4,))
+
+
+def quat_to_euler(quat: np.ndarray, order: str, degrees: bool = True) -> np.ndarray:
+    """(..., 4) quaternions -> (..., 3) Euler angles in `order`; continuous along axis 0 when
+    the input has a time axis first (no 360-degree jumps between consecutive frames)."""
+    flat, lead = _flat(quat, 4)
+    angles = Rotation.from_quat(flat).as_euler(order.upper(), degrees=degrees).reshape(lead + (3,))
+    if angles.ndim >= 2 and angles.shape[0] > 1:
+        period = 360.0 if degrees else 2 * np.pi
+        angles = np.unwrap(angles, axis=0, period=period)
+    return angles
+
+
+def quat_to_matrix(quat: np.ndarray) -> np.ndarray:
+    """(..., 4) -> (..., 3, 3)."""
+    flat, lead = _flat(quat, 4)
+    return Rotation.from_quat(flat).as_matrix().reshape(lead + (3, 3))
+
+
+def matrix_to_quat(mat: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) -> (..., 4)."""
+    mat = np.asarray(mat, dtype=np.float64)
+    lead = mat.shape[:-2]
+    return Rotation.from_matrix(mat.reshape(-1, 3, 3)).as_quat().reshape(lead + (4,))
+
+
+def quat_to_expmap(quat: np.ndarray) -> np.ndarray:
+    """(..., 4) -> (..., 3) axis-angle (radians), angle in [0, pi]."""
+    flat, lead = _flat(quat, 4)
+    return Rotation.from_quat(flat).as_rotvec().reshape(lead + (3,))
+
+
+def expmap_to_quat(expmap: np.ndarray) -> np.ndarray:
+    """(..., 3) axis-angle (radians, any angle) -> (..., 4)."""
+    flat, lead = _flat(expmap, 3)
+    return Rotation.from_rotvec(flat).as_quat().reshape(lead + (4,))
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a * b (rotation b first, then a), broadcasting, (..., 4)."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    ax, ay, az, aw = np.moveaxis(a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ],
+        axis=-1,
+    )
+
+
+def quat_conjugate(q: np.ndarray) -> np.ndarray:
+    """Inverse of a unit quaternion, (..., 4)."""
+    q = np.asarray(q, dtype=np.float64)
+    return np.concatenate([-q[..., :3], q[..., 3:]], axis=-1)
+
+
+def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate vectors v (..., 3) by unit quaternions q (..., 4), broadcasting."""
+    q = np.asarray(q, dtype=np.float64)
+    v = np.asarray(v, dtype=np.float64)
+    u, w = q[..., :3], q[..., 3:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def quat_continuous(quat: np.ndarray) -> np.ndarray:
+    """Flip signs along axis 0 (time) so consecutive quaternions have a positive dot product."""
+    q = np.array(quat, dtype=np.float64)
+    if q.shape[0] < 2:
+        return q
+    dots = np.sum(q[1:] * q[:-1], axis=-1)
+    flips = np.cumprod(np.where(dots < 0, -1.0, 1.0), axis=0)
+    q[1:] *= flips[..., None]
+    return q
+
+
+def quat_to_expmap_continuous(quat: np.ndarray) -> np.ndarray:
+    """(T, ..., 4) quaternions -> (T, ..., 3) exponential maps continuous in time.
+
+    Signs are made continuous first (`quat_continuous`); the map is then the quaternion's log
+    with angle 2 * atan2(|v|, w) in [0, 2 pi), so it never jumps where the angle passes pi.
+    """
+    q = quat_continuous(quat)
+    v, w = q[..., :3], q[..., 3]
+    s = np.linalg.norm(v, axis=-1)
+    angle = 2.0 * np.arctan2(s, w)
+    scale = np.where(s > 1e-12, angle / np.maximum(s, 1e-12), 2.0)  # small angles: ~2 v
+    return v * scale[..., None]
+
+
+def expmap_continuous(expmap: np.ndarray) -> np.ndarray:
+    """Make a (T, ..., 3) exponential-map sequence continuous in time (no 2 pi jumps)."""
+    return quat_to_expmap_continuous(expmap_to_quat(expmap))
