@@ -1,0 +1,180 @@
+"""The `moglow` command line: argument parsing only; each command calls one package function.
+
+User errors (MoglowError) are printed without a traceback and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from moglow.errors import ConfigError, MoglowError
+
+
+def _inspect(args: argparse.Namespace) -> None:
+    from moglow.inspect import describe_path
+
+    print(describe_path(Path(args.path)))
+
+
+def _convert(args: argparse.Namespace) -> None:
+    from moglow.motion.convert import convert_bvh
+
+    joints = args.joints
+    if joints is not None and "," in joints:
+        joints = [j.strip() for j in joints.split(",") if j.strip()]
+    convert_bvh(Path(args.input), Path(args.output), fps=args.fps, joints=joints)
+    print(f"wrote {args.output}")
+
+
+def _prepare(args: argparse.Namespace) -> None:
+    from moglow.data.prepare import prepare_corpus
+
+    out = prepare_corpus(
+        Path(args.data_dir),
+        Path(args.out),
+        preset=args.preset,
+        split=args.split,
+        max_mismatch_seconds=args.max_mismatch,
+    )
+    print(f"corpus written to {out}")
+
+
+def _train(args: argparse.Namespace) -> None:
+    from moglow.training.train import train
+
+    style = [s.strip() for s in args.style.split(",") if s.strip()] if args.style else []
+    best = train(
+        Path(args.corpus),
+        Path(args.out),
+        preset=args.preset,
+        style=style,
+        overrides=args.set,
+        resume=args.resume,
+    )
+    print(f"best checkpoint: {best}")
+
+
+def _parse_style(items: list[str]) -> dict[str, str]:
+    style: dict[str, str] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip() or not value.strip():
+            raise ConfigError(f"--style {item!r}: expected NAME=VALUE, NAME=PCT% or NAME=curve.csv")
+        style[name.strip()] = value.strip()
+    return style
+
+
+def _synthesize(args: argparse.Namespace) -> None:
+    from moglow.synthesis import synthesize_to_dir
+
+    paths = synthesize_to_dir(
+        Path(args.checkpoint),
+        Path(args.speech),
+        Path(args.out),
+        samples=args.samples,
+        seed=args.seed,
+        temperature=args.temperature,
+        style=_parse_style(args.style),
+        root=args.root,
+        fps=args.fps,
+    )
+    for p in paths:
+        print(f"wrote {p}")
+
+
+def _render(args: argparse.Namespace) -> None:
+    from moglow.render import render_files
+
+    bvhs = [Path(args.motion)] + [Path(p) for p in args.compare]
+    labels = args.labels.split(",") if args.labels else None
+    views = ("front", "three-quarter") if args.three_quarter else ("front",)
+    render_files(bvhs, Path(args.out), wav=Path(args.wav) if args.wav else None, labels=labels, views=views)
+    print(f"wrote {args.out}")
+
+
+def _demo(args: argparse.Namespace) -> None:
+    from moglow.demo import run_demo
+
+    run_demo(Path(args.out), quick=args.quick, data=Path(args.data))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="moglow", description="Speech-driven, style-controllable gesture synthesis (MoGlow)."
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("inspect", help="what is in a BVH, WAV, corpus or checkpoint")
+    p.add_argument("path", help="FILE.bvh, FILE.wav, a corpus folder or a checkpoint (.pt)")
+    p.set_defaults(run=_inspect)
+
+    p = sub.add_parser("convert", help="resample a BVH and/or keep a subset of its joints")
+    p.add_argument("input", help="IN.bvh")
+    p.add_argument("output", help="OUT.bvh")
+    p.add_argument("--fps", type=float, default=None, help="target frame rate (default: keep)")
+    p.add_argument("--joints", default=None, help="preset (upper-body, full-body) or comma-separated names")
+    p.set_defaults(run=_convert)
+
+    p = sub.add_parser("prepare", help="turn BVH+WAV takes into a training corpus")
+    p.add_argument("data_dir", help="folder of BVH/WAV pairs (or motion/ and audio/ subfolders)")
+    p.add_argument("--out", required=True, help="corpus folder to write")
+    p.add_argument("--preset", default="upper-body", choices=["upper-body", "full-body"])
+    p.add_argument("--split", default=None, help="e.g. test=TAKE:90-130,val=TAKE:70-90 (seconds)")
+    p.add_argument("--max-mismatch", type=float, default=1.0, help="seconds of audio/motion length mismatch to trim")
+    p.set_defaults(run=_prepare)
+
+    p = sub.add_parser("train", help="train a MoGlow model on a corpus")
+    p.add_argument("corpus", help="corpus folder from `moglow prepare`")
+    p.add_argument("--out", required=True, help="run folder (checkpoints, logs, config)")
+    p.add_argument("--preset", default="cpu-small", choices=["tiny", "cpu-small", "preferred", "paper"])
+    p.add_argument("--style", default="", help="style channels, e.g. height or height,speed,radius,symmetry")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config field")
+    p.add_argument("--resume", action="store_true", help="carry on from the run's last checkpoint")
+    p.set_defaults(run=_train)
+
+    p = sub.add_parser("synthesize", help="sample gestures for a speech WAV")
+    p.add_argument("checkpoint", help="checkpoint from `moglow train`")
+    p.add_argument("speech", help="SPEECH.wav")
+    p.add_argument("--out", required=True, help="output folder (one BVH per sample, .npz, settings JSON)")
+    p.add_argument("--samples", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--temperature", type=float, default=1.0, help="scales the prior's standard deviation")
+    p.add_argument("--style", action="append", default=[], metavar="NAME=VALUE|NAME=PCT%|NAME=curve.csv")
+    p.add_argument("--root", default=None, help="full body: given root path (CSV of time,x,z,heading or a BVH)")
+    p.add_argument("--fps", type=float, default=None, help="output frame rate (default: the model's)")
+    p.set_defaults(run=_synthesize)
+
+    p = sub.add_parser("render", help="render BVH motion to an MP4 with sound")
+    p.add_argument("motion", help="MOTION.bvh")
+    p.add_argument("--wav", default=None, help="speech to mux in")
+    p.add_argument("--out", required=True, help="CLIP.mp4")
+    p.add_argument("--compare", nargs="*", default=[], help="more BVHs laid side by side")
+    p.add_argument("--labels", default=None, help="comma-separated panel labels")
+    p.add_argument("--three-quarter", action="store_true", help="add a 3/4 view")
+    p.set_defaults(run=_render)
+
+    p = sub.add_parser("demo", help="the whole pipeline on the sample corpus")
+    p.add_argument("--out", default="demo-output", help="folder for the corpus, run, samples and videos")
+    p.add_argument("--quick", action="store_true", help="a tiny model in about a minute")
+    p.add_argument("--data", default="../shared/data", help="the sample data folder")
+    p.set_defaults(run=_demo)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.run(args)
+    except MoglowError as e:
+        print(f"moglow {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"moglow {args.command}: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,45 @@
+"""`moglow demo`: the whole pipeline on the sample corpus, from takes to videos.
+
+prepare zeggs-9j -> train a height-controlled model (MG-H) -> synthesise low and high hands
+for held-out speech -> render the takes side by side with the speech.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from moglow.errors import MoglowError
+
+SAMPLE_DATA = Path("..") / "shared" / "data"
+SPLIT = "val=003_Neutral_2_x_1_0:70-90,test=003_Neutral_2_x_1_0:90-130"
+
+
+def run_demo(out: Path, quick: bool = False, data: Path = SAMPLE_DATA) -> Path:
+    """Run the demo into `out`; returns the path of the comparison video."""
+    from moglow.data.prepare import prepare_corpus
+    from moglow.render import render_files
+    from moglow.synthesis import synthesize_to_dir
+    from moglow.training.train import train
+
+    takes = data / "zeggs-9j"
+    speech = data / "speech" / "trinity_audio3_20sec.wav"
+    if not takes.is_dir() or not speech.is_file():
+        raise MoglowError(f"{data}: sample data not found; run the demo from the repository root next to shared/data")
+    out = Path(out)
+    corpus = out / "corpus"
+    if not (corpus / "manifest.json").exists():
+        prepare_corpus(takes, corpus, preset="upper-body", split=SPLIT)
+    run = out / ("run-tiny" if quick else "run-cpu-small")
+    checkpoint = train(corpus, run, preset="tiny" if quick else "cpu-small", style=["height"], overrides=[], resume=False)
+
+    clips = []
+    for level in ("15%", "85%"):
+        paths = synthesize_to_dir(
+            checkpoint, speech, out / f"samples-height-{level[:-1]}", samples=1, seed=0,
+            temperature=1.0, style={"height": level}, root=None, fps=None,
+        )
+        clips.append(next(p for p in paths if p.suffix == ".bvh"))
+    video = out / "demo.mp4"
+    render_files(clips, video, wav=speech, labels=["hands low (15%)", "hands high (85%)"], views=("front",))
+    print(f"demo video: {video}")
+    return video
