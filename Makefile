@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/moglow demo
+	$(VENV)/bin/moglow demo $(if $(QUICK),--quick,)
 
 test: $(STAMP)
 	$(PY) -m pytest

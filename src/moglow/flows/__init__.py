@@ -1,1 +1,35 @@
-"""flows"""
+"""Generic normalising-flow layers (torch only): every transform maps
+
+    forward(x, cond=None, state=None) -> (y, logdet, state)
+    reverse(y, cond=None, state=None) -> (x, logdet, state)
+
+with x (B, T, D), cond (B, T, C) or None, logdet (B, T) per frame (the reverse one is minus the
+forward one) and state a tuple of tensors (nested per step in a stack) or None for a fresh
+start. Recurrent state is passed in and returned, never kept on a module.
+"""
+
+from moglow.flows.actnorm import ActNorm, data_init
+from moglow.flows.conditioners import CONDITIONERS, GRUConditioner, LSTMConditioner, MLPConditioner
+from moglow.flows.coupling import AffineCoupling
+from moglow.flows.linear import InvertibleLinear, InvertibleLinearLU, cached_weights, random_orthogonal
+from moglow.flows.priors import GaussianPrior, StudentTPrior
+from moglow.flows.stack import LINEARS, FlowStack, FlowStep
+
+__all__ = [
+    "CONDITIONERS",
+    "LINEARS",
+    "ActNorm",
+    "AffineCoupling",
+    "FlowStack",
+    "FlowStep",
+    "GRUConditioner",
+    "GaussianPrior",
+    "InvertibleLinear",
+    "InvertibleLinearLU",
+    "LSTMConditioner",
+    "MLPConditioner",
+    "StudentTPrior",
+    "cached_weights",
+    "data_init",
+    "random_orthogonal",
+]

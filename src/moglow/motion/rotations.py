@@ -18,20 +18,82 @@ def _flat(a: np.ndarray, width: int) -> tuple[np.ndarray, tuple[int, ...]]:
     return a.reshape(-1, width), a.shape[:-1]
 
 
+_AXES = {"X": 0, "Y": 1, "Z": 2}
+
+
+def _check_order(order: str) -> tuple[int, int, int]:
+    """Axis indices of a BVH Euler order such as 'ZYX' (any case); ValueError if not one of
+    EULER_ORDERS."""
+    if order.upper() not in EULER_ORDERS:
+        raise ValueError(f"Euler order {order!r} is not one of {', '.join(EULER_ORDERS)}")
+    return tuple(_AXES[a] for a in order.upper())
+
+
 def euler_to_quat(angles: np.ndarray, order: str, degrees: bool = True) -> np.ndarray:
-    """(..., 3) Euler angles in `order` (BVH/intrinsic) -> (..., 4) quaternions."""
-    flat, lead = _flat(angles, 3)
-    return Rotation.from_euler(order.upper(), flat, degrees=degrees).as_quat().reshape(lead + (4,))
+    """(..., 3) Euler angles in `order` (BVH/intrinsic) -> (..., 4) quaternions.
+
+    Order 'ABC' is q = qA(angles[..., 0]) * qB(angles[..., 1]) * qC(angles[..., 2]), built
+    one axis at a time on separate component arrays (fast for millions of angles).
+    """
+    axes = _check_order(order)
+    half = 0.5 * np.moveaxis(np.asarray(angles, dtype=np.float64), -1, 0)
+    if degrees:
+        half = np.radians(half)
+    sin, cos = np.sin(half), np.cos(half)
+    v = [np.zeros_like(cos[0]) for _ in range(3)]  # vector part x, y, z
+    v[axes[0]], w = sin[0], cos[0]
+    for m, s, c in zip(axes[1:], sin[1:], cos[1:]):
+        # (v, w) * (s e_m, c) = (c v + s w e_m + s v x e_m, c w - s v_m)
+        m1, m2 = (m + 1) % 3, (m + 2) % 3
+        rotated = [None, None, None]
+        rotated[m] = c * v[m] + s * w
+        rotated[m1] = c * v[m1] + s * v[m2]
+        rotated[m2] = c * v[m2] - s * v[m1]
+        v, w = rotated, c * w - s * v[m]
+    return np.stack(v + [w], axis=-1)
 
 
 def quat_to_euler(quat: np.ndarray, order: str, degrees: bool = True) -> np.ndarray:
-    """(..., 4) quaternions -> (..., 3) Euler angles in `order`; continuous along axis 0 when
-    the input has a time axis first (no 360-degree jumps between consecutive frames)."""
-    flat, lead = _flat(quat, 4)
-    angles = Rotation.from_quat(flat).as_euler(order.upper(), degrees=degrees).reshape(lead + (3,))
+    """(..., 4) quaternions -> (..., 3) Euler angles in `order` (BVH/intrinsic); continuous
+    along axis 0 when the input has a time axis first (no 360-degree jumps between
+    consecutive frames).
+
+    Direct quaternion method of Bernardes and Viollet (PLoS ONE 2022) for any axis sequence.
+    Without unwrapping, the middle angle is in [-90, 90] degrees (Tait-Bryan orders such as
+    'ZYX') or [0, 180] (proper orders such as 'ZXZ'), the others in [-180, 180]; in gimbal
+    lock the last angle is 0.
+    """
+    # Intrinsic A, B, C is extrinsic C, B, A with the angles reversed.
+    k, j, i = _check_order(order)
+    q = np.moveaxis(np.asarray(quat, dtype=np.float64), -1, 0).copy()  # contiguous components
+    proper = i == k
+    if proper:
+        k = 3 - i - j
+    sign = (i - j) * (j - k) * (k - i) / 2  # +1 for a cyclic axis sequence, -1 otherwise
+    w, qi, qj, qk = q[3], q[i], q[j], sign * q[k]
+    if proper:
+        a, b, c, d = w, qi, qj, qk
+    else:
+        a, b, c, d = w - qj, qi + qk, qj + w, qk - qi
+    middle = 2.0 * np.arctan2(np.hypot(c, d), np.hypot(a, b))
+    half_sum, half_diff = np.arctan2(b, a), np.arctan2(d, c)
+    first, last = half_sum - half_diff, half_sum + half_diff
+    at_zero, at_pi = np.abs(middle) < 1e-9, np.abs(middle - np.pi) < 1e-9
+    # Gimbal lock: only the sum (middle 0) or difference (middle pi) is defined; put it all
+    # in the extrinsic last angle so that the intrinsic last angle is 0.
+    last = np.where(at_zero, 2.0 * half_sum, np.where(at_pi, 2.0 * half_diff, last))
+    first = np.where(at_zero | at_pi, 0.0, first)
+    if not proper:
+        last = sign * last
+        middle = middle - np.pi / 2
+    first, last = (np.remainder(x + np.pi, 2 * np.pi) - np.pi for x in (first, last))
+    angles = np.stack([last, middle, first], axis=-1)  # back to the intrinsic order
+    if degrees:
+        angles = np.degrees(angles)
     if angles.ndim >= 2 and angles.shape[0] > 1:
         period = 360.0 if degrees else 2 * np.pi
-        angles = np.unwrap(angles, axis=0, period=period)
+        turns = np.rint(np.diff(angles, axis=0) / period)  # whole turns between frames
+        angles[1:] -= period * np.cumsum(turns, axis=0)
     return angles
 
 

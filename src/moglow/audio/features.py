@@ -1,0 +1,300 @@
+"""Speech features aligned to motion frames: log-mel spectrogram, optional MFCC and prosody.
+
+Audio is first resampled to `config.sample_rate` (polyphase, exact rational ratio), so every
+WAV format gives the same features. Frame t is centred on sample round(t * sample_rate / fps)
+(halves round up): the motion frame's time t / fps, also when the hop is not an integer.
+Windows reaching past either end of the audio see zeros (librosa's `center=True,
+pad_mode="constant"`), so frames asked for beyond the end are silence.
+
+- Spectrum: periodic Hann window of `n_fft` samples, power |FFT|^2.
+- Mel filterbank: Slaney's mel scale (linear below 1 kHz, logarithmic above) with
+  area-normalised triangles, i.e. librosa's default `htk=False, norm="slaney"`.
+- Log-mel: natural log of max(mel power, log_floor), so silence gives log(log_floor).
+- MFCC: orthonormal DCT-II of the log-mel over the bands, coefficients 0 .. mfcc-1.
+- Prosody: log energy (log of the window-weighted mean square; a full-scale sine gives
+  log 0.5), log F0 in Hz by YIN (de Cheveigne and Kawahara 2002) between 50 and 500 Hz,
+  interpolated linearly through unvoiced frames, and voicing (1.0 voiced, 0.0 not).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+from functools import lru_cache
+from numbers import Integral, Real
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import scipy.fft
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy.signal import get_window, resample_poly
+
+from moglow.audio.wav import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, load_wav
+from moglow.errors import ConfigError
+
+PROSODY_NAMES = ("log_energy", "log_f0", "voiced")
+F0_MIN_HZ = 50.0
+F0_MAX_HZ = 500.0
+YIN_THRESHOLD = 0.15  # a frame is voiced if its normalised difference dips below this
+_BLOCK_FRAMES = 2048  # frames transformed at once: bounds memory on long recordings
+
+
+@dataclass(frozen=True)
+class SpeechFeatureConfig:
+    """How speech becomes per-frame features; recorded in corpora and checkpoints.
+
+    fps: motion frames per second; sample_rate: Hz the audio is resampled to first;
+    num_mels: log-mel bands between fmin and fmax (Hz); n_fft: window and FFT length in
+    samples, None = the smallest power of two spanning two hops (2048 samples = 128 ms at
+    16 kHz and 20 fps), so consecutive Hann windows overlap by at least half and every sample
+    counts; mfcc: MFCC channels added (0 = none); prosody: add log energy, log F0 and
+    voicing; log_floor: mel power floor before the log.
+    """
+
+    fps: float = 20.0
+    sample_rate: int = 16000
+    num_mels: int = 27
+    fmin: float = 0.0
+    fmax: float = 8000.0
+    n_fft: int | None = None
+    mfcc: int = 0
+    prosody: bool = False
+    log_floor: float = 1e-10
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    @property
+    def hop_length(self) -> float:
+        """Samples per motion frame at `sample_rate` (not necessarily an integer)."""
+        return self.sample_rate / self.fps
+
+    @property
+    def resolved_n_fft(self) -> int:
+        """`n_fft`, or the automatic choice when it is None."""
+        if self.n_fft is not None:
+            return self.n_fft
+        return 1 << (math.ceil(2 * self.hop_length) - 1).bit_length()
+
+    @property
+    def num_features(self) -> int:
+        return self.num_mels + self.mfcc + (len(PROSODY_NAMES) if self.prosody else 0)
+
+    @property
+    def feature_names(self) -> list[str]:
+        """Channel names in feature order: mel_0.., mfcc_0.., then the prosody channels."""
+        names = [f"mel_{i}" for i in range(self.num_mels)] + [f"mfcc_{i}" for i in range(self.mfcc)]
+        return names + (list(PROSODY_NAMES) if self.prosody else [])
+
+    def to_dict(self) -> dict:
+        """The fields as a JSON-ready dict (n_fft stays None when automatic)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "SpeechFeatureConfig":
+        """Inverse of `to_dict`; missing keys take their defaults, unknown keys are refused."""
+        if not isinstance(d, dict):
+            raise ConfigError(f"speech feature config must be a JSON object, got {type(d).__name__}")
+        known = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(d) - set(known))
+        if unknown:
+            raise ConfigError(
+                f"speech feature config: unknown key(s) {', '.join(map(repr, unknown))}; known keys: {', '.join(known)}"
+            )
+        return cls(**d)
+
+
+def _validate(c: SpeechFeatureConfig) -> None:
+    """ConfigError naming the first invalid field, its value and what is allowed."""
+
+    def number(name: str, integer: bool = False) -> float:
+        value = getattr(c, name)
+        kind = Integral if integer else Real
+        if isinstance(value, bool) or not isinstance(value, kind) or not math.isfinite(value):
+            raise ConfigError(f"speech feature config: {name}={value!r} must be {'an integer' if integer else 'a number'}")
+        return value
+
+    def require(ok: bool, name: str, allowed: str) -> None:
+        if not ok:
+            raise ConfigError(f"speech feature config: {name}={getattr(c, name)!r} is invalid; {allowed}")
+
+    rate = number("sample_rate", integer=True)
+    require(MIN_SAMPLE_RATE <= rate <= MAX_SAMPLE_RATE, "sample_rate", f"use {MIN_SAMPLE_RATE}-{MAX_SAMPLE_RATE} Hz")
+    require(0 < number("fps") <= rate, "fps", "use a frame rate above 0 and at most sample_rate")
+    require(number("num_mels", integer=True) >= 1, "num_mels", "use at least 1 band")
+    require(number("fmin") >= 0, "fmin", "use a frequency >= 0 Hz")
+    require(c.fmin < number("fmax") <= rate / 2, "fmax", f"use fmin < fmax <= sample_rate / 2 = {rate / 2:g} Hz")
+    if c.n_fft is not None:
+        require(number("n_fft", integer=True) >= 16, "n_fft", "use None (automatic) or at least 16 samples")
+    require(0 <= number("mfcc", integer=True) <= c.num_mels, "mfcc", f"use 0 (none) to num_mels = {c.num_mels}")
+    require(isinstance(c.prosody, bool), "prosody", "use true or false")
+    require(number("log_floor") > 0, "log_floor", "use a small positive power such as 1e-10")
+
+
+def wav_features(path: str | Path, config: SpeechFeatureConfig, num_frames: int | None = None) -> np.ndarray:
+    """Features (T, D) float32 of an audio file; see `speech_features`."""
+    samples, sample_rate = load_wav(path)
+    return speech_features(samples, sample_rate, config, num_frames)
+
+
+def speech_features(
+    samples: np.ndarray, sample_rate: int, config: SpeechFeatureConfig, num_frames: int | None = None
+) -> np.ndarray:
+    """Features (T, config.num_features) float32 of mono float samples (N,) in [-1, 1].
+
+    Frame t is centred at t / config.fps seconds. T = round(N / sample_rate * fps) (halves
+    up) unless `num_frames` is given: then frames past the end of the audio are silence and
+    extra audio is ignored.
+    """
+    samples = np.asarray(samples)
+    if samples.ndim != 1 or not np.issubdtype(samples.dtype, np.floating):
+        raise ValueError(f"samples must be a 1-D float array in [-1, 1], got {samples.dtype} {samples.shape}")
+    if sample_rate != int(sample_rate) or sample_rate <= 0:
+        raise ValueError(f"sample_rate must be a positive integer number of Hz, got {sample_rate!r}")
+    if num_frames is None:
+        num_frames = math.floor(len(samples) * config.fps / sample_rate + 0.5)
+    elif num_frames != int(num_frames) or num_frames < 0:
+        raise ValueError(f"num_frames must be a non-negative integer, got {num_frames!r}")
+    if num_frames == 0:
+        return np.zeros((0, config.num_features), np.float32)
+    x = _resample(samples.astype(np.float32), int(sample_rate), config.sample_rate)
+    centres = np.floor(np.arange(num_frames) * config.sample_rate / config.fps + 0.5).astype(np.int64)
+    log_mel = _log_mel(x, centres, config)
+    parts = [log_mel]
+    if config.mfcc:
+        parts.append(scipy.fft.dct(log_mel, type=2, norm="ortho", axis=1)[:, : config.mfcc])
+    if config.prosody:
+        parts.append(_prosody(x, centres, config))
+    return np.concatenate(parts, axis=1).astype(np.float32)
+
+
+def _log_mel(x: np.ndarray, centres: np.ndarray, config: SpeechFeatureConfig) -> np.ndarray:
+    """(T, num_mels) natural-log mel power of x (at config.sample_rate) at frame centres (samples)."""
+    n_fft = config.resolved_n_fft
+    window = get_window("hann", n_fft, fftbins=True).astype(np.float32)
+    filters = _mel_filterbank(config.sample_rate, n_fft, config.num_mels, config.fmin, config.fmax)
+
+    def mel_power(frames: np.ndarray) -> np.ndarray:
+        spectrum = scipy.fft.rfft(frames * window, axis=1)
+        return (spectrum.real**2 + spectrum.imag**2) @ filters.T
+
+    return np.log(np.maximum(_framewise(mel_power, x, centres, n_fft), config.log_floor))
+
+
+def _prosody(x: np.ndarray, centres: np.ndarray, config: SpeechFeatureConfig) -> np.ndarray:
+    """(T, 3): log energy, log F0 (Hz) and voicing of x (at config.sample_rate) at frame centres."""
+    n_fft = config.resolved_n_fft
+    window = get_window("hann", n_fft, fftbins=True).astype(np.float32)
+
+    def mean_square(frames: np.ndarray) -> np.ndarray:
+        return ((frames * window) ** 2).sum(axis=1) / (window**2).sum()
+
+    log_energy = np.log(np.maximum(_framewise(mean_square, x, centres, n_fft), config.log_floor))
+    tau_max = math.ceil(config.sample_rate / F0_MIN_HZ)
+    pitch = _framewise(lambda frames: _yin(frames, config.sample_rate), x, centres, 2 * tau_max)
+    f0, voiced = pitch[:, 0], pitch[:, 1] > 0
+    t = np.arange(len(f0))
+    if voiced.any():
+        log_f0 = np.interp(t, t[voiced], np.log(f0[voiced]))
+    else:
+        log_f0 = np.full(len(f0), 0.5 * math.log(F0_MIN_HZ * F0_MAX_HZ))
+    return np.stack([log_energy, log_f0, voiced.astype(np.float64)], axis=1)
+
+
+@lru_cache(maxsize=16)
+def _mel_filterbank(sample_rate: int, n_fft: int, num_mels: int, fmin: float, fmax: float) -> np.ndarray:
+    """(num_mels, n_fft // 2 + 1) float32 Slaney mel filters (area-normalised triangles).
+
+    Raises ConfigError if a band falls between FFT bins (too many bands for this n_fft).
+    """
+    edges_hz = _mel_to_hz(np.linspace(_hz_to_mel(fmin), _hz_to_mel(fmax), num_mels + 2))
+    bins_hz = np.arange(n_fft // 2 + 1) * sample_rate / n_fft
+    low, centre, high = edges_hz[:-2, None], edges_hz[1:-1, None], edges_hz[2:, None]
+    rising = (bins_hz - low) / (centre - low)
+    falling = (high - bins_hz) / (high - centre)
+    filters = np.maximum(0.0, np.minimum(rising, falling)) * (2.0 / (high - low))
+    empty = np.flatnonzero(filters.max(axis=1) == 0)
+    if empty.size:
+        raise ConfigError(
+            f"speech feature config: mel band {int(empty[0])} of num_mels={num_mels} holds no FFT bin at "
+            f"n_fft={n_fft}; use fewer bands or a larger n_fft"
+        )
+    filters = filters.astype(np.float32)
+    filters.flags.writeable = False
+    return filters
+
+
+_MEL_LINEAR_HZ = 200.0 / 3  # Hz per mel below 1 kHz
+_MEL_BREAK_HZ = 1000.0
+_MEL_BREAK = _MEL_BREAK_HZ / _MEL_LINEAR_HZ  # 15 mels at 1 kHz
+_MEL_LOG_STEP = math.log(6.4) / 27  # log-Hz per mel above 1 kHz
+
+
+def _hz_to_mel(hz: np.ndarray | float) -> np.ndarray:
+    hz = np.asarray(hz, dtype=np.float64)
+    logarithmic = _MEL_BREAK + np.log(np.maximum(hz, _MEL_BREAK_HZ) / _MEL_BREAK_HZ) / _MEL_LOG_STEP
+    return np.where(hz < _MEL_BREAK_HZ, hz / _MEL_LINEAR_HZ, logarithmic)
+
+
+def _mel_to_hz(mel: np.ndarray) -> np.ndarray:
+    logarithmic = _MEL_BREAK_HZ * np.exp(_MEL_LOG_STEP * (np.maximum(mel, _MEL_BREAK) - _MEL_BREAK))
+    return np.where(mel < _MEL_BREAK, mel * _MEL_LINEAR_HZ, logarithmic)
+
+
+def _resample(x: np.ndarray, rate: int, target: int) -> np.ndarray:
+    """x resampled from `rate` to `target` Hz by polyphase filtering at the exact ratio."""
+    if rate == target:
+        return x
+    ratio = Fraction(target, rate)
+    return resample_poly(x, ratio.numerator, ratio.denominator).astype(np.float32)
+
+
+def _framewise(fn: Callable[[np.ndarray], np.ndarray], x: np.ndarray, centres: np.ndarray, length: int) -> np.ndarray:
+    """fn applied to the frames (B, length) of x centred on `centres`, in blocks, concatenated.
+
+    Sample `length // 2` of frame t is x[centres[t]]; samples outside x are zeros.
+    """
+    half = length // 2
+    padded = np.pad(x, (half, max(0, int(centres[-1]) + length - half - len(x))))
+    windows = sliding_window_view(padded, length)
+    return np.concatenate(
+        [fn(windows[centres[i : i + _BLOCK_FRAMES]]) for i in range(0, len(centres), _BLOCK_FRAMES)]
+    )
+
+
+def _yin(frames: np.ndarray, sample_rate: int) -> np.ndarray:
+    """(B, 2): F0 in Hz and voicing (1/0) of frames (B, 2 * tau_max) by YIN.
+
+    The difference function d(tau) = sum_j (x_j - x_{j+tau})^2 over the first half of the
+    frame is normalised by its running mean; the first local minimum below YIN_THRESHOLD
+    between the F0_MAX_HZ and F0_MIN_HZ periods is refined by a parabola.
+    """
+    x = frames.astype(np.float64)
+    tau_max = x.shape[1] // 2
+    size = scipy.fft.next_fast_len(x.shape[1])
+    cross = scipy.fft.irfft(
+        np.conj(scipy.fft.rfft(x[:, :tau_max], size, axis=1)) * scipy.fft.rfft(x, size, axis=1), size, axis=1
+    )[:, : tau_max + 1]
+    energy = np.concatenate([np.zeros((len(x), 1)), np.cumsum(x**2, axis=1)], axis=1)
+    lags = np.arange(tau_max + 1)
+    shifted = energy[:, lags + tau_max] - energy[:, lags]
+    diff = np.maximum(energy[:, [tau_max]] + shifted - 2 * cross, 0.0)
+    running = np.cumsum(diff[:, 1:], axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        normalised = np.where(running > 0, diff[:, 1:] * lags[1:] / running, 1.0)
+    normalised = np.concatenate([np.ones((len(x), 1)), normalised], axis=1)
+
+    tau_min = max(1, math.floor(sample_rate / F0_MAX_HZ))
+    prev, here, nxt = normalised[:, tau_min - 1 : -2], normalised[:, tau_min:-1], normalised[:, tau_min + 1 :]
+    dip = (here < YIN_THRESHOLD) & (here <= prev) & (here < nxt)
+    voiced = dip.any(axis=1)
+    first = np.argmax(dip, axis=1)
+    rows = np.arange(len(x))
+    y0, y1, y2 = prev[rows, first], here[rows, first], nxt[rows, first]
+    curvature = y0 - 2 * y1 + y2
+    offset = np.where(curvature > 0, 0.5 * (y0 - y2) / np.where(curvature > 0, curvature, 1.0), 0.0)
+    f0 = sample_rate / (tau_min + first + offset)
+    return np.stack([np.where(voiced, f0, 0.0), voiced.astype(np.float64)], axis=1)

@@ -1,0 +1,118 @@
+"""WAV loading: any rate from 8 to 48 kHz, any channel count, 16/24/32-bit integer or float.
+
+Everything libsndfile reads (WAV, WAVEX, RF64, FLAC, AIFF, ...) is accepted except MP3 and
+MP4/M4A: compressed formats pad and delay the audio by an encoder-dependent number of samples,
+which would shift speech against the motion, so the user is asked to convert them explicitly.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import soundfile as sf
+
+from moglow.errors import AudioError
+
+MIN_SAMPLE_RATE = 8000
+MAX_SAMPLE_RATE = 48000
+_HEAD_BYTES = 512
+
+
+def load_wav(path: str | Path) -> tuple[np.ndarray, int]:
+    """Read an audio file as (samples float32 (N,) mono in [-1, 1], sample_rate in Hz).
+
+    Channels are averaged. Integer PCM is scaled by 2^-(bits-1); float samples beyond full
+    scale are clipped to [-1, 1], as an integer export would do. Raises AudioError naming the
+    file and the fix for a missing, unreadable, empty or non-audio file, for NaN/inf samples
+    and for sample rates outside 8-48 kHz.
+    """
+    path = Path(path)
+    _reject_non_audio(path, _read_head(path))
+    try:
+        with sf.SoundFile(path) as f:
+            _check_sample_rate(path, f.samplerate)
+            data = f.read(dtype="float32", always_2d=True)
+            rate = int(f.samplerate)
+    except sf.SoundFileError as e:
+        raise AudioError(
+            f"{path}: cannot be read as audio ({e}); check that it is a WAV file, or convert it "
+            f"with {_ffmpeg_hint(path)}"
+        ) from None
+    if data.shape[0] == 0:
+        raise AudioError(f"{path}: holds no audio samples (0 frames); re-export the recording")
+    _check_finite(path, data, rate)
+    mono = data.mean(axis=1, dtype=np.float32) if data.shape[1] > 1 else data[:, 0]
+    return np.clip(mono, -1.0, 1.0), rate
+
+
+def _read_head(path: Path) -> bytes:
+    """The first bytes of the file, with an AudioError for anything that stops opening it."""
+    try:
+        with open(path, "rb") as f:
+            return f.read(_HEAD_BYTES)
+    except FileNotFoundError:
+        raise AudioError(f"{path}: no such file; check the path") from None
+    except IsADirectoryError:
+        raise AudioError(f"{path}: is a folder, not a WAV file; give the path of the .wav file") from None
+    except PermissionError:
+        raise AudioError(f"{path}: permission denied; make the file readable (chmod +r)") from None
+    except OSError as e:
+        raise AudioError(f"{path}: cannot be opened ({e.strerror})") from None
+
+
+def _reject_non_audio(path: Path, head: bytes) -> None:
+    """AudioError for an empty file, a text file, or MP3/MP4 data under a .wav name."""
+    if not head:
+        raise AudioError(f"{path}: is empty (0 bytes); re-export the recording")
+    kind = _compressed_kind(head)
+    if kind:
+        raise AudioError(
+            f"{path}: looks like {kind} data, not WAV; convert it to WAV with {_ffmpeg_hint(path)}"
+        )
+    if _looks_like_text(head):
+        raise AudioError(f"{path}: is a text file, not audio; give the path of a WAV recording")
+
+
+def _compressed_kind(head: bytes) -> str | None:
+    """'MP3' for an ID3 tag or an MPEG audio frame sync, 'MP4/M4A' for an ISO media box, else None."""
+    if head.startswith(b"ID3"):
+        return "MP3"
+    if len(head) >= 2 and head[0] == 0xFF and head[1] & 0xE0 == 0xE0 and (head[1] >> 1) & 0b11:
+        return "MP3"  # 11 sync bits, then a layer field that is not the reserved 00
+    if head[4:8] == b"ftyp":
+        return "MP4/M4A"
+    return None
+
+
+def _looks_like_text(head: bytes) -> bool:
+    """True if the bytes decode as UTF-8 without control characters (audio headers hold NULs)."""
+    try:
+        text = head.decode("utf-8")
+    except UnicodeDecodeError as e:
+        if e.start < len(head) - 3:  # not just a character cut at the end of the head
+            return False
+        text = head[: e.start].decode("utf-8")
+    return all(c.isprintable() or c in "\t\r\n\f" for c in text)
+
+
+def _check_sample_rate(path: Path, rate: int) -> None:
+    if not MIN_SAMPLE_RATE <= rate <= MAX_SAMPLE_RATE:
+        raise AudioError(
+            f"{path}: sample rate {rate} Hz is not supported (supported: {MIN_SAMPLE_RATE}-"
+            f"{MAX_SAMPLE_RATE} Hz); resample it with {_ffmpeg_hint(path)}"
+        )
+
+
+def _check_finite(path: Path, data: np.ndarray, rate: int) -> None:
+    bad = ~np.isfinite(data)
+    if bad.any():
+        first = int(np.flatnonzero(bad.any(axis=1))[0])
+        raise AudioError(
+            f"{path}: {int(bad.sum())} samples are NaN or infinite (first at sample {first}, "
+            f"{first / rate:.3f} s); the file is corrupt, re-export the recording"
+        )
+
+
+def _ffmpeg_hint(path: Path) -> str:
+    return f'`ffmpeg -i "{path}" -ac 1 -ar 16000 "{path.with_name(path.stem + "_16k.wav")}"`'

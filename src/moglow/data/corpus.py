@@ -1,0 +1,147 @@
+"""A prepared corpus on disk (see `moglow.data.prepare`) and its segments.
+
+Layout: `manifest.json` (written last: a folder without it is an interrupted preparation),
+`pipeline.json` (the fitted MotionPipeline) and `arrays/<take>.<variant>.npz`, each holding
+`motion (T, Dm)` standardised features, `speech (T, Da)` and `style (T, S)` float32 in their
+own units (their training-split mean and std are in the manifest's `normalisation`).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from moglow.data.splits import SPLITS
+from moglow.errors import CorpusError
+
+FORMAT_VERSION = 1
+MANIFEST = "manifest.json"
+PIPELINE = "pipeline.json"
+ARRAYS = "arrays"
+STREAMS = ("motion", "speech", "style")
+
+
+@dataclass(frozen=True)
+class Segment:
+    """Frames [start, stop) of array file `file` (at the corpus fps), all of one split; they
+    cover `start_seconds`..`end_seconds` of take `take`."""
+
+    file: str
+    take: str
+    variant: str
+    split: str
+    start: int
+    stop: int
+    start_seconds: float
+    end_seconds: float
+
+    @property
+    def length(self) -> int:
+        return self.stop - self.start
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def _read_manifest(directory: Path) -> dict:
+    path = directory / MANIFEST
+    if not directory.is_dir():
+        raise CorpusError(f"{directory}: no such corpus folder; make one with `moglow prepare DATA_DIR --out {directory}`")
+    if not path.is_file():
+        state = "an incomplete corpus (its preparation was interrupted)" if any(directory.iterdir()) else "empty"
+        raise CorpusError(f"{path} is missing: {directory} is {state}; re-run `moglow prepare DATA_DIR --out {directory}`")
+    try:
+        manifest = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise CorpusError(f"{path}: not valid JSON ({e}); re-run `moglow prepare`") from None
+    version = manifest.get("format_version") if isinstance(manifest, dict) else None
+    if version != FORMAT_VERSION:
+        raise CorpusError(
+            f"{path}: format_version {version!r}, but this moglow reads corpus format {FORMAT_VERSION}; "
+            f"re-run `moglow prepare DATA_DIR --out {directory}` with this moglow"
+        )
+    return manifest
+
+
+def _load_arrays(directory: Path, manifest: dict) -> dict[str, dict[str, np.ndarray]]:
+    """Every array file listed in the manifest, checked against its recorded size and layout."""
+    widths = {stream: len(manifest["features"][stream]) for stream in STREAMS}
+    arrays = {}
+    for name, info in sorted(manifest["files"].items()):
+        path = directory / name
+        if not path.is_file() or path.stat().st_size != info["bytes"]:
+            raise CorpusError(
+                f"{path}: missing or of another size than {directory / MANIFEST} records; "
+                "the corpus is damaged: re-run `moglow prepare`"
+            )
+        with np.load(path, allow_pickle=False) as npz:
+            data = {stream: npz[stream] for stream in STREAMS if stream in npz.files}
+        shapes = {stream: a.shape for stream, a in data.items()}
+        if set(data) != set(STREAMS) or any(
+            shapes[s] != (info["frames"], widths[s]) or data[s].dtype != np.float32 for s in STREAMS
+        ):
+            raise CorpusError(
+                f"{path}: arrays {shapes} do not match the manifest ({info['frames']} frames, widths "
+                f"{widths}, float32); re-run `moglow prepare`"
+            )
+        arrays[name] = data
+    return arrays
+
+
+class Corpus:
+    """A loaded corpus: `manifest` (dict), `arrays` (file -> {'motion', 'speech', 'style'}),
+    loaded once into memory, and its segments by split."""
+
+    def __init__(self, directory: Path, manifest: dict, arrays: dict[str, dict[str, np.ndarray]]):
+        self.directory = Path(directory)
+        self.manifest = manifest
+        self.arrays = arrays
+        self._segments = [Segment(**s) for s in manifest["segments"]]
+
+    @classmethod
+    def load(cls, directory: Path) -> "Corpus":
+        """Read and validate a corpus folder (CorpusError naming the fix if it is incomplete,
+        damaged or of another format version)."""
+        directory = Path(directory)
+        manifest = _read_manifest(directory)
+        return cls(directory, manifest, _load_arrays(directory, manifest))
+
+    @cached_property
+    def pipeline(self):
+        """The fitted MotionPipeline (from pipeline.json)."""
+        from moglow.motion.pipeline import MotionPipeline
+
+        return MotionPipeline.from_dict(json.loads((self.directory / PIPELINE).read_text()))
+
+    @property
+    def fps(self) -> float:
+        return float(self.manifest["fps"])
+
+    @property
+    def feature_names(self) -> dict[str, list[str]]:
+        """{'motion': [...], 'speech': [...], 'style': [...]} column names."""
+        return self.manifest["features"]
+
+    @property
+    def style_names(self) -> list[str]:
+        return self.manifest["features"]["style"]
+
+    def dims(self) -> dict[str, int]:
+        """Widths of the three streams: {'motion': Dm, 'speech': Da, 'style': S}."""
+        return {stream: len(names) for stream, names in self.feature_names.items()}
+
+    def segments(self, split: str) -> list[Segment]:
+        """The segments of `split` ('train', 'val' or 'test'), in manifest order."""
+        if split not in SPLITS:
+            raise CorpusError(f"unknown split {split!r}: use one of {', '.join(SPLITS)}")
+        return [s for s in self._segments if s.split == split]
+
+    def window(self, segment: Segment, offset: int, frames: int) -> dict[str, np.ndarray]:
+        """Frames [offset, offset + frames) of `segment`: {'motion', 'speech', 'style'} views."""
+        start = segment.start + offset
+        data = self.arrays[segment.file]
+        return {stream: data[stream][start:start + frames] for stream in STREAMS}

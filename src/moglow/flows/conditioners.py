@@ -1,0 +1,95 @@
+"""Coupling conditioners: (inputs (B, T, in), state) -> (outputs (B, T, out), state).
+
+Each ends in a zero-initialised linear layer, so a new coupling is the identity. The recurrent
+ones run over the whole sequence in one call (the fused cuDNN / oneDNN kernels) and return their
+final state, so a sequence in one call equals the same sequence frame by frame with the state
+carried. Weights are drawn with `generator` (a seed or a torch.Generator; None: torch's global
+RNG) from PyTorch's default ranges.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from moglow.flows._rng import Seed, as_generator
+
+
+def _zero_linear(in_features: int, out_features: int) -> nn.Linear:
+    layer = nn.Linear(in_features, out_features)
+    nn.init.zeros_(layer.weight)
+    nn.init.zeros_(layer.bias)
+    return layer
+
+
+def _uniform_(module: nn.Module, bound: float, generator: torch.Generator | None) -> None:
+    for parameter in module.parameters():
+        nn.init.uniform_(parameter, -bound, bound, generator=generator)
+
+
+class _RecurrentConditioner(nn.Module):
+    rnn_class: type[nn.RNNBase]
+
+    def __init__(self, in_features: int, out_features: int, hidden: int = 512, layers: int = 2,
+                 generator: Seed = None):
+        super().__init__()
+        self.in_features, self.out_features = in_features, out_features
+        self.rnn = self.rnn_class(in_features, hidden, layers, batch_first=True)
+        _uniform_(self.rnn, 1.0 / math.sqrt(hidden), as_generator(generator))
+        self.out = _zero_linear(hidden, out_features)
+
+
+class LSTMConditioner(_RecurrentConditioner):
+    """Batch-first LSTM (`layers` x `hidden`) then a zero-initialised linear layer.
+
+    state: (h, c), each (layers, B, hidden); None starts from zeros.
+    """
+
+    rnn_class = nn.LSTM
+
+    def forward(self, inputs, state=None):
+        hidden, state = self.rnn(inputs, state)
+        return self.out(hidden), state
+
+
+class GRUConditioner(_RecurrentConditioner):
+    """Batch-first GRU (`layers` x `hidden`) then a zero-initialised linear layer.
+
+    state: (h,), h (layers, B, hidden); None starts from zeros.
+    """
+
+    rnn_class = nn.GRU
+
+    def forward(self, inputs, state=None):
+        hidden, last = self.rnn(inputs, None if state is None else state[0])
+        return self.out(hidden), (last,)
+
+
+class MLPConditioner(nn.Module):
+    """Per-frame feed-forward net: `layers` hidden ReLU layers of width `hidden`, then a
+    zero-initialised linear layer. Stateless: returns state None."""
+
+    def __init__(self, in_features: int, out_features: int, hidden: int = 512, layers: int = 2,
+                 generator: Seed = None):
+        super().__init__()
+        self.in_features, self.out_features = in_features, out_features
+        generator = as_generator(generator)
+        widths = [in_features] + [hidden] * layers
+        blocks: list[nn.Module] = []
+        for width_in, width_out in zip(widths[:-1], widths[1:]):
+            linear = nn.Linear(width_in, width_out)
+            _uniform_(linear, 1.0 / math.sqrt(width_in), generator)
+            blocks += [linear, nn.ReLU()]
+        self.net = nn.Sequential(*blocks, _zero_linear(widths[-1], out_features))
+
+    def forward(self, inputs, state=None):
+        return self.net(inputs), None
+
+
+CONDITIONERS: dict[str, type[nn.Module]] = {
+    "lstm": LSTMConditioner,
+    "gru": GRUConditioner,
+    "mlp": MLPConditioner,
+}

@@ -1,0 +1,84 @@
+"""MoGlowConfig: the sizes and choices that define a MoGlow network (saved in checkpoints)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+from moglow.errors import ConfigError
+
+CONDITIONERS = ("lstm", "gru", "mlp")
+LINEARS = ("lu", "plain")
+PRIORS = ("gaussian", "student-t")
+
+
+@dataclass
+class MoGlowConfig:
+    """MoGlow hyper-parameters.
+
+    motion_dim, speech_dim, style_dim: feature channels per frame (style_dim 0: speech only,
+    the system MG). tau: past poses in the control (frames); lookahead: future speech frames r;
+    data_dropout: probability p that a past pose frame is zeroed in training. num_steps: flow
+    steps K; hidden: conditioner width H; lstm_layers: recurrent layers per conditioner.
+    student_t_dof: degrees of freedom of the Student-t prior (used when prior="student-t").
+    """
+
+    motion_dim: int
+    speech_dim: int
+    style_dim: int = 0
+    tau: int = 5
+    lookahead: int = 20
+    data_dropout: float = 0.4
+    num_steps: int = 16
+    hidden: int = 800
+    lstm_layers: int = 2
+    conditioner: str = "lstm"
+    linear: str = "lu"
+    prior: str = "gaussian"
+    student_t_dof: float = 5.0
+
+    def __post_init__(self) -> None:
+        for name in ("motion_dim", "speech_dim", "tau", "num_steps", "hidden", "lstm_layers"):
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"model config field {name!r} = {getattr(self, name)}: must be >= 1")
+        for name in ("style_dim", "lookahead"):
+            if int(getattr(self, name)) < 0:
+                raise ConfigError(f"model config field {name!r} = {getattr(self, name)}: must be >= 0")
+        if self.motion_dim < 2:
+            raise ConfigError(f"model config field 'motion_dim' = {self.motion_dim}: the coupling needs >= 2")
+        if not 0.0 <= self.data_dropout <= 1.0:
+            raise ConfigError(f"model config field 'data_dropout' = {self.data_dropout}: use a value in [0, 1]")
+        if self.student_t_dof <= 0:
+            raise ConfigError(f"model config field 'student_t_dof' = {self.student_t_dof}: must be > 0")
+        for name, choices in (("conditioner", CONDITIONERS), ("linear", LINEARS), ("prior", PRIORS)):
+            if getattr(self, name) not in choices:
+                raise ConfigError(
+                    f"model config field {name!r} = {getattr(self, name)!r}: use one of {', '.join(choices)}"
+                )
+
+    @property
+    def speech_window(self) -> int:
+        """Speech frames in one frame's control: t - tau .. t + lookahead."""
+        return self.tau + self.lookahead + 1
+
+    @property
+    def control_dim(self) -> int:
+        """Channels of the control c_t: tau past poses, the speech window and the style at t."""
+        return self.tau * self.motion_dim + self.speech_window * self.speech_dim + self.style_dim
+
+    def to_dict(self) -> dict:
+        """JSON-able form."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict, source: str = "model config") -> "MoGlowConfig":
+        """Inverse of to_dict; unknown fields raise ConfigError naming `source`."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ConfigError(
+                f"{source}: unknown model config field(s) {', '.join(unknown)}; valid: {', '.join(sorted(known))}"
+            )
+        try:
+            return cls(**d)
+        except TypeError as exc:
+            raise ConfigError(f"{source}: {exc}") from None

@@ -1,0 +1,64 @@
+"""The control c_t of MoGlow: tau past poses, a speech window and the style at t.
+
+Layout of c_t (C = tau*Dm + (tau+r+1)*Da + S channels), oldest frame first within each block:
+    [x_{t-tau}, ..., x_{t-1} | a_{t-tau}, ..., a_{t+r} | s_t]
+Training windows and the step-by-step sampler build it with the same `assemble` function.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def drop_frames(past: torch.Tensor, p: float, generator: torch.Generator | None = None) -> torch.Tensor:
+    """Data dropout: zero each past pose frame with probability p.
+
+    past: (B, N, tau, Dm). One Bernoulli draw per (batch, frame, lag); no rescaling (features
+    are standardised, so zero is the mean pose). The mask is drawn on the generator's device.
+    """
+    if p <= 0.0:
+        return past
+    device = generator.device if generator is not None else past.device
+    keep = torch.rand(past.shape[:-1] + (1,), generator=generator, device=device) >= p
+    return past * keep.to(device=past.device, dtype=past.dtype)
+
+
+def assemble(
+    past: torch.Tensor,
+    speech: torch.Tensor,
+    style: torch.Tensor | None,
+    dropout: float = 0.0,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
+    """Concatenate the control blocks of N frames.
+
+    past (B, N, tau, Dm), speech (B, N, tau+r+1, Da), style (B, N, S) or None -> (B, N, C).
+    `dropout` is the data-dropout probability applied to `past`.
+    """
+    past = drop_frames(past, dropout, generator)
+    blocks = [past.flatten(2), speech.flatten(2)]
+    if style is not None and style.shape[-1] > 0:
+        blocks.append(style.to(past.dtype))
+    return torch.cat(blocks, dim=-1)
+
+
+def window_blocks(
+    motion: torch.Tensor, speech: torch.Tensor, style: torch.Tensor | None, tau: int, lookahead: int
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    """Per-frame control blocks of windows, as strided views (no copies).
+
+    motion (B, W, Dm), speech (B, W, Da), style (B, W, S) or None, for target frames
+    t = tau .. W-r-1 (N = W - tau - r of them) -> past (B, N, tau, Dm), speech windows
+    (B, N, tau+r+1, Da), style at t (B, N, S) or None.
+    """
+    window = motion.shape[1]
+    n = window - tau - lookahead
+    if n < 1:
+        raise ValueError(f"windows of {window} frames are too short for tau={tau} and lookahead={lookahead}")
+    if speech.shape[1] != window or (style is not None and style.shape[1] != window):
+        raise ValueError(f"motion, speech and style windows differ in length: {motion.shape}, {speech.shape}")
+    # unfold gives (B, N, D, size); transposing the last two gives frame-major blocks.
+    past = motion[:, : tau + n - 1].unfold(1, tau, 1).transpose(-1, -2)
+    speech_windows = speech.unfold(1, tau + lookahead + 1, 1).transpose(-1, -2)
+    style_t = None if style is None else style[:, tau : tau + n]
+    return past, speech_windows, style_t

@@ -1,0 +1,112 @@
+"""The frame loop shared by offline and streaming synthesis.
+
+Frame t is sampled from the model given the tau previous poses (the mean pose before the
+start), the speech features of frames t-tau .. t+r (the first frame repeated before the
+start, the last one after the end, as `MoGlow.sample` pads) and the style of frame t. Noise is
+drawn by `MoGlow.step` from one torch.Generator, one (B, Dm) draw per frame, so feeding the
+same features in any pieces gives the same poses.
+
+Full body with a given root (FB-C): after each step the root feature columns of the sampled
+pose are overwritten with the given root features of that frame, so the following frames are
+conditioned on the given root motion and the output carries it exactly; the body of frame t
+itself is drawn jointly with a root that is then discarded.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+class FrameSampler:
+    """Samples a batch of pose sequences frame by frame, carrying the recurrent state.
+
+    model: a MoGlow in eval mode; initial_pose: (Dm,) standardised features of the start pose;
+    batch: number of samples; root_columns: indices of the root features in the pose vector
+    (FB-C), or None."""
+
+    def __init__(self, model, initial_pose: torch.Tensor, batch: int, generator: torch.Generator,
+                 temperature: float = 1.0, root_columns: list[int] | None = None):
+        self.model = model
+        self.generator = generator
+        self.temperature = float(temperature)
+        self.root_columns = root_columns
+        tau = model.config.tau
+        self.past = initial_pose.reshape(1, 1, -1).expand(batch, tau, -1).clone()
+        self.state = model.begin(batch, initial_pose.device)
+
+    @torch.inference_mode()
+    def step(self, speech_window: torch.Tensor, style_t: torch.Tensor,
+             root_t: torch.Tensor | None = None) -> torch.Tensor:
+        """One frame. speech_window: (tau + r + 1, Da) features of frames t-tau .. t+r;
+        style_t: (S,); root_t: (3,) standardised root features of frame t (FB-C) or None.
+        Returns the poses x_t, (B, Dm)."""
+        batch = self.past.shape[0]
+        x_t, self.state = self.model.step(
+            self.past,
+            speech_window.unsqueeze(0).expand(batch, -1, -1),
+            style_t.unsqueeze(0).expand(batch, -1),
+            self.state,
+            self.generator,
+            self.temperature,
+        )
+        if root_t is not None:
+            x_t = x_t.clone()
+            x_t[:, self.root_columns] = root_t
+        self.past = torch.cat([self.past[:, 1:], x_t.unsqueeze(1)], dim=1)
+        return x_t
+
+
+class Rollout:
+    """Takes speech feature frames in pieces of any size and samples every pose frame whose
+    lookahead has arrived: frame t once speech frame t + r is known, the rest at `finish()`.
+
+    style(start, stop) -> (stop - start, S) tensor gives the model's style input of frames
+    [start, stop); root(start, stop) -> (stop - start, 3) tensor their given standardised root
+    features (FB-C), or root is None. Both raise a MoglowError for frames they do not cover."""
+
+    def __init__(self, sampler: FrameSampler, style, root=None):
+        config = sampler.model.config
+        self.sampler = sampler
+        self.style = style
+        self.root = root
+        self.tau, self.lookahead = config.tau, config.lookahead
+        self.frames_done = 0
+        self._window = None  # padded speech frames t - tau onwards, (n, Da)
+        self._last = None
+
+    def push(self, speech: torch.Tensor) -> torch.Tensor:
+        """Add speech feature frames (k, Da); returns the poses sampled now, (n, B, Dm)."""
+        if len(speech) == 0:
+            return self._empty()
+        if self._window is None:
+            self._window = speech[:1].expand(self.tau, -1)
+        self._window = torch.cat([self._window, speech])
+        self._last = speech[-1:]
+        return self._emit()
+
+    def finish(self) -> torch.Tensor:
+        """End of speech: pad with the last frame and sample the remaining poses, (n, B, Dm)."""
+        if self._last is None:
+            return self._empty()
+        self._window = torch.cat([self._window, self._last.expand(self.lookahead, -1)])
+        return self._emit()
+
+    def _emit(self) -> torch.Tensor:
+        width = self.tau + self.lookahead + 1
+        ready = len(self._window) - width + 1
+        if ready <= 0:
+            return self._empty()
+        start = self.frames_done
+        style = self.style(start, start + ready)
+        root = None if self.root is None else self.root(start, start + ready)
+        poses = [
+            self.sampler.step(self._window[i : i + width], style[i], None if root is None else root[i])
+            for i in range(ready)
+        ]
+        self._window = self._window[ready:]
+        self.frames_done += ready
+        return torch.stack(poses)
+
+    def _empty(self) -> torch.Tensor:
+        past = self.sampler.past
+        return past.new_zeros((0,) + past.shape[::2])

@@ -1,0 +1,104 @@
+"""Style requests -> per-frame style values (T, S) in the training signals' units.
+
+A request maps a channel name to one of:
+- a percentile of the training data, `"85%"` (between two saved percentiles it is interpolated
+  linearly; outside the saved range it is refused, since it was never seen in training);
+- a raw value in the signal's units, `12.5` or `"12.5"`;
+- a curve, a path to a CSV of `time,value` rows (seconds; header optional), interpolated
+  linearly to the frame times and held at the ends;
+- a per-frame array of shape (T,).
+Channels not requested are held at their 50th percentile.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from moglow.errors import StyleError
+from moglow.synthesis.tables import check_coverage, read_table, sample_table
+
+StyleValue = float | str | Path | np.ndarray
+
+
+def percentile_value(name: str, q: float, saved: Mapping[str, float]) -> float:
+    """The q-th training percentile of channel `name`, interpolated between the saved ones
+    (`saved`: {str(percentile): value})."""
+    qs = np.array(sorted(float(k) for k in saved))
+    if len(qs) == 0:
+        raise StyleError(f"style {name!r}: the checkpoint saved no percentiles; give a raw value instead")
+    if not qs[0] <= q <= qs[-1]:
+        listed = ", ".join(f"{k:g}%" for k in qs)
+        raise StyleError(
+            f"style {name}={q:g}%: outside the percentiles saved in the checkpoint ({listed}); "
+            f"use a percentile between {qs[0]:g}% and {qs[-1]:g}% or a raw value"
+        )
+    values = np.array([saved[k] for k in sorted(saved, key=float)], dtype=np.float64)
+    return float(np.interp(q, qs, values))
+
+
+class StylePlan:
+    """A checked style request for a model's channels `names` (in order), given their saved
+    training percentiles {name: {str(q): value}}, for frames at `fps`. Curves are read once;
+    `frames(start, stop)` gives the values of any frame range (streaming asks frame by frame)."""
+
+    def __init__(self, request: Mapping[str, StyleValue] | None, names: Sequence[str],
+                 percentiles: Mapping[str, Mapping[str, float]], fps: float):
+        request = dict(request or {})
+        unknown = sorted(set(request) - set(names))
+        if unknown:
+            known = ", ".join(names) if names else "none (the model has no style input)"
+            raise StyleError(f"style {', '.join(unknown)}: unknown channel; this checkpoint has: {known}")
+        self.names = list(names)
+        self.fps = float(fps)
+        self._curves = [self._parse(name, request.get(name, "50%"), percentiles.get(name, {}))
+                        for name in self.names]
+
+    def _parse(self, name: str, value: StyleValue, saved: Mapping[str, float]):
+        """One channel's request -> (source, times (N,) seconds or None, values (N,))."""
+        if isinstance(value, np.ndarray):
+            if value.ndim != 1 or len(value) == 0:
+                raise StyleError(f"style {name!r}: array of shape {value.shape}; give one value per frame, shape (T,)")
+            return f"style {name!r} array", np.arange(len(value)) / self.fps, value.astype(np.float64)
+        if isinstance(value, (int, float)):
+            return None, None, np.array([float(value)])
+        text = str(value).strip()
+        if text.endswith("%"):
+            try:
+                q = float(text[:-1])
+            except ValueError:
+                raise StyleError(f"style {name}={text}: not a percentile; write e.g. {name}=85%") from None
+            return None, None, np.array([percentile_value(name, q, saved)])
+        try:
+            return None, None, np.array([float(text)])
+        except ValueError:
+            pass
+        if not text.lower().endswith(".csv") and not Path(text).is_file():
+            raise StyleError(
+                f"style {name}={text}: not a number, a percentile (85%) or a CSV curve (time,value rows)"
+            )
+        table = read_table(text, ("time", "value"), StyleError)
+        return text, table[:, 0], table[:, 1]
+
+    def frames(self, start: int, stop: int) -> np.ndarray:
+        """Style values of frames [start, stop): (stop - start, S) float32, in signal units.
+        Raises StyleError if a curve does not cover these frames."""
+        columns = []
+        for source, times, values in self._curves:
+            if times is None:
+                columns.append(np.full(stop - start, values[0]))
+                continue
+            check_coverage(source, times, start, stop, self.fps, StyleError)
+            columns.append(sample_table(times, values, np.arange(start, stop) / self.fps)[:, 0])
+        if not columns:
+            return np.zeros((stop - start, 0), np.float32)
+        return np.stack(columns, axis=1).astype(np.float32)
+
+
+def resolve_style(request: Mapping[str, StyleValue] | None, names: Sequence[str],
+                  percentiles: Mapping[str, Mapping[str, float]], num_frames: int,
+                  fps: float) -> np.ndarray:
+    """Per-frame style values (num_frames, len(names)) float32 of a whole take (see StylePlan)."""
+    return StylePlan(request, names, percentiles, fps).frames(0, num_frames)

@@ -1,0 +1,177 @@
+"""TrainConfig (everything a training run needs besides the corpus), presets and --set overrides."""
+
+from __future__ import annotations
+
+import typing
+from dataclasses import asdict, dataclass, fields, replace
+
+from moglow.errors import ConfigError
+from moglow.model.config import MoGlowConfig
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """A training run's settings. Steps count optimiser steps; times are in frames of the corpus.
+
+    Model: num_steps (K), hidden (H), lstm_layers, conditioner, linear, prior, tau, lookahead
+    (r), data_dropout (p). Optimisation: batch_size windows of window_frames frames, max_steps,
+    Adam at peak lr after warmup_steps (Noam decay, never below lr_floor), gradients clipped to
+    +-grad_clip_value and then to norm grad_clip_norm (0 disables either). Monitoring: validation
+    NLL every val_every steps on val_windows fixed windows; checkpoints every checkpoint_every
+    steps and on the best validation NLL; dev_samples BVH samples of dev_sample_seconds at each
+    validation (0 disables). System: seed; num_workers data-loader processes; threads torch CPU
+    threads (0: torch's default); accelerator, devices, num_nodes, precision ("auto":
+    bf16-mixed on GPU, 32-true on CPU) as Lightning takes them.
+    """
+
+    preset: str = "custom"
+    style: tuple[str, ...] = ()
+    num_steps: int = 16
+    hidden: int = 800
+    lstm_layers: int = 2
+    conditioner: str = "lstm"
+    linear: str = "lu"
+    prior: str = "gaussian"
+    tau: int = 5
+    lookahead: int = 20
+    data_dropout: float = 0.4
+    batch_size: int = 60
+    window_frames: int = 95
+    max_steps: int = 160_000
+    lr: float = 1.5e-3
+    lr_floor: float = 1.5e-4
+    warmup_steps: int = 3000
+    grad_clip_value: float = 5.0
+    grad_clip_norm: float = 100.0
+    val_every: int = 1000
+    val_windows: int = 200
+    checkpoint_every: int = 5000
+    dev_samples: int = 2
+    dev_sample_seconds: float = 10.0
+    log_every: int = 50
+    seed: int = 0
+    num_workers: int = 0
+    threads: int = 0
+    accelerator: str = "auto"
+    devices: str = "auto"
+    num_nodes: int = 1
+    precision: str = "auto"
+    progress_bar: bool = True
+
+    def __post_init__(self) -> None:
+        positive = ("num_steps", "hidden", "lstm_layers", "tau", "batch_size", "max_steps", "val_every",
+                    "val_windows", "checkpoint_every", "log_every", "num_nodes")
+        for name in positive:
+            if getattr(self, name) < 1:
+                raise ConfigError(f"train config field {name!r} = {getattr(self, name)}: must be >= 1")
+        for name in ("lookahead", "warmup_steps", "grad_clip_value", "grad_clip_norm", "dev_samples",
+                     "dev_sample_seconds", "num_workers", "threads"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"train config field {name!r} = {getattr(self, name)}: must be >= 0")
+        if not 0 < self.lr_floor <= self.lr:
+            raise ConfigError(f"train config: lr_floor = {self.lr_floor} must be in (0, lr = {self.lr}]")
+        if self.window_frames <= self.tau + self.lookahead:
+            raise ConfigError(
+                f"train config field 'window_frames' = {self.window_frames}: must exceed tau + lookahead"
+                f" = {self.tau + self.lookahead} (the context frames); raise it or lower tau/lookahead"
+            )
+
+    def model_config(self, motion_dim: int, speech_dim: int, style_dim: int) -> MoGlowConfig:
+        """The MoGlowConfig of this run for a corpus with the given feature sizes."""
+        return MoGlowConfig(
+            motion_dim=motion_dim, speech_dim=speech_dim, style_dim=style_dim, tau=self.tau,
+            lookahead=self.lookahead, data_dropout=self.data_dropout, num_steps=self.num_steps,
+            hidden=self.hidden, lstm_layers=self.lstm_layers, conditioner=self.conditioner,
+            linear=self.linear, prior=self.prior,
+        )
+
+    def to_dict(self) -> dict:
+        """JSON-able form (style as a list)."""
+        d = asdict(self)
+        d["style"] = list(self.style)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict, source: str = "train config") -> "TrainConfig":
+        """Inverse of to_dict; unknown fields raise ConfigError listing the valid ones."""
+        _check_keys(d, source)
+        return cls(**{**d, "style": tuple(d.get("style", ()))})
+
+
+PRESETS: dict[str, TrainConfig] = {
+    "paper": TrainConfig(preset="paper"),
+    "preferred": TrainConfig(preset="preferred", hidden=512, batch_size=80, max_steps=80_000),
+    "cpu-small": TrainConfig(
+        preset="cpu-small", num_steps=8, hidden=256, lstm_layers=1, batch_size=40, max_steps=3000,
+        lr=2e-3, lr_floor=2e-4, warmup_steps=300, val_every=250, val_windows=64, checkpoint_every=500,
+        dev_samples=1, dev_sample_seconds=8.0, log_every=10,
+    ),
+    "tiny": TrainConfig(
+        preset="tiny", num_steps=2, hidden=16, lstm_layers=1, tau=2, lookahead=2, batch_size=4,
+        window_frames=16, max_steps=20, lr=3e-3, lr_floor=3e-4, warmup_steps=4, val_every=10,
+        val_windows=4, checkpoint_every=10, dev_samples=1, dev_sample_seconds=1.0, log_every=5,
+    ),
+}
+
+
+def preset_config(name: str) -> TrainConfig:
+    """The TrainConfig of preset `name` (ConfigError listing the presets otherwise)."""
+    if name not in PRESETS:
+        raise ConfigError(f"unknown training preset {name!r}; use one of {', '.join(PRESETS)}")
+    return PRESETS[name]
+
+
+def apply_overrides(config: TrainConfig, overrides: list[str]) -> TrainConfig:
+    """Apply `key=value` strings (as given to --set), each value parsed as the field's type."""
+    hints = typing.get_type_hints(TrainConfig)
+    changes = {}
+    for item in overrides:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep:
+            raise ConfigError(f"--set {item!r}: expected key=value, e.g. --set batch_size=32")
+        _check_keys({key: None}, f"--set {item!r}")
+        changes[key] = _parse(text.strip(), hints[key], key)
+    return replace(config, **changes)
+
+
+def parse_style(text: str | list[str] | tuple[str, ...] | None) -> tuple[str, ...]:
+    """Style channel names from 'height,speed' (or a sequence of names); empty for None."""
+    if text is None:
+        return ()
+    items = text.split(",") if isinstance(text, str) else list(text)
+    names = tuple(n.strip() for n in items if n.strip())
+    if len(set(names)) != len(names):
+        raise ConfigError(f"--style {','.join(names)}: a style channel is named twice")
+    return names
+
+
+def _check_keys(d: dict, source: str) -> None:
+    valid = [f.name for f in fields(TrainConfig)]
+    unknown = sorted(set(d) - set(valid))
+    if unknown:
+        raise ConfigError(f"{source}: unknown train config field(s) {', '.join(unknown)}; valid: {', '.join(valid)}")
+
+
+def _parse(text: str, kind: type, key: str):
+    """Parse an override value as `kind` (int, float, bool, str or tuple[str, ...])."""
+    if kind is bool:
+        lowered = text.lower()
+        if lowered in ("1", "true", "yes", "on"):
+            return True
+        if lowered in ("0", "false", "no", "off"):
+            return False
+        raise ConfigError(f"--set {key}={text}: expected true or false")
+    if kind in (int, float):
+        try:
+            value = float(text)
+        except ValueError:
+            raise ConfigError(f"--set {key}={text}: expected a number") from None
+        if kind is int:
+            if not value.is_integer():
+                raise ConfigError(f"--set {key}={text}: expected a whole number")
+            return int(value)
+        return value
+    if kind is str:
+        return text
+    return parse_style(text)
