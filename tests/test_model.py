@@ -83,3 +83,113 @@ def test_short_windows_are_rejected():
     motion, speech, style = _windows()
     with pytest.raises(ValueError, match="too short"):
         window_blocks(motion[:, :9], speech[:, :9], style[:, :9], TAU, R)
+
+
+# --- the network -------------------------------------------------------------------------------
+
+from moglow.model.moglow import MoGlow  # noqa: E402
+
+
+def _model(style_dim=S, conditioner="lstm", prior="gaussian", seed=0):
+    cfg = MoGlowConfig(motion_dim=DM, speech_dim=DA, style_dim=style_dim, tau=TAU, lookahead=R,
+                       num_steps=3, hidden=8, lstm_layers=2, conditioner=conditioner, prior=prior)
+    model = MoGlow(cfg, generator=seed)
+    motion, speech, style = _windows(seed=1, style_dim=style_dim)
+    model.set_normalisation(speech.mean((0, 1)), speech.std((0, 1)) + 0.5,
+                            style.mean((0, 1)), style.std((0, 1)) + 0.5)
+    model.data_init(motion, speech, style)
+    with torch.no_grad():  # move the zero-initialised coupling outputs off the identity
+        for step in model.flow.steps:
+            for p in step.coupling.conditioner.out.parameters():
+                p.normal_(0, 0.3, generator=torch.Generator().manual_seed(7))
+    return model.eval()
+
+
+def test_normalisation_applies_to_speech_and_style():
+    model = _model()
+    motion, speech, style = _windows()
+    cond = model.conditioning(motion, speech, style)
+    t = TAU
+    sp = (speech[:, 0 : TAU + R + 1] - model.speech_mean) / model.speech_std
+    torch.testing.assert_close(cond[:, 0, TAU * DM : TAU * DM + sp[0].numel()], sp.flatten(1))
+    torch.testing.assert_close(cond[:, 0, -S:], (style[:, t] - model.style_mean) / model.style_std)
+
+
+@pytest.mark.parametrize("conditioner", ["lstm", "gru", "mlp"])
+def test_teacher_forcing_equals_stepwise_densities(conditioner):
+    model = _model(conditioner=conditioner)
+    motion, speech, style = _windows(seed=2)
+    with torch.no_grad():
+        ll = model.log_likelihood(motion, speech, style)
+        assert ll.shape == (B, N) and torch.isfinite(ll).all()
+        state = model.begin(B, "cpu")
+        stepwise = []
+        for t in range(TAU, W - R):
+            cond = model.frame_control(motion[:, t - TAU : t], speech[:, t - TAU : t + R + 1], style[:, t])
+            z, logdet, state = model.flow(motion[:, t : t + 1], cond, state)
+            stepwise.append(model.prior.log_prob(z) + logdet)
+    torch.testing.assert_close(torch.cat(stepwise, 1), ll, rtol=0, atol=1e-4)
+
+
+def test_step_inverts_the_teacher_forced_path():
+    """step at temperature 0 gives the pose whose latent is 0, with the same next state."""
+    model = _model()
+    motion, speech, style = _windows(seed=3)
+    t = TAU + 4
+    past, window, style_t = motion[:, t - TAU : t], speech[:, t - TAU : t + R + 1], style[:, t]
+    with torch.no_grad():
+        state0 = model.begin(B, "cpu")
+        x_t, state = model.step(past, window, style_t, state0, temperature=0.0)
+        z, _, state_fwd = model.flow(x_t[:, None], model.frame_control(past, window, style_t), state0)
+    torch.testing.assert_close(z, torch.zeros_like(z), rtol=0, atol=1e-4)
+    for (h, c), (h2, c2) in zip(state, state_fwd):
+        torch.testing.assert_close(h, h2)
+        torch.testing.assert_close(c, c2)
+
+
+@pytest.mark.parametrize("style_dim,prior", [(S, "gaussian"), (0, "student-t")])
+def test_sample_matches_step_loop_and_seed(style_dim, prior):
+    model = _model(style_dim=style_dim, prior=prior)
+    _, speech, style = _windows(seed=4, style_dim=style_dim)
+    style = style if style_dim else None
+    start = torch.linspace(-1, 1, DM)
+    out = model.sample(speech, style, start, generator=torch.Generator().manual_seed(5))
+    assert out.shape == (B, W, DM) and torch.isfinite(out).all()
+    again = model.sample(speech, style, start, generator=torch.Generator().manual_seed(5))
+    torch.testing.assert_close(again, out, rtol=0, atol=0)
+    other = model.sample(speech, style, start, generator=torch.Generator().manual_seed(6))
+    assert not torch.allclose(other, out)
+
+    # The same frames by hand with `step`, padding the speech with its first and last frames.
+    g = torch.Generator().manual_seed(5)
+    padded = torch.cat([speech[:, :1].expand(-1, TAU, -1), speech, speech[:, -1:].expand(-1, R, -1)], 1)
+    past = start.expand(B, TAU, DM)
+    state = model.begin(B, "cpu")
+    frames = []
+    with torch.no_grad(), model.sampling():
+        for t in range(W):
+            x, state = model.step(past, padded[:, t : t + TAU + R + 1], None if style is None else style[:, t], state, g)
+            frames.append(x)
+            past = torch.cat([past[:, 1:], x[:, None]], 1)
+    torch.testing.assert_close(torch.stack(frames, 1), out, rtol=0, atol=1e-5)
+
+
+def test_data_dropout_in_log_likelihood():
+    model = _model()
+    motion, speech, style = _windows(seed=8)
+    with torch.no_grad():
+        clean = model.log_likelihood(motion, speech, style)
+        g = torch.Generator().manual_seed(0)
+        dropped = model.log_likelihood(motion, speech, style, dropout=True, generator=g)
+        model.config.data_dropout = 0.0
+        no_p = model.log_likelihood(motion, speech, style, dropout=True, generator=g)
+    torch.testing.assert_close(no_p, clean, rtol=0, atol=0)
+    assert not torch.allclose(dropped, clean)
+
+
+def test_training_gradient_reaches_every_parameter():
+    model = _model().train()
+    motion, speech, style = _windows(seed=9)
+    (-model.log_likelihood(motion, speech, style, dropout=True).mean()).backward()
+    missing = [n for n, p in model.named_parameters() if p.grad is None or not torch.isfinite(p.grad).all()]
+    assert not missing

@@ -102,7 +102,8 @@ class SpeechFeatureConfig:
         unknown = sorted(set(d) - set(known))
         if unknown:
             raise ConfigError(
-                f"speech feature config: unknown key(s) {', '.join(map(repr, unknown))}; known keys: {', '.join(known)}"
+                f"speech feature config: unknown key(s) {', '.join(map(repr, unknown))}; "
+                f"known keys: {', '.join(known)}"
             )
         return cls(**d)
 
@@ -114,7 +115,8 @@ def _validate(c: SpeechFeatureConfig) -> None:
         value = getattr(c, name)
         kind = Integral if integer else Real
         if isinstance(value, bool) or not isinstance(value, kind) or not math.isfinite(value):
-            raise ConfigError(f"speech feature config: {name}={value!r} must be {'an integer' if integer else 'a number'}")
+            expected = "an integer" if integer else "a number"
+            raise ConfigError(f"speech feature config: {name}={value!r} must be {expected}")
         return value
 
     def require(ok: bool, name: str, allowed: str) -> None:
@@ -150,14 +152,15 @@ def speech_features(
     extra audio is ignored.
     """
     samples = np.asarray(samples)
-    if samples.ndim != 1 or not np.issubdtype(samples.dtype, np.floating):
-        raise ValueError(f"samples must be a 1-D float array in [-1, 1], got {samples.dtype} {samples.shape}")
+    if samples.ndim != 1 or not np.issubdtype(samples.dtype, np.floating) or not np.isfinite(samples).all():
+        raise ValueError(f"samples must be a finite 1-D float array in [-1, 1], got {samples.dtype} {samples.shape}")
     if sample_rate != int(sample_rate) or sample_rate <= 0:
         raise ValueError(f"sample_rate must be a positive integer number of Hz, got {sample_rate!r}")
     if num_frames is None:
         num_frames = math.floor(len(samples) * config.fps / sample_rate + 0.5)
     elif num_frames != int(num_frames) or num_frames < 0:
         raise ValueError(f"num_frames must be a non-negative integer, got {num_frames!r}")
+    num_frames = int(num_frames)
     if num_frames == 0:
         return np.zeros((0, config.num_features), np.float32)
     x = _resample(samples.astype(np.float32), int(sample_rate), config.sample_rate)
@@ -252,7 +255,9 @@ def _resample(x: np.ndarray, rate: int, target: int) -> np.ndarray:
     return resample_poly(x, ratio.numerator, ratio.denominator).astype(np.float32)
 
 
-def _framewise(fn: Callable[[np.ndarray], np.ndarray], x: np.ndarray, centres: np.ndarray, length: int) -> np.ndarray:
+def _framewise(
+    fn: Callable[[np.ndarray], np.ndarray], x: np.ndarray, centres: np.ndarray, length: int
+) -> np.ndarray:
     """fn applied to the frames (B, length) of x centred on `centres`, in blocks, concatenated.
 
     Sample `length // 2` of frame t is x[centres[t]]; samples outside x are zeros.

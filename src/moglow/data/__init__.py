@@ -1,1 +1,22 @@
-"""data"""
+"""Corpus preparation (`moglow prepare`), splits, and training windows cut on the fly."""
+
+from moglow.data.corpus import FORMAT_VERSION, Corpus, Segment
+from moglow.data.describe import describe_corpus
+from moglow.data.prepare import prepare_corpus
+from moglow.data.splits import SplitRange, parse_split
+from moglow.data.takes import Take, find_takes
+from moglow.data.windows import OrderedWindowDataset, WindowDataset
+
+__all__ = [
+    "FORMAT_VERSION",
+    "Corpus",
+    "OrderedWindowDataset",
+    "Segment",
+    "SplitRange",
+    "Take",
+    "WindowDataset",
+    "describe_corpus",
+    "find_takes",
+    "parse_split",
+    "prepare_corpus",
+]

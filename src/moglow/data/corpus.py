@@ -4,6 +4,7 @@ Layout: `manifest.json` (written last: a folder without it is an interrupted pre
 `pipeline.json` (the fitted MotionPipeline) and `arrays/<take>.<variant>.npz`, each holding
 `motion (T, Dm)` standardised features, `speech (T, Da)` and `style (T, S)` float32 in their
 own units (their training-split mean and std are in the manifest's `normalisation`).
+The window datasets of `moglow.data.windows` are importable from here too.
 """
 
 from __future__ import annotations
@@ -16,7 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from moglow.data.splits import SPLITS
+from moglow.data.windows import OrderedWindowDataset, WindowDataset
 from moglow.errors import CorpusError
+from moglow.motion.pipeline import MotionPipeline
+
+__all__ = ["Corpus", "OrderedWindowDataset", "Segment", "WindowDataset", "read_manifest"]
 
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
@@ -47,7 +52,8 @@ class Segment:
         return dict(self.__dict__)
 
 
-def _read_manifest(directory: Path) -> dict:
+def read_manifest(directory: Path) -> dict:
+    """The manifest of the corpus at `directory`, its format version checked."""
     path = directory / MANIFEST
     if not directory.is_dir():
         raise CorpusError(f"{directory}: no such corpus folder; make one with `moglow prepare DATA_DIR --out {directory}`")
@@ -107,14 +113,12 @@ class Corpus:
         """Read and validate a corpus folder (CorpusError naming the fix if it is incomplete,
         damaged or of another format version)."""
         directory = Path(directory)
-        manifest = _read_manifest(directory)
+        manifest = read_manifest(directory)
         return cls(directory, manifest, _load_arrays(directory, manifest))
 
     @cached_property
-    def pipeline(self):
+    def pipeline(self) -> MotionPipeline:
         """The fitted MotionPipeline (from pipeline.json)."""
-        from moglow.motion.pipeline import MotionPipeline
-
         return MotionPipeline.from_dict(json.loads((self.directory / PIPELINE).read_text()))
 
     @property

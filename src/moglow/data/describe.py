@@ -1,0 +1,53 @@
+"""`moglow inspect CORPUS`: what a prepared corpus holds, from its manifest."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+from moglow.data.corpus import read_manifest
+from moglow.data.splits import SPLITS
+
+
+def describe_corpus(directory: str | Path) -> str:
+    """Takes and their splits, frames per split, feature layout, speech config and style
+    percentiles of the corpus at `directory` (CorpusError if it is not a complete corpus)."""
+    directory = Path(directory)
+    m = read_manifest(directory)
+    fps = m["fps"]
+    dims = {k: len(v) for k, v in m["features"].items()}
+    source = m.get("source", {})
+    lines = [
+        f"{directory}: moglow corpus (format {m['format_version']}), preset {source.get('preset', '?')}, {fps:g} fps",
+        f"  features:  motion {dims['motion']}, speech {dims['speech']}, style {dims['style']}"
+        f" ({', '.join(m['features']['style']) or 'none'})",
+        f"  takes ({len(m['takes'])}, {sum(t['duration_seconds'] for t in m['takes'].values()):.1f} s):",
+    ]
+    for name, take in sorted(m["takes"].items()):
+        pieces = " | ".join(f"{split} {a:.1f}-{b:.1f} s" for split, a, b in take["splits"])
+        lines.append(f"    {name}  {take['duration_seconds']:.2f} s at {take['source_fps']:g} fps: {pieces}")
+    frames, original = defaultdict(int), defaultdict(int)
+    for s in m["segments"]:
+        frames[s["split"]] += s["stop"] - s["start"]
+        if s["variant"] == "phase0":
+            original[s["split"]] += s["stop"] - s["start"]
+    lines.append("  splits (frames of the original take; with phase offsets and mirrored copies):")
+    for split in SPLITS:
+        lines.append(f"    {split:<5}  {original[split]:>7} frames ({original[split] / fps:.1f} s); {frames[split]:>7} in all")
+    speech = m["speech"]
+    lines.append(
+        f"  speech:    {speech['num_mels']} log-mel bands {speech['fmin']:g}-{speech['fmax']:g} Hz at "
+        f"{speech['sample_rate']} Hz, mfcc {speech['mfcc']}, prosody {speech['prosody']}"
+    )
+    table = m["style"]["percentiles"]
+    if table:
+        qs = list(next(iter(table.values())))
+        qs.sort(key=float)
+        header = "  ".join(f"{q + '%':>8}" for q in qs)
+        lines.append("  style percentiles (training split):")
+        lines.append(f"    {'channel':<12} {'source':<22}{header}")
+        channels = {c["name"]: c["source"] for c in m["style"]["channels"]}
+        for name in m["features"]["style"]:
+            row = "  ".join(f"{table[name][q]:>8.3g}" for q in qs)
+            lines.append(f"    {name:<12} {channels.get(name, ''):<22}{row}")
+    return "\n".join(lines)

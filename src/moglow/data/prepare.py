@@ -1,0 +1,348 @@
+"""`moglow prepare`: a folder of BVH + WAV takes -> a corpus folder (see `moglow.data.corpus`).
+
+Steps: pair takes by stem; read and align each take; convert the motion to the target rate
+(phase-offset sequences); split every take's timeline into train / val / test; fit the motion
+pipeline on the training frames; write, per take and variant (`phase<p>` and, for training,
+`phase<p>-mirrored`), the motion features, speech features and style channels of the frames
+the variant is used for, then pipeline.json and manifest.json. The original `phase0` variant
+holds the whole take; the augmented variants (other phases, mirrored copies) hold only its
+training segments, back to back (segments never cross).
+
+Speech and style arrays keep their own units (log-mel, style units); their training-split
+mean and std are recorded under `normalisation`, as are the style percentiles (over every
+training variant, mirrored included: what the model is trained on). The corpus is built in a
+hidden temporary folder next to `out_dir` and renamed into place when complete; files carry no
+timestamps and JSON keys are sorted, so the same input gives byte-identical output.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from moglow.audio.features import SpeechFeatureConfig, speech_features
+from moglow.audio.wav import load_wav
+from moglow.data.align import Alignment, align
+from moglow.data.corpus import ARRAYS, FORMAT_VERSION, MANIFEST, PIPELINE, Segment
+from moglow.data.npz import save_npz
+from moglow.data.splits import default_split, parse_split, take_timelines
+from moglow.data.takes import Take, find_takes
+from moglow.errors import ConfigError, CorpusError
+from moglow.motion.bvh import read_bvh
+from moglow.motion.pipeline import MotionPipeline, PipelineConfig
+from moglow.motion.skeleton import Motion
+from moglow.style.channels import (
+    DEFAULT_CHANNELS,
+    StyleChannel,
+    StyleCSV,
+    channel_values,
+    parse_channels,
+    read_metadata,
+    read_style_csv,
+)
+from moglow.style.percentiles import DEFAULT_PERCENTILES, style_percentiles
+
+PRESETS = {"upper-body": ("upper-body", "hip-centric"), "full-body": ("full-body", "full-body")}
+CORPUS_ENTRIES = {MANIFEST, PIPELINE, ARRAYS}
+
+
+def preset_config(preset: str, fps: float) -> PipelineConfig:
+    """The PipelineConfig of a preset: upper-body (hip-centric) or full-body (root deltas)."""
+    if preset not in PRESETS:
+        raise ConfigError(f"--preset: unknown preset {preset!r}; use one of {', '.join(PRESETS)}")
+    joints, root = PRESETS[preset]
+    return PipelineConfig(fps=fps, joints=joints, root=root)
+
+
+def _metadata(data_dir: Path, path: Path | None, channels: Sequence[StyleChannel]):
+    """(per-take constants, their file) if a channel needs them, else (None, None)."""
+    if not any(c.kind == "constant" for c in channels):
+        return None, None
+    candidates = [Path(path)] if path else [data_dir / "metadata.json", data_dir / "metadata.csv"]
+    for candidate in candidates:
+        if candidate.is_file():
+            return read_metadata(candidate), candidate
+    raise CorpusError(
+        f"{candidates[0]}: not found; constant style channels read a metadata file "
+        f"(metadata.json {{take: {{field: number}}}} or metadata.csv with a take column, in {data_dir})"
+    )
+
+
+def _check_destination(out_dir: Path) -> None:
+    """Refuse to replace anything but a corpus (or an empty folder)."""
+    if not out_dir.exists():
+        return
+    if not out_dir.is_dir():
+        raise CorpusError(f"{out_dir}: exists and is not a folder; choose another --out")
+    entries = {p.name for p in out_dir.iterdir()}
+    if entries and not (MANIFEST in entries and entries <= CORPUS_ENTRIES):
+        raise CorpusError(
+            f"{out_dir}: exists and is not a moglow corpus (it holds {', '.join(sorted(entries)[:5])}); "
+            "choose another --out, or remove the folder yourself"
+        )
+
+
+@dataclass(frozen=True)
+class _StyleSetup:
+    """How style channels are computed: definitions, per-take constants, window, percentiles."""
+
+    channels: list[StyleChannel]
+    metadata: dict | None
+    metadata_path: Path | None
+    window_seconds: float
+    percentiles: Sequence[float]
+
+
+@dataclass
+class _LoadedTake:
+    """A take read and aligned: target-rate phase sequences, their time offsets (seconds of
+    frame 0) and raw speech features, and its style CSV."""
+
+    take: Take
+    alignment: Alignment
+    source_fps: float
+    sequences: list[Motion]
+    offsets: list[float]
+    speech: list[np.ndarray]
+    csv: StyleCSV | None
+
+
+def _speech_per_phase(
+    samples: np.ndarray, sample_rate: int, speech: SpeechFeatureConfig, sequences: list[Motion]
+) -> list[np.ndarray]:
+    """Speech features centred on each phase sequence's frames: with k phases, features at
+    k * fps (same FFT size) taken every k-th frame from frame p."""
+    k = len(sequences)
+    dense = dataclasses.replace(speech, fps=speech.fps * k, n_fft=speech.resolved_n_fft) if k > 1 else speech
+    frames = max(p + k * (seq.num_frames - 1) + 1 for p, seq in enumerate(sequences))
+    features = speech_features(samples, sample_rate, dense, num_frames=frames)
+    return [features[p::k][: seq.num_frames] for p, seq in enumerate(sequences)]
+
+
+def _read_takes(
+    takes: list[Take], config: PipelineConfig, speech: SpeechFeatureConfig, max_mismatch: float, bar: tqdm
+) -> tuple[MotionPipeline, list[_LoadedTake]]:
+    """Every take read, aligned and at the target rate; an unfitted pipeline on the first
+    take's skeleton (all takes must share it)."""
+    pipeline, loaded = None, []
+    for take in takes:
+        bar.set_postfix_str(f"reading {take.name}")
+        motion = read_bvh(take.bvh)
+        if pipeline is None:
+            pipeline = MotionPipeline(config, motion.skeleton)
+        first = pipeline.skeleton
+        if motion.skeleton.names != first.names or not np.array_equal(motion.skeleton.parents, first.parents):
+            raise CorpusError(
+                f"{take.bvh}: its skeleton ({motion.skeleton.num_joints} joints) differs from "
+                f"{takes[0].bvh}'s ({first.num_joints} joints); prepare takes of one skeleton together"
+            )
+        samples, rate = load_wav(take.wav)
+        source_fps = motion.fps
+        motion, samples, alignment = align(take, motion, samples, rate, max_mismatch)
+        sequences = pipeline.to_target_rate(motion)
+        offsets = [p / source_fps for p in range(len(sequences))] if len(sequences) > 1 else [0.0]
+        loaded.append(_LoadedTake(
+            take, alignment, source_fps, sequences, offsets,
+            _speech_per_phase(samples, rate, speech, sequences),
+            read_style_csv(take.csv) if take.csv else None,
+        ))
+        bar.update()
+    return pipeline, loaded
+
+
+def _frame_at(seconds: float, offset: float, fps: float, num_frames: int) -> int:
+    """The first frame (of a sequence whose frame 0 is at `offset` s) at or after `seconds`."""
+    return int(np.clip(np.ceil((seconds - offset) * fps - 1e-6), 0, num_frames))
+
+
+def _pieces(timeline, offset: float, fps: float, num_frames: int, splits: Iterable[str]) -> list[tuple]:
+    """(split, start frame, stop frame, start s, end s) of the timeline pieces in `splits`,
+    for a sequence whose frame 0 is at `offset` seconds."""
+    out = []
+    for split, start, end in timeline:
+        a, b = _frame_at(start, offset, fps, num_frames), _frame_at(end, offset, fps, num_frames)
+        if split in splits and b > a:
+            out.append((split, a, b, start, end))
+    return out
+
+
+def _fit(pipeline: MotionPipeline, loaded: list[_LoadedTake], timelines: dict, split: str | None) -> None:
+    """Fit the pipeline on the training frames of every phase sequence (it adds mirrored copies)."""
+    fps = pipeline.config.fps
+    training = [
+        seq.slice(a, b)
+        for t in loaded
+        for seq, off in zip(t.sequences, t.offsets)
+        for _, a, b, _, _ in _pieces(timelines[t.take.name], off, fps, seq.num_frames, ["train"])
+    ]
+    if not training:
+        raise CorpusError(f"--split {split!r} leaves no training data; hold out less")
+    pipeline.fit(training)
+
+
+def _write_arrays(
+    tmp: Path, loaded: list[_LoadedTake], pipeline: MotionPipeline, timelines: dict, style: _StyleSetup, bar: tqdm
+) -> tuple[list[dict], dict, list[np.ndarray], list[np.ndarray]]:
+    """Write every take's variants to tmp/arrays; return the segments, the files' sizes and
+    the training frames' speech (originals only) and style (all variants)."""
+    fps, right_left = pipeline.config.fps, pipeline.hand_joints
+    segments, files, speech_train, style_train = [], {}, [], []
+    (tmp / ARRAYS).mkdir()
+    for t in loaded:
+        name = t.take.name
+        bar.set_postfix_str(f"writing {name}")
+        for p, (seq, off, speech) in enumerate(zip(t.sequences, t.offsets, t.speech)):
+            for mirrored in (False, True) if pipeline.config.mirror else (False,):
+                original = p == 0 and not mirrored
+                splits = ["train", "val", "test"] if original else ["train"]
+                pieces = _pieces(timelines[name], off, fps, seq.num_frames, splits)
+                if not pieces:
+                    continue
+                motion = pipeline.mirror(seq) if mirrored else seq
+                values = channel_values(
+                    style.channels, pipeline.hip_centric_positions(motion), fps, *right_left,
+                    pipeline.lateral_axis, take=name, time_offset=off, csv_table=t.csv,
+                    metadata=style.metadata, metadata_path=style.metadata_path,
+                    window_seconds=style.window_seconds,
+                )
+                keep = np.concatenate([np.arange(a, b) for _, a, b, _, _ in pieces])
+                arrays = {"motion": pipeline.transform(motion)[keep], "speech": speech[keep], "style": values[keep]}
+                variant = f"phase{p}" + ("-mirrored" if mirrored else "")
+                file = f"{ARRAYS}/{name}.{variant}.npz"
+                save_npz(tmp / file, arrays)
+                files[file] = {"bytes": (tmp / file).stat().st_size, "frames": len(keep)}
+                start = 0
+                for split, a, b, s0, s1 in pieces:
+                    stop = start + b - a
+                    segments.append(Segment(file, name, variant, split, start, stop, s0, s1).to_dict())
+                    if split == "train":
+                        style_train.append(arrays["style"][start:stop])
+                        if not mirrored:
+                            speech_train.append(arrays["speech"][start:stop])
+                    start = stop
+        bar.update()
+    return segments, files, speech_train, style_train
+
+
+def _stats(chunks: list[np.ndarray]) -> dict[str, list[float]]:
+    """Mean and std per column of the stacked chunks; std 1 for (near-)constant columns."""
+    stacked = np.concatenate(chunks).astype(np.float64)
+    std = stacked.std(axis=0)
+    return {"mean": stacked.mean(axis=0).tolist(), "std": np.where(std > 1e-6, std, 1.0).tolist()}
+
+
+def _write_json(path: Path, data: dict) -> None:
+    path.write_text(json.dumps(data, sort_keys=True, indent=1) + "\n")
+
+
+@contextmanager
+def _staging(out_dir: Path) -> Iterator[Path]:
+    """A hidden temporary folder next to `out_dir`, moved to `out_dir` (replacing an old
+    corpus there) when the block completes and deleted if it fails or is interrupted."""
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.partial-", dir=out_dir.parent))
+    try:
+        yield tmp
+        os.chmod(tmp, 0o755)
+        if out_dir.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.old-", dir=out_dir.parent))
+            os.replace(out_dir, old / out_dir.name)
+            os.replace(tmp, out_dir)
+            shutil.rmtree(old)
+        else:
+            os.replace(tmp, out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def prepare_corpus(
+    data_dir: str | os.PathLike,
+    out_dir: str | os.PathLike,
+    preset: str = "upper-body",
+    split: str | None = None,
+    max_mismatch_seconds: float = 1.0,
+    style: Sequence[str | StyleChannel] = DEFAULT_CHANNELS,
+    *,
+    fps: float = 20.0,
+    speech: SpeechFeatureConfig | None = None,
+    metadata: str | os.PathLike | None = None,
+    style_window_seconds: float = 4.0,
+    percentiles: Sequence[float] = DEFAULT_PERCENTILES,
+    progress: bool = True,
+) -> Path:
+    """Prepare the takes of `data_dir` into a corpus at `out_dir` (returned).
+
+    preset: 'upper-body' or 'full-body'; split: a split spec (`moglow.data.splits`), None for
+    the default; max_mismatch_seconds: the largest motion/audio length difference trimmed;
+    style: style channel definitions (`moglow.style.channels`); fps: target frame rate;
+    speech: speech feature config (its fps must be `fps`); metadata: the file of per-take
+    constants (default: metadata.json or metadata.csv in data_dir); style_window_seconds:
+    the style signals' centred window; percentiles: those saved (0-100).
+    """
+    data_dir, out_dir = Path(data_dir), Path(out_dir)
+    speech = speech or SpeechFeatureConfig(fps=fps)
+    if abs(speech.fps - fps) > 1e-9 * fps:
+        raise ConfigError(f"speech feature config: fps={speech.fps:g} must equal the corpus fps {fps:g}")
+    config = preset_config(preset, fps)
+    channels = parse_channels(style)
+    _check_destination(out_dir)
+    takes = find_takes(data_dir)
+    style_setup = _StyleSetup(channels, *_metadata(data_dir, metadata, channels), style_window_seconds, percentiles)
+
+    with _staging(out_dir) as tmp, tqdm(
+        total=2 * len(takes), desc=f"prepare {out_dir.name}", unit="step", disable=not progress
+    ) as bar:
+        pipeline, loaded = _read_takes(takes, config, speech, max_mismatch_seconds, bar)
+        durations = {t.take.name: t.alignment.seconds for t in loaded}
+        timelines = take_timelines(durations, parse_split(split) if split else default_split(durations))
+        _fit(pipeline, loaded, timelines, split)
+        segments, files, speech_train, style_train = _write_arrays(tmp, loaded, pipeline, timelines, style_setup, bar)
+        _write_json(tmp / PIPELINE, pipeline.to_dict())
+        style_names = [c.name for c in channels]
+        manifest = {
+            "format_version": FORMAT_VERSION,
+            "fps": fps,
+            "source": {"preset": preset, "split": split, "max_mismatch_seconds": max_mismatch_seconds},
+            "takes": {t.take.name: _take_entry(t, timelines[t.take.name]) for t in loaded},
+            "segments": segments,
+            "files": files,
+            "features": {"motion": pipeline.feature_names, "speech": speech.feature_names, "style": style_names},
+            "speech": speech.to_dict(),
+            "style": {
+                "channels": [c.to_dict() for c in channels],
+                "window_seconds": style_window_seconds,
+                "percentiles": style_percentiles(style_train, style_names, percentiles),
+            },
+            "normalisation": {
+                "motion": "standardised in the arrays by pipeline.json's feature_mean and feature_std",
+                "speech": _stats(speech_train),
+                "style": _stats(style_train),
+            },
+        }
+        _write_json(tmp / MANIFEST, manifest)  # last: a folder without it is not a corpus
+    return out_dir
+
+
+def _take_entry(t: _LoadedTake, timeline: list) -> dict:
+    return {
+        "bvh": t.take.bvh.name,
+        "wav": t.take.wav.name,
+        "source_fps": t.source_fps,
+        "frames": int(t.sequences[0].num_frames),
+        "phases": len(t.sequences),
+        "duration_seconds": t.alignment.seconds,
+        "motion_seconds": t.alignment.motion_seconds,
+        "audio_seconds": t.alignment.audio_seconds,
+        "splits": [list(piece) for piece in timeline],
+    }

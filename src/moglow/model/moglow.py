@@ -1,0 +1,146 @@
+"""MoGlow: p(x_t | x_{t-tau..t-1}, a_{t-tau..t+r}, s_t, h_t) as a recurrent Glow flow.
+
+Poses x are standardised motion features (B, T, Dm). Speech a (B, T, Da) and style s (B, T, S)
+come in their own units (log-mel, style units) and are standardised inside the model by the
+buffers set with `set_normalisation` (the training split's mean and std, saved in the state
+dict), so callers pass raw features. The recurrent state h is passed in and returned.
+"""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+
+import torch
+from torch import nn
+
+from moglow.flows import FlowStack, GaussianPrior, StudentTPrior, cached_weights, data_init
+from moglow.model.config import MoGlowConfig
+from moglow.model.control import assemble, window_blocks
+
+
+class MoGlow(nn.Module):
+    """The MoGlow network of `config`; initial weights drawn with `generator` (seed or Generator)."""
+
+    def __init__(self, config: MoGlowConfig, generator: int | torch.Generator | None = None):
+        super().__init__()
+        self.config = config
+        c = config
+        self.flow = FlowStack(
+            c.motion_dim, c.control_dim, c.num_steps, conditioner=c.conditioner, hidden=c.hidden,
+            layers=c.lstm_layers, linear=c.linear, generator=generator,
+        )
+        self.prior = GaussianPrior(c.motion_dim) if c.prior == "gaussian" else StudentTPrior(c.motion_dim, c.student_t_dof)
+        self.register_buffer("speech_mean", torch.zeros(c.speech_dim))
+        self.register_buffer("speech_std", torch.ones(c.speech_dim))
+        self.register_buffer("style_mean", torch.zeros(c.style_dim))
+        self.register_buffer("style_std", torch.ones(c.style_dim))
+
+    @torch.no_grad()
+    def set_normalisation(self, speech_mean, speech_std, style_mean=(), style_std=()) -> None:
+        """Per-channel mean and std of the raw speech (Da,) and style (S,) inputs."""
+        for name, value in (("speech_mean", speech_mean), ("speech_std", speech_std),
+                            ("style_mean", style_mean), ("style_std", style_std)):
+            buffer = getattr(self, name)
+            value = torch.as_tensor(value, dtype=buffer.dtype).reshape(-1)
+            if value.shape != buffer.shape:
+                raise ValueError(f"{name} has {value.numel()} channels, the model {buffer.numel()}")
+            buffer.copy_(value)
+
+    def _speech(self, speech: torch.Tensor) -> torch.Tensor:
+        return (speech - self.speech_mean) / self.speech_std
+
+    def _style(self, style: torch.Tensor | None) -> torch.Tensor | None:
+        if self.config.style_dim == 0:
+            return None
+        return (style - self.style_mean) / self.style_std
+
+    def conditioning(self, motion, speech, style, dropout: bool = False,
+                     generator: torch.Generator | None = None) -> torch.Tensor:
+        """Controls (B, W - tau - r, C) of target frames tau .. W-r-1 of windows motion (B, W, Dm),
+        speech (B, W, Da), style (B, W, S) (None or S = 0 for speech only); `dropout` applies
+        data dropout (probability config.data_dropout per past pose frame) drawn with `generator`."""
+        c = self.config
+        blocks = window_blocks(motion, self._speech(speech), self._style(style), c.tau, c.lookahead)
+        return assemble(*blocks, dropout=c.data_dropout if dropout else 0.0, generator=generator)
+
+    def log_likelihood(self, motion, speech, style, dropout: bool = False,
+                       generator: torch.Generator | None = None) -> torch.Tensor:
+        """log p(x_t | ...) in nats, (B, N), for frames t = tau .. W-r-1 (teacher forcing; the
+        recurrent state starts from zeros at frame tau of each window)."""
+        c = self.config
+        cond = self.conditioning(motion, speech, style, dropout, generator)
+        x = motion[:, c.tau : c.tau + cond.shape[1]]
+        z, logdet, _ = self.flow(x, cond)
+        return self.prior.log_prob(z.float()) + logdet.float()
+
+    @torch.no_grad()
+    def data_init(self, motion, speech, style) -> int:
+        """Data-dependent ActNorm initialisation on a batch of windows (no data dropout);
+        returns the number of ActNorms initialised (0 if all already were)."""
+        c = self.config
+        cond = self.conditioning(motion, speech, style)
+        return data_init(self.flow, motion[:, c.tau : c.tau + cond.shape[1]], cond)
+
+    def begin(self, batch_size: int, device: torch.device | str = "cpu") -> tuple:
+        """The recurrent state before the first frame: zeros, one entry per flow step."""
+        c = self.config
+        device = torch.device(device)
+
+        def zeros():
+            return torch.zeros(c.lstm_layers, batch_size, c.hidden, device=device)
+
+        if c.conditioner == "lstm":
+            return tuple((zeros(), zeros()) for _ in range(c.num_steps))
+        if c.conditioner == "gru":
+            return tuple((zeros(),) for _ in range(c.num_steps))
+        return (None,) * c.num_steps
+
+    def frame_control(self, past, speech_window, style_t) -> torch.Tensor:
+        """The control (B, 1, C) of one frame t: past (B, tau, Dm) poses t-tau .. t-1, raw speech
+        speech_window (B, tau+r+1, Da) of frames t-tau .. t+r, raw style_t (B, S) (or None)."""
+        style = self._style(None if style_t is None else style_t[:, None])
+        return assemble(past[:, None], self._speech(speech_window)[:, None], style)
+
+    def step(self, past, speech_window, style_t, state, generator: torch.Generator | None = None,
+             temperature: float = 1.0) -> tuple[torch.Tensor, tuple]:
+        """Sample pose x_t (B, Dm) given `frame_control`'s inputs and the state from `begin` or
+        the previous step; returns (x_t, new state). Draws one (B, Dm) noise tensor from
+        `generator`. For loops over frames, run inside `sampling()`."""
+        cond = self.frame_control(past, speech_window, style_t)
+        return self._step(cond, state, generator, temperature)
+
+    def _step(self, cond, state, generator, temperature):
+        z = self.prior.sample((cond.shape[0], 1), generator, temperature, device=cond.device, dtype=cond.dtype)
+        x, _, state = self.flow.reverse(z, cond, state)
+        return x[:, 0], state
+
+    @contextmanager
+    def sampling(self):
+        """Within the block, the invertible linear maps compute their weights and inverses once
+        (parameters must not change); use around frame-by-frame `step` calls."""
+        with cached_weights(self.flow):
+            yield self
+
+    @torch.no_grad()
+    def sample(self, speech, style, initial_pose, generator: torch.Generator | None = None,
+               temperature: float = 1.0) -> torch.Tensor:
+        """Motion (B, T, Dm) for raw speech (B, T, Da) and style (B, T, S) (None when S = 0),
+        starting from `initial_pose` (Dm,) standardised (the tau poses before frame 0). Speech
+        is padded with its first frame tau times before and its last frame r times after."""
+        c = self.config
+        batch, frames = speech.shape[:2]
+        speech = self._speech(speech)
+        padded = torch.cat(
+            [speech[:, :1].expand(-1, c.tau, -1), speech, speech[:, -1:].expand(-1, c.lookahead, -1)], dim=1
+        )
+        windows = padded.unfold(1, c.speech_window, 1).transpose(-1, -2)  # (B, T, tau+r+1, Da)
+        style = self._style(style)
+        past = initial_pose.to(speech).reshape(1, 1, -1).expand(batch, c.tau, -1)
+        out = torch.empty(batch, frames, c.motion_dim, dtype=speech.dtype, device=speech.device)
+        state = self.begin(batch, speech.device)
+        with self.sampling():
+            for t in range(frames):
+                cond = assemble(past[:, None], windows[:, t : t + 1], None if style is None else style[:, t : t + 1])
+                out[:, t], state = self._step(cond, state, generator, temperature)
+                past = torch.cat([past[:, 1:], out[:, t : t + 1]], dim=1)
+        return out

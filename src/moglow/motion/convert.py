@@ -1,0 +1,42 @@
+"""`moglow convert`: a BVH resampled and/or cut down to a joint selection, written as BVH."""
+
+from __future__ import annotations
+
+import os
+
+from moglow.motion.bvh import read_bvh, write_bvh
+from moglow.motion.joints import select_joints
+from moglow.motion.resample import resample
+from moglow.motion.skeleton import Motion
+
+
+def subset_motion(motion: Motion, keep: list[int]) -> Motion:
+    """`motion` on the joints `keep` (sorted, each one's parent kept). A kept joint that lost
+    all its child joints gets an End Site at the mean offset of the children it lost, so the
+    bone still ends where its children began."""
+    keep = sorted(keep)
+    skeleton = motion.skeleton.subset(keep)
+    kept = set(keep)
+    for new, old in enumerate(keep):
+        children = motion.skeleton.children(old)
+        if children and not kept.intersection(children) and new not in skeleton.end_sites:
+            skeleton.end_sites[new] = motion.skeleton.offsets[children].mean(axis=0)
+    return Motion(skeleton, motion.fps, motion.rotations[:, keep], motion.positions[:, keep])
+
+
+def convert_bvh(
+    in_path: str | os.PathLike,
+    out_path: str | os.PathLike,
+    fps: float | None = None,
+    joints: str | list[str] | None = None,
+) -> Motion:
+    """Read `in_path`, keep the joints `joints` (preset or names, see `select_joints`; all if
+    None), resample to `fps` (frames/second; unchanged if None) and write `out_path`
+    atomically. Returns the Motion written."""
+    motion = read_bvh(in_path)
+    if joints is not None:
+        motion = subset_motion(motion, select_joints(motion.skeleton, joints, source=str(in_path)))
+    if fps is not None:
+        motion = resample(motion, fps)
+    write_bvh(motion, out_path)
+    return motion

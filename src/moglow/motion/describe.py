@@ -1,0 +1,57 @@
+"""A readable summary of a Motion for `moglow inspect`: timing, joint tree, channels, units."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from moglow.motion.kinematics import forward_kinematics_arrays
+from moglow.motion.skeleton import Motion, Skeleton
+
+UNIT_METRES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inches": 0.0254}  # one BVH unit, in metres
+TYPICAL_HEIGHT_M = 1.5  # top joint (head, or shoulders of an upper body) above the feet or floor
+_MAX_FRAMES = 1000  # frames used for the units guess (evenly spaced)
+
+
+def guess_units(skeleton: Skeleton, positions: np.ndarray) -> str:
+    """Guess the length unit from world joint positions (T, J, 3), Y up.
+
+    The measured height is the median over frames of the top joint's height above the lower of
+    the floor (y = 0) and the lowest joint; with no frames it is the height of the skeleton's
+    rest pose. The unit is the one that makes it closest to a person's 1.5 m. Returns e.g.
+    "cm (measured height 163.2 units)".
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    if len(positions) == 0:
+        rest = np.zeros((1, skeleton.num_joints, 4))
+        rest[..., 3] = 1.0
+        positions = forward_kinematics_arrays(skeleton, rest, skeleton.offsets[None])[1]
+    heights = positions[..., 1]
+    height = float(np.median(heights.max(axis=1) - np.minimum(heights.min(axis=1), 0.0)))
+    if not height > 0:
+        return f"unknown (measured height {height:.1f} units)"
+    unit = min(UNIT_METRES, key=lambda u: abs(np.log(height * UNIT_METRES[u] / TYPICAL_HEIGHT_M)))
+    return f"{unit} (measured height {height:.1f} units)"
+
+
+def describe_motion(motion: Motion, source: str) -> str:
+    """Multi-line summary: frames, fps, duration, joint and channel counts, units guess, and
+    the joint tree (indented by depth) with each joint's channels in file order."""
+    skeleton = motion.skeleton
+    frames = np.linspace(0, motion.num_frames - 1, min(motion.num_frames, _MAX_FRAMES)).astype(np.int64)
+    world = forward_kinematics_arrays(skeleton, motion.rotations[frames], motion.positions[frames])[1]
+    orders = sorted({skeleton.rotation_order(j) for j in range(skeleton.num_joints)} - {""})
+    num_channels = sum(len(c) for c in skeleton.channels)
+    lines = [
+        f"{source}",
+        f"  frames:   {motion.num_frames} at {motion.fps:g} fps ({motion.duration:.2f} s)",
+        f"  joints:   {skeleton.num_joints}, {num_channels} channels, {len(skeleton.end_sites)} End Sites, "
+        f"rotation order {', '.join(orders) or 'none'}",
+        f"  units:    {guess_units(skeleton, world)}",
+        "  joint tree [channels]:",
+    ]
+    depth = np.zeros(skeleton.num_joints, dtype=np.int64)
+    for j, p in enumerate(skeleton.parents):
+        depth[j] = 0 if p < 0 else depth[p] + 1
+        end_site = " + End Site" if j in skeleton.end_sites else ""
+        lines.append(f"    {'  ' * depth[j]}{skeleton.names[j]} [{' '.join(skeleton.channels[j])}]{end_site}")
+    return "\n".join(lines)

@@ -1,0 +1,147 @@
+"""Speech features computed incrementally on audio that arrives in chunks, equal to the
+offline `moglow.audio.speech_features` of the whole recording.
+
+Both stages work on a trailing slice of the audio received so far and keep only the output
+that no later audio can change:
+- resampling to the config's rate (polyphase FIR, as offline): a resampled sample is final
+  once the input reaches past the filter's half-length; slices start on a multiple of the
+  decimation factor so that their output grid is the global one;
+- framing: frame t (centred on sample round(t * sample_rate / fps), window n_fft) is final
+  once the audio reaches the end of its window; slices start a few frames before, on a frame
+  whose centre is a whole sample, so that the frame centres are the global ones.
+At the end, the remaining frames see the same zero padding as offline.
+"""
+
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+
+import numpy as np
+from scipy.signal import resample_poly
+
+from moglow.audio import SpeechFeatureConfig, speech_features
+from moglow.errors import ConfigError
+
+
+class _StreamingResampler:
+    """Polyphase resampling (scipy's resample_poly with its default filter) of a stream."""
+
+    def __init__(self, rate: int, target: int):
+        ratio = Fraction(target, rate)
+        self.up, self.down = ratio.numerator, ratio.denominator
+        half_len = 10 * max(self.up, self.down)  # resample_poly's default filter half-length
+        self.margin = math.ceil((2 * half_len + 2 * self.down) / self.up) + 1  # input samples
+        self._buffer = np.zeros(0, np.float32)
+        self._start = 0  # input index of _buffer[0], a multiple of `down`
+        self._received = 0
+        self._done = 0  # output samples returned
+
+    def push(self, samples: np.ndarray, final: bool = False) -> np.ndarray:
+        """New final output samples after adding input `samples` (all of them when `final`)."""
+        self._buffer = np.concatenate([self._buffer, samples])
+        self._received += len(samples)
+        if final:
+            stop = math.ceil(self._received * self.up / self.down)
+        else:
+            stop = max(0, (self._received - self.margin) * self.up // self.down)
+        if stop <= self._done:
+            return np.zeros(0, np.float32)
+        out = resample_poly(self._buffer, self.up, self.down).astype(np.float32)
+        first = self._start * self.up // self.down
+        result = out[self._done - first : stop - first]
+        self._done = stop
+        self._trim()
+        return result
+
+    def _trim(self) -> None:
+        """Drop input no output sample from `_done` on depends on."""
+        keep_from = max(0, self._done * self.down // self.up - self.margin)
+        keep_from -= keep_from % self.down
+        if keep_from > self._start:
+            self._buffer = self._buffer[keep_from - self._start :]
+            self._start = keep_from
+
+
+class StreamingSpeechFeatures:
+    """Feed audio chunks (mono float samples in [-1, 1] at `sample_rate` Hz) with `push`; it
+    returns the feature frames (k, D) float32 that became final. `finish()` returns the rest,
+    so that all frames together equal `speech_features` of the whole audio."""
+
+    def __init__(self, config: SpeechFeatureConfig, sample_rate: int):
+        if config.prosody:
+            raise ConfigError(
+                "streaming synthesis: this checkpoint's speech features include prosody, whose F0 is "
+                "interpolated through unvoiced stretches using later audio; synthesise the whole WAV "
+                "offline (Synthesizer.synthesize) instead"
+            )
+        self.config = config
+        self.sample_rate = int(sample_rate)
+        self.resampler = (
+            None if self.sample_rate == config.sample_rate else _StreamingResampler(self.sample_rate, config.sample_rate)
+        )
+        rate, fps = config.sample_rate, config.fps
+        n_fft = config.resolved_n_fft
+        self._half, self._reach = n_fft // 2, n_fft - n_fft // 2  # window samples before/after a centre
+        # Frames that are multiples of `_period` are centred on a whole sample (exactly).
+        self._period = Fraction(rate / fps).limit_denominator(1000).denominator
+        self._back = math.ceil(self._half * fps / rate) + 1  # frames a slice starts before
+        self._audio = np.zeros(0, np.float32)  # resampled audio from sample _start
+        self._start = 0
+        self._received = 0  # input samples
+        self._length = 0  # resampled samples
+        self.frames_done = 0
+
+    @property
+    def latency_seconds(self) -> float:
+        """Audio needed after a frame's centre before the frame is final (half a window, plus
+        the resampling filter's reach when resampling)."""
+        extra = 0.0 if self.resampler is None else self.resampler.margin / self.sample_rate
+        return self._reach / self.config.sample_rate + extra
+
+    def _centre(self, t: int) -> int:
+        return math.floor(t * self.config.sample_rate / self.config.fps + 0.5)
+
+    def push(self, samples: np.ndarray) -> np.ndarray:
+        """Add audio; return the feature frames (k, D) that are now final."""
+        samples = np.asarray(samples, dtype=np.float32).reshape(-1)
+        self._received += len(samples)
+        self._append(samples if self.resampler is None else self.resampler.push(samples))
+        stop = self.frames_done
+        while self._centre(stop) + self._reach <= self._length:
+            stop += 1
+        return self._frames(stop)
+
+    def finish(self) -> np.ndarray:
+        """End of audio: the remaining frames, as many as offline gives for the whole audio."""
+        if self.resampler is not None:
+            self._append(self.resampler.push(np.zeros(0, np.float32), final=True))
+        total = math.floor(self._received * self.config.fps / self.sample_rate + 0.5)
+        return self._frames(total, end=True)
+
+    def _append(self, audio: np.ndarray) -> None:
+        if len(audio):
+            self._audio = np.concatenate([self._audio, audio])
+            self._length += len(audio)
+
+    def _frames(self, stop: int, end: bool = False) -> np.ndarray:
+        """Frames [frames_done, stop) from a slice starting on an aligned frame before them."""
+        first = self.frames_done
+        if stop <= first:
+            return np.zeros((0, self.config.num_features), np.float32)
+        anchor = self._anchor(first)
+        offset = self._centre(anchor) - self._start
+        audio = self._audio[offset:] if end else self._audio[offset : self._centre(stop - 1) + self._reach - self._start]
+        features = speech_features(audio, self.config.sample_rate, self.config, num_frames=stop - anchor)
+        self.frames_done = stop
+        keep = self._centre(self._anchor(stop)) - self._start
+        self._audio, self._start = self._audio[keep:], self._start + keep
+        return features[first - anchor :]
+
+    def _anchor(self, t: int) -> int:
+        """The frame a slice for frame t starts on: 0, or a multiple of `_period` whose window
+        ends before frame t's window begins... at least `_back` frames earlier."""
+        anchor = t - self._back
+        if anchor <= 0:
+            return 0
+        return anchor - anchor % self._period

@@ -1,0 +1,318 @@
+"""moglow.flows: invertibility, exact log-determinants, streaming state, initialisation, priors."""
+
+import pytest
+import torch
+from scipy import stats
+from torch import nn
+
+from moglow.flows import (
+    CONDITIONERS,
+    ActNorm,
+    AffineCoupling,
+    FlowStack,
+    GaussianPrior,
+    InvertibleLinear,
+    InvertibleLinearLU,
+    StudentTPrior,
+    cached_weights,
+    data_init,
+)
+
+COND_DIM = 3
+
+
+def perturb(module: nn.Module, seed: int = 0, scale: float = 0.3) -> nn.Module:
+    """Move every parameter (zero-initialised output layers included) off its initial value."""
+    generator = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for parameter in module.parameters():
+            parameter.add_(scale * torch.randn(parameter.shape, generator=generator))
+    return module
+
+
+def inputs(dim, batch=3, frames=5, seed=1, dtype=torch.float32):
+    generator = torch.Generator().manual_seed(seed)
+    x = torch.randn(batch, frames, dim, generator=generator, dtype=dtype)
+    cond = torch.randn(batch, frames, COND_DIM, generator=generator, dtype=dtype)
+    return x, cond
+
+
+def coupling(dim, kind, seed=0):
+    in_features, out_features = AffineCoupling.conditioner_features(dim, COND_DIM)
+    conditioner = CONDITIONERS[kind](in_features, out_features, hidden=8, layers=2, generator=seed)
+    return AffineCoupling(dim, COND_DIM, conditioner)
+
+
+def layers(dim):
+    """One of each transform, and stacks, with non-identity parameters."""
+    return {
+        "actnorm": perturb(ActNorm(dim)),
+        "lu": perturb(InvertibleLinearLU(dim, generator=0), scale=0.1),
+        "plain": perturb(InvertibleLinear(dim, generator=0), scale=0.1),
+        **{f"coupling-{kind}": perturb(coupling(dim, kind)) for kind in CONDITIONERS},
+        **{
+            f"stack-{kind}-{linear}": perturb(
+                FlowStack(dim, COND_DIM, 3, kind, hidden=8, layers=2, linear=linear, generator=0), scale=0.1
+            )
+            for kind in CONDITIONERS
+            for linear in ("lu", "plain")
+        },
+    }
+
+
+LAYER_NAMES = list(layers(4))
+
+
+@pytest.mark.parametrize("name", LAYER_NAMES)
+@pytest.mark.parametrize("dim", [5, 6])
+def test_reverse_inverts_forward_and_negates_logdet(name, dim):
+    layer = layers(dim)[name]
+    x, cond = inputs(dim)
+    y, logdet, _ = layer(x, cond)
+    assert y.shape == x.shape and logdet.shape == x.shape[:2]
+    assert not torch.allclose(y, x, atol=1e-2), "parameters should make the layer non-trivial"
+    x_back, logdet_back, _ = layer.reverse(y, cond)
+    torch.testing.assert_close(x_back, x, atol=1e-4, rtol=0)
+    torch.testing.assert_close(logdet_back, -logdet, atol=1e-4, rtol=0)
+
+
+def _jacobian(layer, x, cond):
+    """Full Jacobian (T*D, T*D) of the layer on one sequence x (1, T, D)."""
+    frames, dim = x.shape[1:]
+    jacobian = torch.autograd.functional.jacobian(lambda v: layer(v, cond)[0], x)
+    return jacobian.reshape(frames * dim, frames * dim)
+
+
+@pytest.mark.parametrize("name", LAYER_NAMES)
+@pytest.mark.parametrize("dim", [4, 5, 6])
+@pytest.mark.parametrize("frames", [1, 3])
+def test_logdet_equals_autograd_log_abs_det_jacobian(name, dim, frames):
+    layer = layers(dim)[name].double()
+    x, cond = inputs(dim, batch=1, frames=frames, dtype=torch.float64)
+    jacobian = _jacobian(layer, x, cond)
+    logdet = layer(x, cond)[1][0]
+    # Frame t depends on frames <= t only: the Jacobian is block lower-triangular, so each
+    # frame's logdet is that of its diagonal block and their sum is log|det J|.
+    blocks = jacobian.reshape(frames, dim, frames, dim).permute(0, 2, 1, 3)
+    for t in range(frames):
+        torch.testing.assert_close(blocks[t, t + 1 :], torch.zeros_like(blocks[t, t + 1 :]))
+        torch.testing.assert_close(torch.linalg.slogdet(blocks[t, t]).logabsdet, logdet[t])
+    torch.testing.assert_close(torch.linalg.slogdet(jacobian).logabsdet, logdet.sum())
+
+
+@pytest.mark.parametrize("kind", ["lstm", "gru"])
+def test_recurrent_stack_makes_later_frames_depend_on_earlier(kind):
+    layer = layers(4)[f"stack-{kind}-lu"].double()
+    x, cond = inputs(4, batch=1, frames=3, dtype=torch.float64)
+    blocks = _jacobian(layer, x, cond).reshape(3, 4, 3, 4).permute(0, 2, 1, 3)
+    assert blocks[2, 0].abs().max() > 1e-3 and blocks[1, 0].abs().max() > 1e-3
+
+
+@pytest.mark.parametrize("kind", ["lstm", "gru", "mlp"])
+def test_sequence_in_one_call_equals_frame_by_frame_with_carried_state(kind):
+    stack = layers(5)[f"stack-{kind}-lu"]
+    x, cond = inputs(5, frames=6)
+    y, logdet, final = stack(x, cond)
+    state, ys, logdets = None, [], []
+    for t in range(x.shape[1]):
+        y_t, logdet_t, state = stack(x[:, t : t + 1], cond[:, t : t + 1], state)
+        ys.append(y_t)
+        logdets.append(logdet_t)
+    torch.testing.assert_close(torch.cat(ys, 1), y, atol=1e-5, rtol=0)
+    torch.testing.assert_close(torch.cat(logdets, 1), logdet, atol=1e-5, rtol=0)
+    torch.testing.assert_close(state, final, atol=1e-5, rtol=0)
+
+    x_back, logdet_back, final_back = stack.reverse(y, cond)
+    state, xs = None, []
+    with cached_weights(stack):
+        for t in range(y.shape[1]):
+            x_t, _, state = stack.reverse(y[:, t : t + 1], cond[:, t : t + 1], state)
+            xs.append(x_t)
+    torch.testing.assert_close(torch.cat(xs, 1), x_back, atol=1e-5, rtol=0)
+    torch.testing.assert_close(state, final_back, atol=1e-5, rtol=0)
+    torch.testing.assert_close(x_back, x, atol=1e-4, rtol=0)
+
+
+def test_sequences_in_a_batch_are_independent():
+    stack = layers(5)["stack-lstm-lu"]
+    x, cond = inputs(5, batch=3)
+    y, logdet, _ = stack(x, cond)
+    y_one, logdet_one, _ = stack(x[1:2], cond[1:2])
+    torch.testing.assert_close(y_one, y[1:2], atol=1e-5, rtol=0)
+    torch.testing.assert_close(logdet_one, logdet[1:2], atol=1e-5, rtol=0)
+
+
+def test_stack_rejects_state_of_wrong_length():
+    stack = FlowStack(4, COND_DIM, 3, hidden=8, generator=0)
+    x, cond = inputs(4)
+    with pytest.raises(ValueError, match="3 steps"):
+        stack(x, cond, state=(None, None))
+
+
+@pytest.mark.parametrize("option", [{"conditioner": "transformer"}, {"linear": "householder"}])
+def test_stack_rejects_unknown_names(option):
+    with pytest.raises(ValueError, match="choose one of"):
+        FlowStack(4, COND_DIM, 2, **option)
+
+
+@pytest.mark.parametrize("kind", list(CONDITIONERS))
+@pytest.mark.parametrize("dim", [5, 6])
+def test_new_coupling_is_exactly_the_identity(kind, dim):
+    layer = coupling(dim, kind)
+    x, cond = inputs(dim)
+    y, logdet, _ = layer(x, cond)
+    assert torch.equal(y, x) and torch.equal(logdet, torch.zeros_like(logdet))
+    x_back, logdet_back, _ = layer.reverse(x, cond)
+    assert torch.equal(x_back, x) and torch.equal(logdet_back, torch.zeros_like(logdet_back))
+
+
+def test_coupling_without_control():
+    in_features, out_features = AffineCoupling.conditioner_features(5, 0)
+    layer = perturb(AffineCoupling(5, 0, CONDITIONERS["lstm"](in_features, out_features, 8, 1, generator=0)))
+    x, _ = inputs(5)
+    y, logdet, _ = layer(x)
+    torch.testing.assert_close(layer.reverse(y)[0], x, atol=1e-5, rtol=0)
+
+
+def test_coupling_scale_is_bounded():
+    layer = coupling(4, "mlp")
+    with torch.no_grad():
+        layer.conditioner.net[-1].bias.fill_(1e3)
+    x, cond = inputs(4)
+    _, logdet, _ = layer(x, cond)
+    # scale -> 1 / sigmoid(2) per channel for large raw outputs, from above never beyond.
+    expected = -2 * torch.log(torch.sigmoid(torch.tensor(2.0)) + 1e-6)
+    torch.testing.assert_close(logdet, expected.expand_as(logdet))
+
+
+def _actnorm_inputs(stack, x, cond):
+    """The input each ActNorm of the stack sees in a forward pass, in step order."""
+    seen = []
+    hooks = [
+        step.actnorm.register_forward_hook(lambda m, args, out: seen.append(out[0].detach()))
+        for step in stack.steps
+    ]
+    stack(x, cond)
+    for hook in hooks:
+        hook.remove()
+    return seen
+
+
+def test_data_init_gives_each_actnorm_zero_mean_unit_variance_outputs():
+    stack = perturb(FlowStack(5, COND_DIM, 4, hidden=8, generator=0), scale=0.2)
+    for step in stack.steps:
+        step.actnorm.initialized.fill_(False)
+    x, cond = inputs(5, batch=8, frames=20)
+    x = 3.0 * x + torch.arange(5.0)
+    assert data_init(stack, x, cond) == 4
+    outputs = _actnorm_inputs(stack, x, cond)
+    for out in outputs:
+        flat = out.reshape(-1, 5)
+        torch.testing.assert_close(flat.mean(0), torch.zeros(5), atol=1e-5, rtol=0)
+        torch.testing.assert_close(flat.std(0, correction=0), torch.ones(5), atol=1e-4, rtol=0)
+    assert all(step.actnorm.initialized for step in stack.steps)
+
+
+def test_data_init_is_recorded_in_the_state_dict_and_not_repeated():
+    stack = FlowStack(4, COND_DIM, 2, hidden=8, generator=0)
+    x, cond = inputs(4)
+    assert not stack.steps[0].actnorm.initialized
+    assert data_init(stack, 2.0 * x + 1.0, cond) == 2
+    before = {k: v.clone() for k, v in stack.state_dict().items()}
+    assert data_init(stack, x, cond) == 0
+    assert all(torch.equal(v, stack.state_dict()[k]) for k, v in before.items())
+
+    restored = FlowStack(4, COND_DIM, 2, hidden=8, generator=1)
+    restored.load_state_dict(stack.state_dict())
+    assert data_init(restored, x, cond) == 0
+    torch.testing.assert_close(restored(x, cond)[0], stack(x, cond)[0])
+
+
+def test_new_actnorm_is_the_identity():
+    x, _ = inputs(4)
+    y, logdet, _ = ActNorm(4)(x)
+    assert torch.equal(y, x) and torch.equal(logdet, torch.zeros(3, 5))
+
+
+@pytest.mark.parametrize("linear", [InvertibleLinearLU, InvertibleLinear])
+def test_linear_starts_orthogonal_and_is_reproducible(linear):
+    weight = linear(6, generator=3).weight()
+    torch.testing.assert_close(weight @ weight.T, torch.eye(6), atol=1e-5, rtol=0)
+    torch.testing.assert_close(linear(6, generator=3).weight(), weight, atol=0, rtol=0)
+    assert not torch.allclose(linear(6, generator=4).weight(), weight)
+
+
+@pytest.mark.parametrize("linear", ["lu", "plain"])
+def test_linear_weight_inverse_and_log_det_agree(linear):
+    layer = layers(6)[linear]
+    weight = layer.weight()
+    torch.testing.assert_close(layer.inverse_weight() @ weight, torch.eye(6), atol=1e-5, rtol=0)
+    torch.testing.assert_close(layer.log_abs_det(), torch.linalg.slogdet(weight).logabsdet, atol=1e-5, rtol=0)
+
+
+def test_lu_weight_is_permuted_lower_times_upper():
+    layer = layers(5)["lu"]
+    lower = torch.tril(layer.lower, -1) + torch.eye(5)
+    upper = torch.triu(layer.upper, 1) + torch.diag(layer.sign * layer.log_abs_diag.exp())
+    torch.testing.assert_close(layer.weight(), layer.permutation @ lower @ upper)
+    assert set(layer.state_dict()) == {"permutation", "sign", "lower", "upper", "log_abs_diag"}
+
+
+def test_cached_weights_computes_once_per_block_and_never_goes_stale():
+    layer = layers(5)["lu"]
+    x, _ = inputs(5)
+    outside = layer.reverse(x)[0]
+    assert layer.weight() is not layer.weight()
+    with cached_weights(layer):
+        assert layer.weight() is layer.weight() and layer.inverse_weight() is layer.inverse_weight()
+        torch.testing.assert_close(layer.reverse(x)[0], outside, atol=0, rtol=0)
+    with torch.no_grad():
+        layer.log_abs_diag.add_(0.5)
+    assert not torch.allclose(layer.reverse(x)[0], outside)
+
+
+def test_linear_weight_stays_full_precision_under_autocast():
+    layer = layers(5)["lu"]
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        assert layer.weight().dtype == torch.float32
+        assert layer.inverse_weight().dtype == torch.float32
+
+
+def test_construction_is_reproducible_with_a_seed():
+    first = FlowStack(5, COND_DIM, 3, "lstm", hidden=8, generator=7).state_dict()
+    second = FlowStack(5, COND_DIM, 3, "lstm", hidden=8, generator=7).state_dict()
+    other = FlowStack(5, COND_DIM, 3, "lstm", hidden=8, generator=8).state_dict()
+    assert all(torch.equal(first[k], second[k]) for k in first)
+    assert not torch.equal(first["steps.0.coupling.conditioner.rnn.weight_ih_l0"],
+                           other["steps.0.coupling.conditioner.rnn.weight_ih_l0"])
+
+
+def test_priors_log_prob_matches_torch_distributions():
+    z = 2.0 * torch.randn(3, 4, 5, generator=torch.Generator().manual_seed(0))
+    expected = torch.distributions.Normal(0.0, 1.0).log_prob(z).sum(-1)
+    torch.testing.assert_close(GaussianPrior(5).log_prob(z), expected)
+    for dof in (1.5, 5.0):
+        expected = torch.distributions.StudentT(dof).log_prob(z).sum(-1)
+        torch.testing.assert_close(StudentTPrior(5, dof).log_prob(z), expected)
+
+
+@pytest.mark.parametrize("prior", [GaussianPrior(4), StudentTPrior(4, 1.5), StudentTPrior(4, 5.0)])
+def test_prior_sampling_is_reproducible_and_temperature_scales(prior):
+    def draw(seed, temperature=1.0):
+        return prior.sample((2, 3), torch.Generator().manual_seed(seed), temperature)
+
+    z = draw(0)
+    assert z.shape == (2, 3, 4) and z.dtype == torch.float32
+    assert torch.equal(draw(0), z) and not torch.allclose(draw(1), z)
+    torch.testing.assert_close(draw(0, temperature=0.5), 0.5 * z)
+
+
+@pytest.mark.parametrize("dof", [0.8, 1.5, 5.0])
+def test_student_t_samples_follow_the_distribution(dof):
+    z = StudentTPrior(1, dof).sample((20000,), torch.Generator().manual_seed(0))
+    assert stats.kstest(z[:, 0].numpy(), stats.t(dof).cdf).pvalue > 1e-3
+
+
+def test_gaussian_samples_follow_the_distribution():
+    z = GaussianPrior(1).sample((20000,), torch.Generator().manual_seed(0), temperature=0.7)
+    assert stats.kstest(z[:, 0].numpy(), stats.norm(scale=0.7).cdf).pvalue > 1e-3
