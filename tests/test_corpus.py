@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import json
+import tracemalloc
 import zipfile
 
 import numpy as np
 import pytest
 import torch
 
-from moglow.data.corpus import FORMAT_VERSION, Corpus, Segment
+from moglow.data.corpus import Corpus, Segment
+from moglow.data.manifest import FORMAT_VERSION
 from moglow.data.npz import save_npz
 from moglow.data.windows import OrderedWindowDataset, WindowDataset
 from moglow.errors import CorpusError
@@ -98,6 +100,14 @@ def test_windows_are_deterministic_per_seed_epoch_and_index(corpus):
         one[len(one)]
 
 
+def test_windows_are_the_same_in_dataloader_workers(corpus):
+    data = WindowDataset(corpus, "train", 20, seed=3)
+    data.set_epoch(2)
+    in_process = torch.stack([data[i]["motion"] for i in range(len(data))])
+    loader = torch.utils.data.DataLoader(data, batch_size=len(data), num_workers=2)
+    torch.testing.assert_close(next(iter(loader))["motion"], in_process)
+
+
 def test_windows_are_uniform_over_positions(corpus):
     """Segments are drawn in proportion to their window positions: a has 81, b 11, c none."""
     data = WindowDataset(corpus, "train", 20, seed=0)
@@ -126,6 +136,19 @@ def test_ordered_windows_cover_the_split_without_overlap(corpus):
     assert len(val) == 2 and torch.equal(val[1]["speech"][:, 1], torch.arange(25, 50, dtype=torch.float32))
 
 
+def test_loaded_corpus_uses_at_most_twice_its_arrays_memory(tmp_path):
+    synthetic_corpus(tmp_path, {f"take{i}": (50_000, "train") for i in range(4)})
+    tracemalloc.start()
+    try:
+        corpus = Corpus.load(tmp_path)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    size = sum(a.nbytes for data in corpus.arrays.values() for a in data.values())
+    assert size == 4 * 50_000 * 6 * 4
+    assert peak < 2 * size
+
+
 def test_load_refuses_other_format_versions(tmp_path):
     _, manifest = synthetic_corpus(tmp_path, {"a": (10, "train")})
     manifest["format_version"] = FORMAT_VERSION + 1
@@ -147,6 +170,14 @@ def test_load_refuses_incomplete_or_damaged_folders(tmp_path):
         Corpus.load(tmp_path)
     (tmp_path / "manifest.json").write_text("{not json")
     with pytest.raises(CorpusError, match="not valid JSON"):
+        Corpus.load(tmp_path)
+
+
+def test_load_checks_segments_against_their_files(tmp_path):
+    _, manifest = synthetic_corpus(tmp_path, {"a": (10, "train")})
+    manifest["segments"][0]["stop"] = 11
+    (tmp_path / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(CorpusError, match="segment 0-11 of arrays/a.npz lies outside its 10 frames"):
         Corpus.load(tmp_path)
 
 

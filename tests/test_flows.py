@@ -52,7 +52,8 @@ def layers(dim):
         **{f"coupling-{kind}": perturb(coupling(dim, kind)) for kind in CONDITIONERS},
         **{
             f"stack-{kind}-{linear}": perturb(
-                FlowStack(dim, COND_DIM, 3, kind, hidden=8, layers=2, linear=linear, generator=0), scale=0.1
+                FlowStack(dim, COND_DIM, 3, kind, hidden=8, layers=2, linear=linear, generator=0),
+                scale=0.1,
             )
             for kind in CONDITIONERS
             for linear in ("lu", "plain")
@@ -168,7 +169,8 @@ def test_new_coupling_is_exactly_the_identity(kind, dim):
 
 def test_coupling_without_control():
     in_features, out_features = AffineCoupling.conditioner_features(5, 0)
-    layer = perturb(AffineCoupling(5, 0, CONDITIONERS["lstm"](in_features, out_features, 8, 1, generator=0)))
+    conditioner = CONDITIONERS["lstm"](in_features, out_features, 8, 1, generator=0)
+    layer = perturb(AffineCoupling(5, 0, conditioner))
     x, _ = inputs(5)
     y, logdet, _ = layer(x)
     torch.testing.assert_close(layer.reverse(y)[0], x, atol=1e-5, rtol=0)
@@ -247,7 +249,8 @@ def test_linear_weight_inverse_and_log_det_agree(linear):
     layer = layers(6)[linear]
     weight = layer.weight()
     torch.testing.assert_close(layer.inverse_weight() @ weight, torch.eye(6), atol=1e-5, rtol=0)
-    torch.testing.assert_close(layer.log_abs_det(), torch.linalg.slogdet(weight).logabsdet, atol=1e-5, rtol=0)
+    log_abs_det = torch.linalg.slogdet(weight).logabsdet
+    torch.testing.assert_close(layer.log_abs_det(), log_abs_det, atol=1e-5, rtol=0)
 
 
 def test_lu_weight_is_permuted_lower_times_upper():
@@ -271,11 +274,20 @@ def test_cached_weights_computes_once_per_block_and_never_goes_stale():
     assert not torch.allclose(layer.reverse(x)[0], outside)
 
 
-def test_linear_weight_stays_full_precision_under_autocast():
-    layer = layers(5)["lu"]
+def test_under_autocast_only_conditioners_lose_precision():
+    stack = layers(5)["stack-lstm-lu"]
+    x, cond = inputs(5)
+    y_full, logdet_full, _ = stack(x, cond)
     with torch.autocast("cpu", dtype=torch.bfloat16):
-        assert layer.weight().dtype == torch.float32
-        assert layer.inverse_weight().dtype == torch.float32
+        assert stack.steps[0].linear.weight().dtype == torch.float32
+        y, logdet, _ = stack(x, cond)
+        x_back, logdet_back, _ = stack.reverse(y, cond)
+    assert y.dtype == logdet.dtype == torch.float32
+    torch.testing.assert_close(y, y_full, atol=0.05, rtol=0.05)
+    torch.testing.assert_close(logdet, logdet_full, atol=0.05, rtol=0.05)
+    # The bf16 conditioner sees the same inputs both ways, so the map stays exactly invertible.
+    torch.testing.assert_close(x_back, x, atol=1e-4, rtol=0)
+    torch.testing.assert_close(logdet_back, -logdet, atol=1e-4, rtol=0)
 
 
 def test_construction_is_reproducible_with_a_seed():

@@ -96,11 +96,12 @@ def _model(style_dim=S, conditioner="lstm", prior="gaussian", seed=0):
     model = MoGlow(cfg, generator=seed)
     motion, speech, style = _windows(seed=1, style_dim=style_dim)
     model.set_normalisation(speech.mean((0, 1)), speech.std((0, 1)) + 0.5,
-                            style.mean((0, 1)), style.std((0, 1)) + 0.5)
+                            style.mean((0, 1)), style.abs().mean((0, 1)) + 0.5)
     model.data_init(motion, speech, style)
     with torch.no_grad():  # move the zero-initialised coupling outputs off the identity
         for step in model.flow.steps:
-            for p in step.coupling.conditioner.out.parameters():
+            last = [m for m in step.coupling.conditioner.modules() if isinstance(m, torch.nn.Linear)][-1]
+            for p in last.parameters():
                 p.normal_(0, 0.3, generator=torch.Generator().manual_seed(7))
     return model.eval()
 

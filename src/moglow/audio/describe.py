@@ -14,8 +14,8 @@ def describe_wav(path: Path) -> str:
     """Sample rate, channels, sample format, duration, peak and RMS level (dBFS)."""
     samples, rate = load_wav(path)  # validates and raises AudioError on bad files
     info = sf.info(str(path))
-    peak = float(np.max(np.abs(samples))) if samples.size else 0.0
-    rms = float(np.sqrt(np.mean(samples.astype(np.float64) ** 2))) if samples.size else 0.0
+    peak = float(np.max(np.abs(samples)))
+    rms = float(np.sqrt(np.mean(samples.astype(np.float64) ** 2)))
 
     def dbfs(x: float) -> str:
         return f"{20 * np.log10(x):.1f} dBFS" if x > 0 else "-inf dBFS (silent)"

@@ -1,7 +1,8 @@
 """Corpus preparation (`moglow prepare`), splits, and training windows cut on the fly."""
 
-from moglow.data.corpus import FORMAT_VERSION, Corpus, Segment
+from moglow.data.corpus import Corpus, Segment
 from moglow.data.describe import describe_corpus
+from moglow.data.manifest import FORMAT_VERSION
 from moglow.data.prepare import prepare_corpus
 from moglow.data.splits import SplitRange, parse_split
 from moglow.data.takes import Take, find_takes

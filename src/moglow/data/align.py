@@ -21,9 +21,6 @@ class Alignment:
     audio_seconds: float
     seconds: float
 
-    def to_dict(self) -> dict:
-        return dict(self.__dict__)
-
 
 def align(
     take: Take, motion: Motion, samples: np.ndarray, sample_rate: int, max_mismatch_seconds: float

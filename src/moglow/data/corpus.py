@@ -4,7 +4,7 @@ Layout: `manifest.json` (written last: a folder without it is an interrupted pre
 `pipeline.json` (the fitted MotionPipeline) and `arrays/<take>.<variant>.npz`, each holding
 `motion (T, Dm)` standardised features, `speech (T, Da)` and `style (T, S)` float32 in their
 own units (their training-split mean and std are in the manifest's `normalisation`).
-The window datasets of `moglow.data.windows` are importable from here too.
+The window datasets (`moglow.data.windows`) and `describe_corpus` are importable from here too.
 """
 
 from __future__ import annotations
@@ -16,24 +16,20 @@ from pathlib import Path
 
 import numpy as np
 
+from moglow.data.describe import describe_corpus
+from moglow.data.manifest import MANIFEST, PIPELINE, STREAMS, read_manifest
 from moglow.data.splits import SPLITS
 from moglow.data.windows import OrderedWindowDataset, WindowDataset
 from moglow.errors import CorpusError
 from moglow.motion.pipeline import MotionPipeline
 
-__all__ = ["Corpus", "OrderedWindowDataset", "Segment", "WindowDataset", "read_manifest"]
-
-FORMAT_VERSION = 1
-MANIFEST = "manifest.json"
-PIPELINE = "pipeline.json"
-ARRAYS = "arrays"
-STREAMS = ("motion", "speech", "style")
+__all__ = ["Corpus", "OrderedWindowDataset", "Segment", "WindowDataset", "describe_corpus", "read_manifest"]
 
 
 @dataclass(frozen=True)
 class Segment:
-    """Frames [start, stop) of array file `file` (at the corpus fps), all of one split; they
-    cover `start_seconds`..`end_seconds` of take `take`."""
+    """Frames [start, stop) of array file `file` (at the corpus fps), all of one split; frame
+    start + k is at start_seconds + k / fps in take `take` (end_seconds: just after the last)."""
 
     file: str
     take: str
@@ -50,27 +46,6 @@ class Segment:
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
-
-
-def read_manifest(directory: Path) -> dict:
-    """The manifest of the corpus at `directory`, its format version checked."""
-    path = directory / MANIFEST
-    if not directory.is_dir():
-        raise CorpusError(f"{directory}: no such corpus folder; make one with `moglow prepare DATA_DIR --out {directory}`")
-    if not path.is_file():
-        state = "an incomplete corpus (its preparation was interrupted)" if any(directory.iterdir()) else "empty"
-        raise CorpusError(f"{path} is missing: {directory} is {state}; re-run `moglow prepare DATA_DIR --out {directory}`")
-    try:
-        manifest = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise CorpusError(f"{path}: not valid JSON ({e}); re-run `moglow prepare`") from None
-    version = manifest.get("format_version") if isinstance(manifest, dict) else None
-    if version != FORMAT_VERSION:
-        raise CorpusError(
-            f"{path}: format_version {version!r}, but this moglow reads corpus format {FORMAT_VERSION}; "
-            f"re-run `moglow prepare DATA_DIR --out {directory}` with this moglow"
-        )
-    return manifest
 
 
 def _load_arrays(directory: Path, manifest: dict) -> dict[str, dict[str, np.ndarray]]:
@@ -114,7 +89,15 @@ class Corpus:
         damaged or of another format version)."""
         directory = Path(directory)
         manifest = read_manifest(directory)
-        return cls(directory, manifest, _load_arrays(directory, manifest))
+        corpus = cls(directory, manifest, _load_arrays(directory, manifest))
+        for s in corpus._segments:
+            frames = manifest["files"].get(s.file, {}).get("frames", 0)
+            if not 0 <= s.start < s.stop <= frames:
+                raise CorpusError(
+                    f"{directory / MANIFEST}: segment {s.start}-{s.stop} of {s.file} lies outside its "
+                    f"{frames} frames; the corpus is damaged: re-run `moglow prepare`"
+                )
+        return corpus
 
     @cached_property
     def pipeline(self) -> MotionPipeline:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections import defaultdict
 from pathlib import Path
 
-from moglow.data.corpus import read_manifest
+from moglow.data.manifest import read_manifest
 from moglow.data.splits import SPLITS
 
 

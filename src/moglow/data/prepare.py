@@ -6,7 +6,8 @@ pipeline on the training frames; write, per take and variant (`phase<p>` and, fo
 `phase<p>-mirrored`), the motion features, speech features and style channels of the frames
 the variant is used for, then pipeline.json and manifest.json. The original `phase0` variant
 holds the whole take; the augmented variants (other phases, mirrored copies) hold only its
-training segments, back to back (segments never cross).
+training segments, back to back (segments never cross). CSV and constant style channels are
+the same for a take's mirrored copies; computed signals are computed from the mirrored motion.
 
 Speech and style arrays keep their own units (log-mel, style units); their training-split
 mean and std are recorded under `normalisation`, as are the style percentiles (over every
@@ -26,6 +27,7 @@ from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from tqdm import tqdm
@@ -33,9 +35,10 @@ from tqdm import tqdm
 from moglow.audio.features import SpeechFeatureConfig, speech_features
 from moglow.audio.wav import load_wav
 from moglow.data.align import Alignment, align
-from moglow.data.corpus import ARRAYS, FORMAT_VERSION, MANIFEST, PIPELINE, Segment
+from moglow.data.corpus import Segment
+from moglow.data.manifest import ARRAYS, FORMAT_VERSION, MANIFEST, PIPELINE
 from moglow.data.npz import save_npz
-from moglow.data.splits import default_split, parse_split, take_timelines
+from moglow.data.splits import check_takes, default_split, parse_split, take_timelines
 from moglow.data.takes import Take, find_takes
 from moglow.errors import ConfigError, CorpusError
 from moglow.motion.bvh import read_bvh
@@ -165,14 +168,25 @@ def _frame_at(seconds: float, offset: float, fps: float, num_frames: int) -> int
     return int(np.clip(np.ceil((seconds - offset) * fps - 1e-6), 0, num_frames))
 
 
-def _pieces(timeline, offset: float, fps: float, num_frames: int, splits: Iterable[str]) -> list[tuple]:
-    """(split, start frame, stop frame, start s, end s) of the timeline pieces in `splits`,
-    for a sequence whose frame 0 is at `offset` seconds."""
+class _Piece(NamedTuple):
+    """Frames [start, stop) of one sequence in one split; start_seconds: the time of frame
+    start in the take, end_seconds: of frame stop."""
+
+    split: str
+    start: int
+    stop: int
+    start_seconds: float
+    end_seconds: float
+
+
+def _pieces(timeline, offset: float, fps: float, num_frames: int, splits: Iterable[str]) -> list[_Piece]:
+    """The non-empty pieces of the take's timeline [(split, start s, end s)] that are in
+    `splits`, in frames of a sequence whose frame 0 is at `offset` seconds."""
     out = []
     for split, start, end in timeline:
         a, b = _frame_at(start, offset, fps, num_frames), _frame_at(end, offset, fps, num_frames)
         if split in splits and b > a:
-            out.append((split, a, b, start, end))
+            out.append(_Piece(split, a, b, offset + a / fps, offset + b / fps))
     return out
 
 
@@ -180,14 +194,28 @@ def _fit(pipeline: MotionPipeline, loaded: list[_LoadedTake], timelines: dict, s
     """Fit the pipeline on the training frames of every phase sequence (it adds mirrored copies)."""
     fps = pipeline.config.fps
     training = [
-        seq.slice(a, b)
+        seq.slice(piece.start, piece.stop)
         for t in loaded
         for seq, off in zip(t.sequences, t.offsets)
-        for _, a, b, _, _ in _pieces(timelines[t.take.name], off, fps, seq.num_frames, ["train"])
+        for piece in _pieces(timelines[t.take.name], off, fps, seq.num_frames, ["train"])
     ]
     if not training:
         raise CorpusError(f"--split {split!r} leaves no training data; hold out less")
     pipeline.fit(training)
+
+
+def _variant_arrays(
+    pipeline: MotionPipeline, t: _LoadedTake, phase: int, mirrored: bool, keep: np.ndarray, style: _StyleSetup
+) -> dict[str, np.ndarray]:
+    """Motion features, speech features and style channels of frames `keep` of one variant."""
+    seq = t.sequences[phase]
+    motion = pipeline.mirror(seq) if mirrored else seq
+    values = channel_values(
+        style.channels, pipeline.hip_centric_positions(motion), pipeline.config.fps, *pipeline.hand_joints,
+        pipeline.lateral_axis, take=t.take.name, time_offset=t.offsets[phase], csv_table=t.csv,
+        metadata=style.metadata, metadata_path=style.metadata_path, window_seconds=style.window_seconds,
+    )
+    return {"motion": pipeline.transform(motion)[keep], "speech": t.speech[phase][keep], "style": values[keep]}
 
 
 def _write_arrays(
@@ -195,37 +223,30 @@ def _write_arrays(
 ) -> tuple[list[dict], dict, list[np.ndarray], list[np.ndarray]]:
     """Write every take's variants to tmp/arrays; return the segments, the files' sizes and
     the training frames' speech (originals only) and style (all variants)."""
-    fps, right_left = pipeline.config.fps, pipeline.hand_joints
     segments, files, speech_train, style_train = [], {}, [], []
     (tmp / ARRAYS).mkdir()
     for t in loaded:
-        name = t.take.name
-        bar.set_postfix_str(f"writing {name}")
-        for p, (seq, off, speech) in enumerate(zip(t.sequences, t.offsets, t.speech)):
+        bar.set_postfix_str(f"writing {t.take.name}")
+        for phase, (seq, offset) in enumerate(zip(t.sequences, t.offsets)):
             for mirrored in (False, True) if pipeline.config.mirror else (False,):
-                original = p == 0 and not mirrored
+                original = phase == 0 and not mirrored
                 splits = ["train", "val", "test"] if original else ["train"]
-                pieces = _pieces(timelines[name], off, fps, seq.num_frames, splits)
+                pieces = _pieces(timelines[t.take.name], offset, pipeline.config.fps, seq.num_frames, splits)
                 if not pieces:
                     continue
-                motion = pipeline.mirror(seq) if mirrored else seq
-                values = channel_values(
-                    style.channels, pipeline.hip_centric_positions(motion), fps, *right_left,
-                    pipeline.lateral_axis, take=name, time_offset=off, csv_table=t.csv,
-                    metadata=style.metadata, metadata_path=style.metadata_path,
-                    window_seconds=style.window_seconds,
-                )
-                keep = np.concatenate([np.arange(a, b) for _, a, b, _, _ in pieces])
-                arrays = {"motion": pipeline.transform(motion)[keep], "speech": speech[keep], "style": values[keep]}
-                variant = f"phase{p}" + ("-mirrored" if mirrored else "")
-                file = f"{ARRAYS}/{name}.{variant}.npz"
+                keep = np.concatenate([np.arange(piece.start, piece.stop) for piece in pieces])
+                arrays = _variant_arrays(pipeline, t, phase, mirrored, keep, style)
+                variant = f"phase{phase}" + ("-mirrored" if mirrored else "")
+                file = f"{ARRAYS}/{t.take.name}.{variant}.npz"
                 save_npz(tmp / file, arrays)
                 files[file] = {"bytes": (tmp / file).stat().st_size, "frames": len(keep)}
                 start = 0
-                for split, a, b, s0, s1 in pieces:
-                    stop = start + b - a
-                    segments.append(Segment(file, name, variant, split, start, stop, s0, s1).to_dict())
-                    if split == "train":
+                for piece in pieces:
+                    stop = start + piece.stop - piece.start
+                    segments.append(Segment(
+                        file, t.take.name, variant, piece.split, start, stop, piece.start_seconds, piece.end_seconds
+                    ).to_dict())
+                    if piece.split == "train":
                         style_train.append(arrays["style"][start:stop])
                         if not mirrored:
                             speech_train.append(arrays["speech"][start:stop])
@@ -298,6 +319,8 @@ def prepare_corpus(
     channels = parse_channels(style)
     _check_destination(out_dir)
     takes = find_takes(data_dir)
+    ranges = parse_split(split) if split else None
+    check_takes(ranges or [], [t.name for t in takes])
     style_setup = _StyleSetup(channels, *_metadata(data_dir, metadata, channels), style_window_seconds, percentiles)
 
     with _staging(out_dir) as tmp, tqdm(
@@ -305,7 +328,7 @@ def prepare_corpus(
     ) as bar:
         pipeline, loaded = _read_takes(takes, config, speech, max_mismatch_seconds, bar)
         durations = {t.take.name: t.alignment.seconds for t in loaded}
-        timelines = take_timelines(durations, parse_split(split) if split else default_split(durations))
+        timelines = take_timelines(durations, default_split(durations) if ranges is None else ranges)
         _fit(pipeline, loaded, timelines, split)
         segments, files, speech_train, style_train = _write_arrays(tmp, loaded, pipeline, timelines, style_setup, bar)
         _write_json(tmp / PIPELINE, pipeline.to_dict())

@@ -10,7 +10,7 @@ the 10 % before that as validation.
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from moglow.errors import CorpusError
@@ -66,17 +66,22 @@ def default_split(durations: Mapping[str, float]) -> list[SplitRange]:
     return [SplitRange("val", take, val_start, test_start), SplitRange("test", take, test_start, None)]
 
 
+def check_takes(ranges: list[SplitRange], takes: Iterable[str]) -> None:
+    """CorpusError if a range names a take that is not among `takes`."""
+    takes = sorted(takes)
+    for r in ranges:
+        if r.take not in takes:
+            raise CorpusError(f"--split: no take {r.take!r} in the data folder; takes are {', '.join(takes)}")
+
+
 def take_timelines(
     durations: Mapping[str, float], ranges: list[SplitRange]
 ) -> dict[str, list[tuple[str, float, float]]]:
     """Cut each take's [0, duration) seconds into contiguous (split, start, end) pieces in time
     order: the held-out `ranges` (ends past the take are cut to it), training elsewhere."""
+    check_takes(ranges, durations)
     held: dict[str, list[tuple[float, float, str]]] = {take: [] for take in durations}
     for r in ranges:
-        if r.take not in durations:
-            raise CorpusError(
-                f"--split: no take {r.take!r} in the data folder; takes are {', '.join(sorted(durations))}"
-            )
         d = durations[r.take]
         if r.start >= d:
             raise CorpusError(f"--split: {r.split}={r.take}:{r.start:g}-: the take is only {d:.2f} s long")

@@ -36,7 +36,8 @@ class AffineCoupling(nn.Module):
         inputs = xa if cond is None else torch.cat([xa, cond], dim=-1)
         h, state = self.conditioner(inputs, state)
         shift, raw = h.to(xa.dtype).chunk(2, dim=-1)
-        at_zero = torch.sigmoid(raw.new_full((), 2.0)) + self.eps  # same kernel as below: exact 1 at raw = 0
+        # The same kernel as below on the same dtype, so raw = 0 gives a scale of exactly 1.
+        at_zero = torch.sigmoid(raw.new_full((), 2.0)) + self.eps
         return shift, (torch.sigmoid(raw + 2.0) + self.eps) / at_zero, state
 
     def forward(self, x, cond=None, state=None):

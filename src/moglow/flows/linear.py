@@ -21,8 +21,10 @@ def random_orthogonal(dim: int, generator: torch.Generator | None = None) -> tor
 class _InvertibleMatrix(nn.Module):
     """y_t = W x_t for every frame of x (B, T, D); logdet = log|det W| per frame.
 
-    Subclasses define `_weight`, `_inverse_weight` and `_log_abs_det`. They are computed in full
-    precision (autocast off) on each call, or once per `cached_weights` block.
+    Subclasses define `_weight`, `_inverse_weight` and `_log_abs_det`, computed on each call or
+    once per `cached_weights` block. Everything runs in the parameters' precision with autocast
+    off (a D x D map is cheap), so under mixed precision only the conditioners run in bf16 and
+    the flow's outputs and log-determinants stay float32.
     """
 
     def __init__(self):
@@ -41,20 +43,27 @@ class _InvertibleMatrix(nn.Module):
         """log|det W|, a scalar."""
         return self._cached("log_abs_det", self._log_abs_det)
 
+    def _no_autocast(self):
+        return torch.autocast(next(self.parameters()).device.type, enabled=False)
+
     def _cached(self, name, compute) -> torch.Tensor:
         if self._cache is not None and name in self._cache:
             return self._cache[name]
-        with torch.autocast(next(self.parameters()).device.type, enabled=False):
+        with self._no_autocast():
             value = compute()
         if self._cache is not None:
             self._cache[name] = value
         return value
 
     def forward(self, x, cond=None, state=None):
-        return F.linear(x, self.weight()), self.log_abs_det().expand(x.shape[:-1]), state
+        with self._no_autocast():
+            y = F.linear(x, self.weight().to(x.dtype))
+        return y, self.log_abs_det().expand(x.shape[:-1]), state
 
     def reverse(self, y, cond=None, state=None):
-        return F.linear(y, self.inverse_weight()), -self.log_abs_det().expand(y.shape[:-1]), state
+        with self._no_autocast():
+            x = F.linear(y, self.inverse_weight().to(y.dtype))
+        return x, -self.log_abs_det().expand(y.shape[:-1]), state
 
 
 class InvertibleLinearLU(_InvertibleMatrix):
@@ -89,7 +98,9 @@ class InvertibleLinearLU(_InvertibleMatrix):
     def _inverse_weight(self):
         lower, upper = self._factors()
         # W^-1 = U^-1 L^-1 P^T, with P^T = P^-1 for a permutation.
-        l_inv_pt = torch.linalg.solve_triangular(lower, self.permutation.T, upper=False, unitriangular=True)
+        l_inv_pt = torch.linalg.solve_triangular(
+            lower, self.permutation.T, upper=False, unitriangular=True
+        )
         return torch.linalg.solve_triangular(upper, l_inv_pt, upper=True)
 
     def _log_abs_det(self):

@@ -19,8 +19,12 @@ def _draw_device(generator: torch.Generator | None, device) -> torch.device:
     return generator.device if generator is not None else torch.device(device or "cpu")
 
 
-def standard_gamma(concentration: float, shape: tuple[int, ...], generator: torch.Generator | None = None,
-                   device=None) -> torch.Tensor:
+def standard_gamma(
+    concentration: float,
+    shape: tuple[int, ...],
+    generator: torch.Generator | None = None,
+    device=None,
+) -> torch.Tensor:
     """Gamma(concentration, rate 1) draws, float64, by Marsaglia and Tsang's (2000) squeeze and
     rejection method, vectorised: each round redraws only the rejected entries. A concentration
     a < 1 uses Gamma(a) = Gamma(a + 1) * U^(1/a)."""
@@ -35,7 +39,8 @@ def standard_gamma(concentration: float, shape: tuple[int, ...], generator: torc
         x = torch.randn(n, generator=generator, dtype=torch.float64, device=device)
         u = 1.0 - torch.rand(n, generator=generator, dtype=torch.float64, device=device)
         v = (1.0 + c * x) ** 3
-        accept = (v > 0) & (torch.log(u) < 0.5 * x**2 + d - d * v + d * torch.log(v.clamp_min(1e-300)))
+        log_v = torch.log(v.clamp_min(1e-300))
+        accept = (v > 0) & (torch.log(u) < 0.5 * x**2 + d - d * v + d * log_v)
         out[pending[accept]] = d * v[accept]
         pending = pending[~accept]
     if concentration < 1.0:

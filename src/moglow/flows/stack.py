@@ -51,6 +51,7 @@ class FlowStack(nn.Module):
     layers of width `hidden`; linear: "lu" or "plain". All random initial weights are drawn
     with `generator` (a seed or a torch.Generator). state: a tuple of the steps' states, or None
     for a fresh start; reverse runs the steps backwards and returns the states in step order.
+    For frame-by-frame sampling, run inside `cached_weights(stack)`.
     """
 
     def __init__(self, dim: int, cond_dim: int, num_steps: int, conditioner: str = "lstm",
@@ -61,20 +62,27 @@ class FlowStack(nn.Module):
         in_features, out_features = AffineCoupling.conditioner_features(dim, cond_dim)
         generator = as_generator(generator)
         self.steps = nn.ModuleList(
-            FlowStep(dim, cond_dim, conditioner_class(in_features, out_features, hidden, layers, generator),
-                     linear, generator)
+            FlowStep(
+                dim,
+                cond_dim,
+                conditioner_class(in_features, out_features, hidden, layers, generator),
+                linear,
+                generator,
+            )
             for _ in range(num_steps)
         )
 
-    def _states(self, state) -> tuple:
+    def _states(self, state) -> list:
         if state is None:
-            return (None,) * len(self.steps)
+            return [None] * len(self.steps)
         if len(state) != len(self.steps):
-            raise ValueError(f"state holds {len(state)} step states, the stack has {len(self.steps)} steps")
-        return tuple(state)
+            raise ValueError(
+                f"state holds {len(state)} step states; the stack has {len(self.steps)} steps"
+            )
+        return list(state)
 
     def forward(self, x, cond=None, state=None):
-        states = list(self._states(state))
+        states = self._states(state)
         logdet = torch.zeros(x.shape[:-1], dtype=x.dtype, device=x.device)
         for k, step in enumerate(self.steps):
             x, step_logdet, states[k] = step(x, cond, states[k])
@@ -82,7 +90,7 @@ class FlowStack(nn.Module):
         return x, logdet, tuple(states)
 
     def reverse(self, y, cond=None, state=None):
-        states = list(self._states(state))
+        states = self._states(state)
         logdet = torch.zeros(y.shape[:-1], dtype=y.dtype, device=y.device)
         for k in reversed(range(len(self.steps))):
             y, step_logdet, states[k] = self.steps[k].reverse(y, cond, states[k])

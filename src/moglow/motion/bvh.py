@@ -79,7 +79,7 @@ def format_bvh(motion: Motion) -> str:
         )
     order = _preorder(skeleton.parents)
     lines = ["HIERARCHY"] + _format_hierarchy(skeleton, order)
-    lines += ["MOTION", f"Frames: {motion.num_frames}", f"Frame Time: {1.0 / motion.fps!r}"]
+    lines += ["MOTION", f"Frames: {motion.num_frames}", f"Frame Time: {float(1.0 / motion.fps)!r}"]
     buffer = io.StringIO()
     np.savetxt(buffer, _pose_to_channels(motion, order), fmt=_VALUE_FORMAT, delimiter=" ")
     return "\n".join(lines) + "\n" + buffer.getvalue()
@@ -99,6 +99,7 @@ def write_bvh(motion: Motion, path: str | os.PathLike) -> None:
         raise BVHError(
             f"{path}: cannot write the file ({err.strerror}); check that the folder exists and is writable"
         ) from None
+
 
 # ----------------------------------------------------------------------------- hierarchy
 
@@ -285,7 +286,7 @@ def _parse_frames(lines: list[str], data_at: int, num_frames: int, columns: list
         try:
             values = np.loadtxt(rows, dtype=np.float64, comments=None, ndmin=2)
         except ValueError as err:
-            _raise_row_error(rows, data_at, width, source)
+            _raise_row_error(rows, data_at, columns, source)
             raise BVHError(f"{source}: line {data_at + 1}: cannot read the frames ({err})") from None
     if values.shape[1] != width:
         raise BVHError(
@@ -317,25 +318,25 @@ def _line_of_row(rows: list[str], data_at: int, r: int) -> int:
     return data_at + [i for i, row in enumerate(rows) if row.strip()][r] + 1
 
 
-def _raise_row_error(rows: list[str], data_at: int, width: int, source: str) -> None:
+def _raise_row_error(rows: list[str], data_at: int, columns: list[str], source: str) -> None:
     """Raise a BVHError for the first row with a wrong value count or a non-number (slow path)."""
     last = max((i for i, row in enumerate(rows) if row.strip()), default=-1)
     for i, row in enumerate(rows):
         tokens = row.split()
         if not tokens:
             continue
-        if len(tokens) != width:
+        if len(tokens) != len(columns):
             hint = " (truncated file?)" if i == last else ""
             raise BVHError(
                 f"{source}: line {data_at + i + 1}: frame row has {len(tokens)} values, expected "
-                f"{width} (the sum of the CHANNELS counts){hint}"
+                f"{len(columns)} (the sum of the CHANNELS counts){hint}"
             )
         for col, tok in enumerate(tokens):
             try:
                 float(tok)
             except ValueError:
                 raise BVHError(
-                    f"{source}: line {data_at + i + 1}: value {col + 1} '{tok}' is not a number"
+                    f"{source}: line {data_at + i + 1}: value {col + 1} ({columns[col]}) '{tok}' is not a number"
                 ) from None
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 
+import numpy as np
+
 from moglow.motion.bvh import read_bvh, write_bvh
 from moglow.motion.joints import select_joints
 from moglow.motion.resample import resample
@@ -12,15 +14,16 @@ from moglow.motion.skeleton import Motion
 
 def subset_motion(motion: Motion, keep: list[int]) -> Motion:
     """`motion` on the joints `keep` (sorted, each one's parent kept). A kept joint that lost
-    all its child joints gets an End Site at the mean offset of the children it lost, so the
-    bone still ends where its children began."""
+    all its child joints gets an End Site at the offset of the longest of them, so its bone
+    still reaches where its farthest child began (a hand: the longest finger's base)."""
     keep = sorted(keep)
     skeleton = motion.skeleton.subset(keep)
     kept = set(keep)
     for new, old in enumerate(keep):
         children = motion.skeleton.children(old)
         if children and not kept.intersection(children) and new not in skeleton.end_sites:
-            skeleton.end_sites[new] = motion.skeleton.offsets[children].mean(axis=0)
+            offsets = motion.skeleton.offsets[children]
+            skeleton.end_sites[new] = offsets[np.argmax(np.linalg.norm(offsets, axis=1))]
     return Motion(skeleton, motion.fps, motion.rotations[:, keep], motion.positions[:, keep])
 
 

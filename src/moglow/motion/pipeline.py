@@ -132,6 +132,18 @@ class MotionPipeline:
         return len(self.feature_names)
 
     @property
+    def feature_mean(self) -> np.ndarray:
+        """(D,) float64 mean of the raw features over the fitted corpus."""
+        self._check_fitted()
+        return self._mean.copy()
+
+    @property
+    def feature_std(self) -> np.ndarray:
+        """(D,) float64 std of the raw features (floored at `config.std_floor`)."""
+        self._check_fitted()
+        return self._std.copy()
+
+    @property
     def hand_joints(self) -> tuple[int, int]:
         """(right, left) hand joint indices in the full skeleton."""
         return hand_joints(self.skeleton)

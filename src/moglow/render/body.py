@@ -57,7 +57,9 @@ class BodyModel:
     (index J) and the face marker (J + 1). capsules (C, 2) index keypoint pairs (equal indices:
     a sphere); radii (C,) in BVH units; colours (C, 3); outlined and shadowed (C,) bool;
     groups (C,) int: capsules of one group (the trunk: spine, neck, shoulder and hip bridges)
-    are depth-sorted together and share one outline.
+    are depth-sorted together and share one outline; depth_bias (C,) BVH units by which a
+    capsule sorts nearer than it is (the face marker, a decal on the head, shows exactly while
+    it is on the head's near half).
     scale is the shoulder width in BVH units; forward (3,) the horizontal rest-pose facing.
     """
 
@@ -70,7 +72,8 @@ class BodyModel:
     outlined: np.ndarray
     shadowed: np.ndarray
     groups: np.ndarray
-    head: "HeadSpec | None"
+    depth_bias: np.ndarray
+    head: HeadSpec | None
 
     @property
     def num_keypoints(self) -> int:
@@ -125,54 +128,86 @@ def body_model(skeleton: Skeleton) -> BodyModel:
     """The drawing of `skeleton`: bones between each joint and its parent (zero-length helper
     bones skipped), a head (above the Head joint, or above the shoulders when the skeleton has
     none), shoulder and hip bridges, hand blobs when there are no fingers."""
-    rest_rot, rest_pos = forward_kinematics_arrays(
-        skeleton, Motion.rest(skeleton, 1, 1.0).rotations, Motion.rest(skeleton, 1, 1.0).positions
-    )
-    rest_rot, rest_pos = rest_rot[0], rest_pos[0]
+    rest = Motion.rest(skeleton, 1, 1.0)
+    rest_rot, rest_pos = (a[0] for a in forward_kinematics_arrays(skeleton, rest.rotations, rest.positions))
     J = skeleton.num_joints
+    sides = np.array([side_of(n) for n in skeleton.names])
     try:
         right_hand, left_hand = hand_joints(skeleton)
         hands = {1: left_hand, -1: right_hand}
     except ConfigError:  # no arms: no shoulders, hands or head above the shoulders
         hands = {1: None, -1: None}
-    feet = {s: _first(skeleton, s, _FOOT_WORDS) for s in (1, -1)}
     upper_arms = {s: _grandparent(skeleton, hands[s]) for s in (1, -1)}
-    thighs = {s: _grandparent(skeleton, feet[s]) for s in (1, -1)}
-    has_arms = upper_arms[1] is not None and upper_arms[-1] is not None
-    sides = np.array([side_of(n) for n in skeleton.names])
-
-    if has_arms:
-        scale = float(np.linalg.norm(rest_pos[upper_arms[1]] - rest_pos[upper_arms[-1]]))
-    else:
-        scale = 0.15 * float(np.ptp(rest_pos, axis=0).max())
-    scale = scale if scale > 0 else 1.0
-    lateral = rest_pos[sides == 1].mean(0) - rest_pos[sides == -1].mean(0) if (
-        (sides == 1).any() and (sides == -1).any()) else np.array([1.0, 0.0, 0.0])
-    forward = np.cross(lateral, UP)
-    forward = forward / np.linalg.norm(forward) if np.linalg.norm(forward) > 1e-9 else np.array([0.0, 0.0, 1.0])
-
+    thighs = {s: _grandparent(skeleton, _first(skeleton, s, _FOOT_WORDS)) for s in (1, -1)}
+    has_arms = None not in upper_arms.values()
+    scale = (float(np.linalg.norm(rest_pos[upper_arms[1]] - rest_pos[upper_arms[-1]])) if has_arms
+             else 0.15 * float(np.ptp(rest_pos, axis=0).max())) or 1.0
+    forward = _rest_facing(rest_pos, sides)
     head_joint = _head_joint(skeleton)
-    inside_head = set()
-    if head_joint is not None:
-        inside_head = {j for j in range(J) if head_joint in _ancestors(skeleton, j)[1:]}
 
-    capsules, kinds, colour_keys = [], [], []
-
-    def add(a: int, b: int, kind: str, colour) -> None:
-        capsules.append((a, b))
-        kinds.append(kind)
-        colour_keys.append(colour)
-
+    capsules = _bones(skeleton, sides, scale, head_joint, [*upper_arms.values(), *thighs.values()])
+    for pair in (upper_arms, thighs):
+        if None not in pair.values():
+            capsules.append((pair[1], pair[-1], "bridge", 0))
     finger = np.array([is_finger(n) for n in skeleton.names])
-    for c in range(1, J):
+    for s, h in hands.items():
+        if h is not None and not finger[[j for j in range(J) if h in _ancestors(skeleton, j)]].any():
+            capsules.append((h, h, "hand", s))
+    head = _head_spec(skeleton, rest_rot, rest_pos, head_joint, upper_arms if has_arms else None,
+                      forward, scale)
+    if head is not None:
+        if head_joint is None:  # a neck from the top of the spine to the head
+            capsules.append((_lowest_common_ancestor(skeleton, upper_arms[1], upper_arms[-1]), J, "neck", 0))
+        capsules += [(J, J, "head", "head"), (J + 1, J + 1, "face", 0)]
+
+    kinds = np.array([c[2] for c in capsules])
+    return BodyModel(
+        skeleton=skeleton,
+        scale=scale,
+        forward=forward,
+        capsules=np.array([c[:2] for c in capsules], dtype=np.int64).reshape(-1, 2),
+        radii=np.array([RADIUS[k] for k in kinds]) * scale,
+        colours=np.array([COLOURS[c[3]] for c in capsules], dtype=np.float64).reshape(-1, 3),
+        outlined=~np.isin(kinds, ("finger", "palm", "face")),
+        shadowed=~np.isin(kinds, ("finger", "palm", "face")),
+        groups=np.where(np.isin(kinds, TRUNK), 0, np.arange(1, len(kinds) + 1)),
+        depth_bias=np.where(kinds == "face", (RADIUS["head"] - RADIUS["face"]) * scale, 0.0),
+        head=head,
+    )
+
+
+def _rest_facing(rest_pos: np.ndarray, sides: np.ndarray) -> np.ndarray:
+    """(3,) horizontal unit vector the rest pose faces: left-side joints on its left, Y up;
+    +Z (the BVH convention) when the names give no sides."""
+    if not ((sides == 1).any() and (sides == -1).any()):
+        return np.array([0.0, 0.0, 1.0])
+    forward = np.cross(rest_pos[sides == 1].mean(0) - rest_pos[sides == -1].mean(0), UP)
+    norm = np.linalg.norm(forward)
+    return forward / norm if norm > 1e-9 else np.array([0.0, 0.0, 1.0])
+
+
+def _bones(skeleton: Skeleton, sides: np.ndarray, scale: float, head_joint: int | None,
+           limb_roots: list[int | None]) -> list[tuple[int, int, str, int]]:
+    """(parent, child, kind, colour key) of each drawn bone. Shoulders and hips (the joints
+    from a limb's root up to the centre line) belong to the trunk."""
+    girdle = set()
+    for j in limb_roots:
+        while j is not None and j >= 0 and sides[j] != 0:
+            girdle.add(j)
+            j = int(skeleton.parents[j])
+    finger = [is_finger(n) for n in skeleton.names]
+    bones = []
+    for c in range(skeleton.num_joints):
         p = int(skeleton.parents[c])
-        if p < 0 or c in inside_head:
-            continue
+        if p < 0 or (head_joint is not None and head_joint in _ancestors(skeleton, p)):
+            continue  # the root, or inside the head
         if np.linalg.norm(skeleton.offsets[c]) < MIN_BONE * scale and not skeleton.has_positions(c):
-            continue
-        name = skeleton.names[c]
+            continue  # a zero-length helper bone
+        name, colour = skeleton.names[c], int(sides[c])
         if finger[c]:
             kind = "finger" if finger[p] else "palm"
+        elif c in girdle:
+            kind, colour = "bridge", 0
         elif sides[c] == 0:
             kind = "neck" if _has(name, ("neck", "head")) else "torso"
         elif _has(name, _FOOT_WORDS):
@@ -181,37 +216,8 @@ def body_model(skeleton: Skeleton) -> BodyModel:
             kind = "leg"
         else:
             kind = "arm"
-        add(p, c, kind, int(sides[c]))
-    if has_arms:
-        add(upper_arms[1], upper_arms[-1], "bridge", 0)
-    if thighs[1] is not None and thighs[-1] is not None:
-        add(thighs[1], thighs[-1], "bridge", 0)
-    for s, h in hands.items():
-        if h is not None and not finger[[j for j in range(J) if h in _ancestors(skeleton, j)]].any():
-            add(h, h, "hand", s)
-
-    head = _head_spec(skeleton, rest_rot, rest_pos, head_joint, upper_arms if has_arms else None,
-                      forward, scale)
-    if head is not None:
-        if head_joint is None:  # a neck from the top of the spine to the head
-            top = _lowest_common_ancestor(skeleton, upper_arms[1], upper_arms[-1])
-            add(top, J, "neck", 0)
-        add(J, J, "head", "head")
-        add(J + 1, J + 1, "face", 0)
-
-    kinds_arr = np.array(kinds)
-    return BodyModel(
-        skeleton=skeleton,
-        scale=scale,
-        forward=forward,
-        capsules=np.array(capsules, dtype=np.int64).reshape(-1, 2),
-        radii=np.array([RADIUS[k] for k in kinds]) * scale,
-        colours=np.array([COLOURS[k] for k in colour_keys], dtype=np.float64).reshape(-1, 3),
-        outlined=~np.isin(kinds_arr, ("finger", "palm", "face")),
-        shadowed=~np.isin(kinds_arr, ("finger", "palm", "face")),
-        groups=np.where(np.isin(kinds_arr, TRUNK), 0, np.arange(1, len(kinds) + 1)),
-        head=head,
-    )
+        bones.append((p, c, kind, colour))
+    return bones
 
 
 def _lowest_common_ancestor(skeleton: Skeleton, a: int, b: int) -> int:
@@ -264,17 +270,14 @@ def body_keypoints(model: BodyModel, motion: Motion) -> np.ndarray:
         return world_pos
     h = model.head
     carrier_rot = world_rot[:, h.carrier]
-    centre = np.einsum("j,tjk->tk", h.anchor_weights, world_pos) + h.distance * quat_rotate(
-        carrier_rot, np.broadcast_to(h.local_up, carrier_rot.shape[:1] + (3,)))
-    face = centre + 0.9 * h.radius * quat_rotate(
-        carrier_rot, np.broadcast_to(h.local_forward, carrier_rot.shape[:1] + (3,)))
+    centre = np.einsum("j,tjk->tk", h.anchor_weights, world_pos) + h.distance * quat_rotate(carrier_rot, h.local_up)
+    face = centre + 0.9 * h.radius * quat_rotate(carrier_rot, h.local_forward)
     return np.concatenate([world_pos, centre[:, None], face[:, None]], axis=1)
 
 
 def facing(model: BodyModel, motion: Motion) -> np.ndarray:
     """(3,) horizontal unit vector: the rest-pose facing turned by the root's mean rotation."""
-    root_rot = motion.rotations[:, 0]
-    turned = quat_rotate(root_rot, np.broadcast_to(model.forward, root_rot.shape[:1] + (3,))).mean(0)
+    turned = quat_rotate(motion.rotations[:, 0], model.forward).mean(0)
     turned[1] = 0.0
     norm = np.linalg.norm(turned)
     return turned / norm if norm > 1e-9 else model.forward

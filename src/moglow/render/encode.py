@@ -56,7 +56,7 @@ class VideoEncoder:
                 "-t", f"{float(self.duration):.9f}", "-f", "mp4", str(tmp)]
         return cmd
 
-    def __enter__(self) -> "VideoEncoder":
+    def __enter__(self) -> VideoEncoder:
         fd, tmp = tempfile.mkstemp(prefix=f".{self.out_path.stem}.", suffix=".mp4.tmp",
                                    dir=self.out_path.parent)
         os.close(fd)

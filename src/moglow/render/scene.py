@@ -22,7 +22,7 @@ SHADOW = ((0.86, 0.85, 0.83), (0.79, 0.78, 0.76))  # soft edge, core
 OUTLINE_PX = 1.2  # outline thickness on each side of a capsule, pixels
 OUTLINE_DARKEN = 0.55
 DEPTH_FADE = 0.35  # the farthest parts are mixed this much towards the background
-SPHERE_STUB = 1e-3  # zero-length segments are drawn 1e-3 px long so the renderer keeps them
+SPHERE_STUB = 1e-3  # spheres are drawn 1e-3 px long (snapping off) so Agg draws their round caps
 
 
 @dataclass(frozen=True)
@@ -73,7 +73,7 @@ def make_stage(model: BodyModel, keypoints: np.ndarray, facing: np.ndarray) -> S
     root_xz = keypoints[:, 0, [0, 2]]
     centre_xz = root_xz.mean(0)
     reach = np.linalg.norm(keypoints[..., [0, 2]] - centre_xz, axis=-1).max()
-    radius = float(max(2.5 * model.scale, reach + model.scale))
+    radius = float(max(1.5 * model.scale, reach + 0.25 * model.scale))
     centre = np.array([centre_xz[0], floor_y, centre_xz[1]])
     return Stage(model, keypoints, floor_y, centre, radius, facing)
 
@@ -143,7 +143,7 @@ def body_layers(stage: Stage, camera: Camera, dpi: float) -> tuple[np.ndarray, n
     fill_rgb = (1 - fade) * model.colours + fade * np.asarray(BACKGROUND)
     outline_rgb = OUTLINE_DARKEN * fill_rgb
 
-    key = mid_depth - model.radii  # nearest point of each capsule, roughly
+    key = mid_depth - model.radii - model.depth_bias  # nearest point of each capsule, roughly
     members = model.groups[:, None] == np.unique(model.groups)[None, :]  # (C, G)
     group_key = (key @ members / members.sum(0))[:, np.argmax(members, axis=1)]  # (T, C)
     seg = _segments(uv)

@@ -11,12 +11,9 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
 import soundfile
 from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
-from matplotlib.patches import Polygon
 from tqdm import tqdm
 
 from moglow.errors import AudioError, ConfigError
@@ -24,12 +21,9 @@ from moglow.motion.bvh import read_bvh
 from moglow.motion.skeleton import Motion
 from moglow.render.body import body_keypoints, body_model, facing
 from moglow.render.encode import VideoEncoder
-from moglow.render.scene import (BACKGROUND, FLOOR, GRID, Layers, Stage, frame_cameras, make_stage,
-                                 panel_layers, resample_points)
-
-DPI = 100.0
-LABEL_BAND = 0.1  # fraction of the panel height kept free at the top for labels
-TEXT = (0.25, 0.27, 0.31)
+from moglow.render.output import check_output
+from moglow.render.panel import DPI, LABEL_BAND, Panel
+from moglow.render.scene import BACKGROUND, Stage, frame_cameras, make_stage, panel_layers, resample_points
 
 
 def render_video(motions: Sequence[Motion], out_path: str | os.PathLike,
@@ -56,12 +50,12 @@ def render_video(motions: Sequence[Motion], out_path: str | os.PathLike,
     width, height = (int(s) + int(s) % 2 for s in size)
     if width < 16 or height < 16:
         raise ConfigError(f"render_video: panel size {size} is too small; use at least (16, 16) pixels")
-    out_path = _check_output(Path(out_path))
+    out_path = check_output(Path(out_path), ".mp4")
     if wav is not None:
         check_wav(Path(wav))
 
     out_fps = float(fps if fps is not None else motions[0].fps)
-    num_frames = max(int(round(m.num_frames * out_fps / m.fps)) for m in motions)
+    num_frames = max(round(m.num_frames * out_fps / m.fps) for m in motions)
     stages = [_stage(m, out_fps, num_frames) for m in motions]
     band = LABEL_BAND * height if labels is not None or len(views) > 1 else 0.0
     fig = Figure(figsize=(len(stages) * width / DPI, len(views) * height / DPI), dpi=DPI,
@@ -73,7 +67,7 @@ def render_video(motions: Sequence[Motion], out_path: str | os.PathLike,
         for col, (stage, camera) in enumerate(zip(stages, cameras)):
             title = labels[col] if labels is not None and row == 0 else None
             tag = view if len(views) > 1 else None
-            panels.append(_Panel(fig, (col, row, len(stages), len(views)), (width, height),
+            panels.append(Panel(fig, (col, row, len(stages), len(views)), (width, height),
                                  panel_layers(stage, camera, DPI), title, tag))
     canvas.draw()
     background = canvas.copy_from_bbox(fig.bbox)
@@ -113,61 +107,7 @@ def check_wav(wav: Path) -> None:
         raise AudioError(f"{wav}: the file holds no audio samples; give a WAV with speech")
 
 
-def _check_output(out_path: Path) -> Path:
-    """The output path, its folder created; ConfigError if it cannot be written."""
-    if out_path.suffix.lower() != ".mp4":
-        raise ConfigError(f"{out_path}: renders are MP4 files; give an --out path ending in .mp4")
-    if out_path.is_dir():
-        raise ConfigError(f"{out_path}: is a folder; give an --out file path ending in .mp4")
-    try:
-        out_path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise ConfigError(f"{out_path}: cannot create the output folder ({e.strerror}); choose another --out") from None
-    if not os.access(out_path.parent, os.W_OK):
-        raise ConfigError(f"{out_path}: the folder {out_path.parent} is not writable; choose another --out")
-    return out_path
-
-
 def _stage(motion: Motion, out_fps: float, num_frames: int) -> Stage:
     model = body_model(motion.skeleton)
     keypoints = resample_points(body_keypoints(model, motion), motion.fps, out_fps, num_frames)
     return make_stage(model, keypoints, facing(model, motion))
-
-
-class _Panel:
-    """One panel's axes: a static floor and labels, and the shadow and body collections that
-    are redrawn each frame."""
-
-    def __init__(self, fig: Figure, grid: tuple[int, int, int, int], size: tuple[int, int],
-                 layers: Layers, title: str | None, tag: str | None):
-        col, row, cols, rows = grid
-        width, height = size
-        self.ax = fig.add_axes((col / cols, 1 - (row + 1) / rows, 1 / cols, 1 / rows))
-        self.ax.set_xlim(0, width)
-        self.ax.set_ylim(0, height)
-        self.ax.set_axis_off()
-        self.layers = layers
-        self.ax.add_patch(Polygon(layers.floor_polygon, closed=True, facecolor=FLOOR, edgecolor="none"))
-        self.ax.add_collection(LineCollection(layers.grid_segments, colors=[GRID], linewidths=0.8))
-        font = 0.045 * height * 72 / DPI
-        if title is not None:
-            self.ax.text(0.5 * width, height * (1 - 0.5 * LABEL_BAND), title, ha="center", va="center",
-                         fontsize=font, color=TEXT)
-        if tag is not None:
-            self.ax.text(0.03 * width, 0.03 * height, tag, ha="left", va="bottom",
-                         fontsize=0.7 * font, color=TEXT, alpha=0.7)
-        self.shadow = LineCollection([], colors=layers.shadow_colours, capstyle="round", snap=False, animated=True)
-        self.body = LineCollection([], capstyle="round", snap=False, animated=True)
-        self.ax.add_collection(self.shadow)
-        self.ax.add_collection(self.body)
-
-    def draw(self, t: int) -> None:
-        """Draw frame t of the shadow and the body onto the canvas."""
-        layers = self.layers
-        self.shadow.set_segments(layers.shadow_segments[t])
-        self.shadow.set_linewidths(layers.shadow_widths[t])
-        self.body.set_segments(layers.body_segments[t])
-        self.body.set_linewidths(layers.body_widths[t])
-        self.body.set_color(layers.body_colours[t])
-        self.ax.draw_artist(self.shadow)
-        self.ax.draw_artist(self.body)

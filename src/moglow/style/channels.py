@@ -24,9 +24,6 @@ import numpy as np
 from moglow.errors import StyleError
 from moglow.style.signals import STYLE_SIGNALS, style_signals
 
-SOURCE_KINDS = ("signal", "csv", "constant")
-
-
 @dataclass(frozen=True)
 class StyleChannel:
     """One style channel: its `name` (as the model and `--style` see it) and `source`."""

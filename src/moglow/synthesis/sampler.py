@@ -20,34 +20,34 @@ import torch
 class FrameSampler:
     """Samples a batch of pose sequences frame by frame, carrying the recurrent state.
 
-    model: a MoGlow in eval mode; initial_pose: (Dm,) standardised features of the start pose;
-    batch: number of samples; root_columns: indices of the root features in the pose vector
-    (FB-C), or None."""
+    sampler: a `fast.FastSampler` or `fast.ModelSampler` of the model; initial_pose: (Dm,)
+    standardised features of the start pose; batch: number of samples; root_columns: indices
+    of the root features in the pose vector (FB-C), or None."""
 
-    def __init__(self, model, initial_pose: torch.Tensor, batch: int, generator: torch.Generator,
+    def __init__(self, sampler, initial_pose: torch.Tensor, batch: int, generator: torch.Generator,
                  temperature: float = 1.0, root_columns: list[int] | None = None):
-        self.model = model
+        self.sampler = sampler
+        self.config = sampler.config
         self.generator = generator
         self.temperature = float(temperature)
         self.root_columns = root_columns
-        tau = model.config.tau
-        self.past = initial_pose.reshape(1, 1, -1).expand(batch, tau, -1).clone()
-        self.state = model.begin(batch, initial_pose.device)
+        self.past = initial_pose.reshape(1, 1, -1).expand(batch, self.config.tau, -1).clone()
+        self.state = sampler.begin(batch, initial_pose.device)
+
+    def prepare(self, speech_windows: torch.Tensor) -> torch.Tensor:
+        """Per-frame speech inputs (n, P) of n frames' speech windows (n, tau + r + 1, Da)."""
+        return self.sampler.prepare(speech_windows)
 
     @torch.inference_mode()
-    def step(self, speech_window: torch.Tensor, style_t: torch.Tensor,
+    def step(self, prepared_t: torch.Tensor, style_t: torch.Tensor,
              root_t: torch.Tensor | None = None) -> torch.Tensor:
-        """One frame. speech_window: (tau + r + 1, Da) features of frames t-tau .. t+r;
-        style_t: (S,); root_t: (3,) standardised root features of frame t (FB-C) or None.
-        Returns the poses x_t, (B, Dm)."""
+        """One frame t. prepared_t: its row of `prepare` (speech frames t-tau .. t+r);
+        style_t: (S,) raw style; root_t: (3,) standardised root features of frame t (FB-C)
+        or None. Returns the poses x_t, (B, Dm)."""
         batch = self.past.shape[0]
-        x_t, self.state = self.model.step(
-            self.past,
-            speech_window.unsqueeze(0).expand(batch, -1, -1),
-            style_t.unsqueeze(0).expand(batch, -1),
-            self.state,
-            self.generator,
-            self.temperature,
+        x_t, self.state = self.sampler.step(
+            self.past, prepared_t, style_t.unsqueeze(0).expand(batch, -1), self.state,
+            self.generator, self.temperature,
         )
         if root_t is not None:
             x_t = x_t.clone()
@@ -65,7 +65,7 @@ class Rollout:
     features (FB-C), or root is None. Both raise a MoglowError for frames they do not cover."""
 
     def __init__(self, sampler: FrameSampler, style, root=None):
-        config = sampler.model.config
+        config = sampler.config
         self.sampler = sampler
         self.style = style
         self.root = root
@@ -99,8 +99,9 @@ class Rollout:
         start = self.frames_done
         style = self.style(start, start + ready)
         root = None if self.root is None else self.root(start, start + ready)
+        prepared = self.sampler.prepare(self._window.unfold(0, width, 1).transpose(1, 2))
         poses = [
-            self.sampler.step(self._window[i : i + width], style[i], None if root is None else root[i])
+            self.sampler.step(prepared[i], style[i], None if root is None else root[i])
             for i in range(ready)
         ]
         self._window = self._window[ready:]

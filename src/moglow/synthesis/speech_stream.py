@@ -18,7 +18,7 @@ import math
 from fractions import Fraction
 
 import numpy as np
-from scipy.signal import resample_poly
+from scipy.signal import firwin, resample_poly
 
 from moglow.audio import SpeechFeatureConfig, speech_features
 from moglow.errors import ConfigError
@@ -30,7 +30,9 @@ class _StreamingResampler:
     def __init__(self, rate: int, target: int):
         ratio = Fraction(target, rate)
         self.up, self.down = ratio.numerator, ratio.denominator
-        half_len = 10 * max(self.up, self.down)  # resample_poly's default filter half-length
+        half_len = 10 * max(self.up, self.down)
+        # resample_poly's default filter, designed once (it would redesign it on every call)
+        self.filter = firwin(2 * half_len + 1, 1.0 / max(self.up, self.down), window=("kaiser", 5.0)).astype(np.float32)
         self.margin = math.ceil((2 * half_len + 2 * self.down) / self.up) + 1  # input samples
         self._buffer = np.zeros(0, np.float32)
         self._start = 0  # input index of _buffer[0], a multiple of `down`
@@ -47,7 +49,7 @@ class _StreamingResampler:
             stop = max(0, (self._received - self.margin) * self.up // self.down)
         if stop <= self._done:
             return np.zeros(0, np.float32)
-        out = resample_poly(self._buffer, self.up, self.down).astype(np.float32)
+        out = resample_poly(self._buffer, self.up, self.down, window=self.filter).astype(np.float32)
         first = self._start * self.up // self.down
         result = out[self._done - first : stop - first]
         self._done = stop
@@ -107,8 +109,9 @@ class StreamingSpeechFeatures:
         samples = np.asarray(samples, dtype=np.float32).reshape(-1)
         self._received += len(samples)
         self._append(samples if self.resampler is None else self.resampler.push(samples))
-        stop = self.frames_done
-        while self._centre(stop) + self._reach <= self._length:
+        hop = self.config.sample_rate / self.config.fps
+        stop = max(self.frames_done, math.floor((self._length - self._reach) / hop) - 1)
+        while self._centre(stop) + self._reach <= self._length:  # at most a few steps
             stop += 1
         return self._frames(stop)
 
@@ -117,21 +120,20 @@ class StreamingSpeechFeatures:
         if self.resampler is not None:
             self._append(self.resampler.push(np.zeros(0, np.float32), final=True))
         total = math.floor(self._received * self.config.fps / self.sample_rate + 0.5)
-        return self._frames(total, end=True)
+        return self._frames(total)
 
     def _append(self, audio: np.ndarray) -> None:
         if len(audio):
             self._audio = np.concatenate([self._audio, audio])
             self._length += len(audio)
 
-    def _frames(self, stop: int, end: bool = False) -> np.ndarray:
+    def _frames(self, stop: int) -> np.ndarray:
         """Frames [frames_done, stop) from a slice starting on an aligned frame before them."""
         first = self.frames_done
         if stop <= first:
             return np.zeros((0, self.config.num_features), np.float32)
         anchor = self._anchor(first)
-        offset = self._centre(anchor) - self._start
-        audio = self._audio[offset:] if end else self._audio[offset : self._centre(stop - 1) + self._reach - self._start]
+        audio = self._audio[self._centre(anchor) - self._start :]
         features = speech_features(audio, self.config.sample_rate, self.config, num_frames=stop - anchor)
         self.frames_done = stop
         keep = self._centre(self._anchor(stop)) - self._start
@@ -139,8 +141,9 @@ class StreamingSpeechFeatures:
         return features[first - anchor :]
 
     def _anchor(self, t: int) -> int:
-        """The frame a slice for frame t starts on: 0, or a multiple of `_period` whose window
-        ends before frame t's window begins... at least `_back` frames earlier."""
+        """The frame a slice for frames from t on starts on: 0, or the latest multiple of
+        `_period` at least `_back` frames before t (the slice's zero padding before its first
+        centre then ends before frame t's window begins)."""
         anchor = t - self._back
         if anchor <= 0:
             return 0

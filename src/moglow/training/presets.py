@@ -109,7 +109,7 @@ PRESETS: dict[str, TrainConfig] = {
     "tiny": TrainConfig(
         preset="tiny", num_steps=2, hidden=16, lstm_layers=1, tau=2, lookahead=2, batch_size=4,
         window_frames=16, max_steps=20, lr=3e-3, lr_floor=3e-4, warmup_steps=4, val_every=10,
-        val_windows=4, checkpoint_every=10, dev_samples=1, dev_sample_seconds=1.0, log_every=5,
+        val_windows=4, checkpoint_every=10, dev_samples=1, dev_sample_seconds=1.0, log_every=5, threads=1,
     ),
 }
 

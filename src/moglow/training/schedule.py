@@ -13,7 +13,7 @@ class NoamFactor:
     """Multiplier of the peak learning rate after `step` optimiser steps (0-based).
 
     Rises linearly to 1 at step warmup_steps, then decays as sqrt(warmup_steps / step), never
-    below floor_ratio (= floor learning rate / peak). A callable object rather than a closure,
+    below floor_ratio (= floor learning rate / peak; the warm-up itself starts near 0). A callable object rather than a closure,
     so LambdaLR's state_dict holds its two numbers (plain values, weights_only-loadable).
     """
 
@@ -23,7 +23,9 @@ class NoamFactor:
     def __call__(self, step: int) -> float:
         s = step + 1
         w = max(self.warmup_steps, 1)
-        return max(min(s / w, math.sqrt(w / s)), self.floor_ratio)
+        if s < w:
+            return s / w
+        return max(math.sqrt(w / s), self.floor_ratio)
 
 
 def noam_scheduler(

@@ -1,0 +1,92 @@
+"""A given root motion for full-body synthesis (the paper's FB-C): a floor path at the model rate.
+
+Sources:
+- a CSV of `time,x,z,heading` rows (seconds, BVH length units on the floor plane, heading in
+  degrees about +Y measured from +Z, as in `moglow.motion.root`; header optional), linearly
+  interpolated to the frame times (heading unwrapped first);
+- a BVH, whose hips' smoothed floor trajectory is taken exactly as in training, after
+  resampling the take to the model rate. It must be on the model's skeleton.
+The path's per-frame deltas (dx, dz, dyaw) are the root features the model is given.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from moglow.errors import ConfigError
+from moglow.motion.bvh import read_bvh
+from moglow.motion.pipeline import MotionPipeline
+from moglow.motion.resample import resample
+from moglow.motion.root import root_deltas
+from moglow.synthesis.tables import check_coverage, read_table, sample_table
+
+ROOT_COLUMNS = ("time", "x", "z", "heading")
+
+
+@dataclass
+class RootPath:
+    """A floor trajectory at `fps`: positions_xz (T, 2) BVH units, heading (T,) radians, from
+    the file `source`."""
+
+    source: str
+    fps: float
+    positions_xz: np.ndarray
+    heading: np.ndarray
+
+    @property
+    def num_frames(self) -> int:
+        return len(self.heading)
+
+    def deltas(self) -> np.ndarray:
+        """(T, 3) raw root features dx, dz (per frame, in the heading frame) and dyaw (radians)."""
+        return root_deltas(self.positions_xz, self.heading)
+
+    def check_covers(self, num_frames: int) -> None:
+        """ConfigError unless the path lasts at least `num_frames` frames."""
+        times = np.arange(self.num_frames) / self.fps
+        check_coverage(self.source, times, 0, num_frames, self.fps, ConfigError)
+
+    def trajectory(self, num_frames: int) -> tuple[np.ndarray, np.ndarray]:
+        """The first `num_frames` frames: positions_xz (num_frames, 2), heading (num_frames,)."""
+        self.check_covers(num_frames)
+        return self.positions_xz[:num_frames], self.heading[:num_frames]
+
+
+def read_root_csv(path: str | Path, fps: float) -> RootPath:
+    """The path of a `time,x,z,heading` CSV, sampled at frames t / fps from 0 to its last row."""
+    table = read_table(path, ROOT_COLUMNS, ConfigError)
+    times = table[:, 0]
+    check_coverage(path, times, 0, 1, fps, ConfigError)
+    at = np.arange(int(np.floor(times[-1] * fps + 0.5)) + 1) / fps
+    xz = sample_table(times, table[:, 1:3], at)
+    heading = sample_table(times, np.unwrap(np.radians(table[:, 3])), at)[:, 0]
+    return RootPath(str(path), fps, xz, heading)
+
+
+def read_root_bvh(path: str | Path, pipeline: MotionPipeline) -> RootPath:
+    """The smoothed hip trajectory of a BVH on the pipeline's skeleton, at the model rate."""
+    motion = read_bvh(path)
+    if motion.skeleton.names != pipeline.skeleton.names:
+        raise ConfigError(
+            f"{path}: its skeleton ({motion.skeleton.num_joints} joints, root {motion.skeleton.names[0]!r}) "
+            f"is not the model's ({pipeline.skeleton.num_joints} joints, root {pipeline.skeleton.names[0]!r}); "
+            f"give a take on the model's skeleton or a CSV of {','.join(ROOT_COLUMNS)} rows"
+        )
+    fps = pipeline.config.fps
+    if abs(motion.fps - fps) > 1e-9 * fps:
+        motion = resample(motion, fps)
+    xz, heading = pipeline.root_trajectory(motion)
+    return RootPath(str(path), fps, xz, heading)
+
+
+def read_root_path(path: str | Path, pipeline: MotionPipeline) -> RootPath:
+    """A root path from a CSV or a BVH file (by its suffix), at the pipeline's rate."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".bvh":
+        return read_root_bvh(path, pipeline)
+    if suffix in (".csv", ".txt"):
+        return read_root_csv(path, pipeline.config.fps)
+    raise ConfigError(f"--root {path}: give a .csv of {','.join(ROOT_COLUMNS)} rows or a reference .bvh")

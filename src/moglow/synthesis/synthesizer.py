@@ -1,0 +1,244 @@
+"""Synthesizer: a checkpoint loaded once; speech (+ style, + root path) -> sampled motions.
+
+    from moglow.synthesis import Synthesizer
+    s = Synthesizer("run/best.pt")
+    motions = s.synthesize("speech.wav", samples=3, seed=1, style={"height": "85%"})
+
+Speech features are computed with the checkpoint's SpeechFeatureConfig, exactly as in
+training. Every sample starts from the corpus mean pose; the N samples of a call are one batch
+drawn from one torch.Generator seeded with `seed`, frame by frame (see `sampler.py`), so a
+seed gives the same motions and the samples of a batch differ.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import moglow
+from moglow.audio import load_wav, speech_features
+from moglow.errors import AudioError, ConfigError
+from moglow.motion.skeleton import Motion
+from moglow.synthesis.fast import frame_sampler
+from moglow.synthesis.output import write_outputs
+from moglow.synthesis.root_path import RootPath, read_root_path
+from moglow.synthesis.sampler import FrameSampler, Rollout
+from moglow.synthesis.style import StylePlan, StyleValue
+from moglow.training.checkpoint import Checkpoint, load_checkpoint
+
+Speech = str | Path | np.ndarray | tuple[np.ndarray, int]
+
+
+@dataclass
+class Generation:
+    """The sampled features of one call: motion (N, T, Dm) standardised, speech (T, Da) raw,
+    style (T, S) in signal units, and the given root path (FB-C) or None."""
+
+    motion: np.ndarray
+    speech: np.ndarray
+    style: np.ndarray
+    root: RootPath | None
+
+
+class Synthesizer:
+    """Samples gestures from a checkpoint (a path or a loaded `Checkpoint`).
+
+    device: torch device of the model; threads: torch CPU threads (None: torch's default;
+    it is process-wide); quantize: int8 dynamic quantisation of the recurrent conditioners
+    and linear layers (CPU only; see `fast.py`)."""
+
+    def __init__(self, checkpoint: str | Path | Checkpoint, device: str | torch.device = "cpu",
+                 threads: int | None = None, quantize: bool = False):
+        if threads is not None:
+            torch.set_num_threads(int(threads))
+        self.checkpoint = checkpoint if isinstance(checkpoint, Checkpoint) else load_checkpoint(checkpoint)
+        self.source = "<Checkpoint>" if isinstance(checkpoint, Checkpoint) else str(checkpoint)
+        self.device = torch.device(device)
+        if quantize and self.device.type != "cpu":
+            raise ConfigError(f"quantize=True runs on the CPU only; use device='cpu' (got {self.device})")
+        self.quantize = quantize
+        model = self.checkpoint.model.eval().to(self.device)
+        self.model = model
+        self.sampler = frame_sampler(model, quantize=quantize)
+        self.pipeline = self.checkpoint.pipeline
+        self.speech_config = self.checkpoint.speech_config
+        self.fps = float(self.pipeline.config.fps)
+        style = self.checkpoint.style
+        self.style_names = list(style.get("names", []))
+        self.percentiles = dict(style.get("percentiles", {}))
+        mean_pose = self.pipeline.transform(self.pipeline.mean_pose())[0]
+        self.initial_pose = torch.from_numpy(mean_pose).to(self.device)
+        self.full_body = self.pipeline.config.root == "full-body"
+        stats = self.pipeline.to_dict()
+        self._root_mean = np.asarray(stats["feature_mean"][:3], np.float32)
+        self._root_std = np.asarray(stats["feature_std"][:3], np.float32)
+
+    @property
+    def lookahead_seconds(self) -> float:
+        """The model's speech lookahead r / fps."""
+        return self.model.config.lookahead / self.fps
+
+    # -- inputs -----------------------------------------------------------------------------
+    def speech_features(self, speech: Speech) -> np.ndarray:
+        """Raw speech features (T, Da) of a WAV path, of samples at the checkpoint's sample
+        rate, or of a (samples, sample_rate) pair; T = round(duration * fps)."""
+        if isinstance(speech, (str, Path)):
+            samples, rate = load_wav(speech)
+            source = str(speech)
+        elif isinstance(speech, tuple):
+            samples, rate = np.asarray(speech[0], np.float32), int(speech[1])
+            source = "audio samples"
+        else:
+            samples, rate = np.asarray(speech, np.float32), self.speech_config.sample_rate
+            source = "audio samples"
+        self.check_duration(len(samples), rate, source)
+        return speech_features(samples, rate, self.speech_config)
+
+    def check_duration(self, num_samples: int, sample_rate: int, source: str) -> None:
+        """AudioError unless the audio lasts at least one motion frame."""
+        seconds, minimum = num_samples / sample_rate, 1.0 / self.fps
+        if math.floor(num_samples * self.fps / sample_rate + 0.5) < 1 or seconds < minimum:
+            raise AudioError(
+                f"{source}: {seconds:.3f} s of audio is too short; synthesis needs at least {minimum:.3f} s "
+                f"(one frame at {self.fps:g} fps): give a longer recording"
+            )
+
+    def style_plan(self, style: Mapping[str, StyleValue] | None) -> StylePlan:
+        """The checked style request (see `style.py`)."""
+        return StylePlan(style, self.style_names, self.percentiles, self.fps)
+
+    def root_path(self, root: str | Path | RootPath | None) -> RootPath | None:
+        """The given root path (FB-C) from a CSV or BVH file, or None (FB-U, upper body)."""
+        if root is None:
+            return None
+        if not self.full_body:
+            raise ConfigError(
+                f"--root {root}: this checkpoint is an upper-body (hip-centric) model without root motion; "
+                "a given root path needs a model trained on a full-body corpus (prepare --preset full-body)"
+            )
+        return root if isinstance(root, RootPath) else read_root_path(root, self.pipeline)
+
+    def root_features(self, path: RootPath):
+        """A `Rollout` root source: standardised root features of frames [start, stop)."""
+        features = torch.from_numpy((path.deltas() - self._root_mean) / self._root_std).float().to(self.device)
+
+        def frames(start: int, stop: int) -> torch.Tensor:
+            path.check_covers(stop)
+            return features[start:stop]
+
+        return frames
+
+    def rollout(self, samples: int, seed: int, temperature: float, plan: StylePlan,
+                root: RootPath | None) -> Rollout:
+        """A frame loop for `samples` sequences with noise from a generator seeded with `seed`."""
+        if samples < 1:
+            raise ConfigError(f"samples={samples}: ask for at least 1 sample")
+        if temperature < 0:
+            raise ConfigError(f"temperature={temperature}: use a value >= 0 (1 samples the model as trained)")
+        generator = torch.Generator().manual_seed(int(seed))
+        sampler = FrameSampler(self.sampler, self.initial_pose, samples, generator, temperature,
+                               root_columns=[0, 1, 2] if root is not None else None)
+
+        def style(start: int, stop: int) -> torch.Tensor:
+            return torch.from_numpy(plan.frames(start, stop)).to(self.device)
+
+        return Rollout(sampler, style, None if root is None else self.root_features(root))
+
+    # -- offline ----------------------------------------------------------------------------
+    def generate(self, speech: Speech, samples: int = 1, seed: int = 0, temperature: float = 1.0,
+                 style: Mapping[str, StyleValue] | None = None,
+                 root: str | Path | RootPath | None = None) -> Generation:
+        """Sample `samples` feature sequences for the whole speech (see `Generation`)."""
+        features = self.speech_features(speech)
+        plan, path = self.style_plan(style), self.root_path(root)
+        frames = len(features)
+        style_values = plan.frames(0, frames)
+        if path is not None:
+            path.check_covers(frames)
+        rollout = self.rollout(samples, seed, temperature, plan, path)
+        poses = torch.cat([rollout.push(torch.from_numpy(features).to(self.device)), rollout.finish()])
+        return Generation(poses.transpose(0, 1).cpu().numpy(), features, style_values, path)
+
+    def motions(self, generation: Generation, fps: float | None = None) -> list[Motion]:
+        """Motions on the full original skeleton, at the model rate or at `fps`."""
+        frames = generation.motion.shape[1]
+        trajectory = None if generation.root is None else generation.root.trajectory(frames)
+        return [self.pipeline.inverse(f, fps=fps, root_trajectory=trajectory) for f in generation.motion]
+
+    def synthesize(self, speech: Speech, samples: int = 1, seed: int = 0, temperature: float = 1.0,
+                   style: Mapping[str, StyleValue] | None = None, root: str | Path | RootPath | None = None,
+                   fps: float | None = None) -> list[Motion]:
+        """`samples` motions for the speech. speech: a WAV path, samples at the checkpoint's
+        rate or (samples, sample_rate); style: {channel: "85%" | value | "curve.csv" | (T,)
+        array}, unlisted channels at their 50th percentile; root: full-body models only, a CSV
+        (time,x,z,heading) or BVH path the root follows (FB-C), None: the model moves it
+        (FB-U); fps: output frame rate (default: the model's)."""
+        return self.motions(self.generate(speech, samples, seed, temperature, style, root), fps)
+
+    def synthesize_to_dir(self, speech: str | Path, out: str | Path, samples: int = 1, seed: int = 0,
+                          temperature: float = 1.0, style: Mapping[str, StyleValue] | None = None,
+                          root: str | Path | None = None, fps: float | None = None) -> list[Path]:
+        """`synthesize` into the folder `out`: sample_000.bvh ..., features.npz (motion (N, T,
+        Dm), speech (T, Da), style (T, S) at the model rate, with their channel names) and
+        settings.json; all or nothing. Returns the written paths."""
+        generation = self.generate(speech, samples, seed, temperature, style, root)
+        motions = self.motions(generation, fps)
+        arrays = {
+            "motion": generation.motion,
+            "speech": generation.speech,
+            "style": generation.style,
+            "motion_names": np.array(self.pipeline.feature_names),
+            "speech_names": np.array(self.speech_config.feature_names),
+            "style_names": np.array(self.style_names, dtype=str),
+        }
+        settings = {
+            "moglow_version": moglow.__version__,
+            "checkpoint": self.source,
+            "checkpoint_step": self.checkpoint.step,
+            "speech": str(speech),
+            "samples": samples,
+            "seed": seed,
+            "temperature": temperature,
+            "style": {name: _describe(value) for name, value in (style or {}).items()},
+            "style_defaults": {name: "50%" for name in self.style_names if name not in (style or {})},
+            "root": None if root is None else str(root),
+            "model_fps": self.fps,
+            "fps": fps or self.fps,
+            "frames": int(generation.motion.shape[1]),
+            "duration_seconds": generation.motion.shape[1] / self.fps,
+            "quantize": self.quantize,
+            "files": [f"sample_{i:03d}.bvh" for i in range(samples)],
+        }
+        return write_outputs(out, motions, arrays, settings)
+
+    # -- streaming --------------------------------------------------------------------------
+    def stream(self, samples: int = 1, seed: int = 0, temperature: float = 1.0,
+               style: Mapping[str, StyleValue] | None = None, root: str | Path | RootPath | None = None,
+               sample_rate: int | None = None):
+        """A `StreamingSynthesizer` fed audio chunks at `sample_rate` Hz (default: the
+        checkpoint's); the same seed gives the same motion as `synthesize`."""
+        from moglow.synthesis.streaming import StreamingSynthesizer
+
+        return StreamingSynthesizer(self, samples, seed, temperature, style, root, sample_rate)
+
+
+def _describe(value: StyleValue) -> str | float:
+    """A style request value as written to settings.json."""
+    if isinstance(value, np.ndarray):
+        return f"per-frame array of {len(value)} values"
+    return value if isinstance(value, (int, float)) else str(value)
+
+
+def synthesize_to_dir(checkpoint: str | Path, speech: str | Path, out: str | Path, samples: int = 1,
+                      seed: int = 0, temperature: float = 1.0, style: Mapping[str, StyleValue] | None = None,
+                      root: str | Path | None = None, fps: float | None = None, device: str = "cpu",
+                      quantize: bool = False) -> list[Path]:
+    """`moglow synthesize`: load the checkpoint and write the samples into `out` (see
+    `Synthesizer.synthesize_to_dir`)."""
+    synthesizer = Synthesizer(checkpoint, device=device, quantize=quantize)
+    return synthesizer.synthesize_to_dir(speech, out, samples, seed, temperature, style, root, fps)

@@ -1,0 +1,131 @@
+"""Run monitoring: validation NLL, checkpoints (best, last, resume state) and development samples.
+
+Everything happens in `on_train_batch_end`, in a fixed order (validate, then checkpoint), so a
+resumed run repeats exactly what an uninterrupted one does. Validation runs on every rank over
+its share of the fixed validation windows; files are written by rank 0 only.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import lightning.pytorch as pl
+import numpy as np
+import torch
+from lightning.pytorch.callbacks import TQDMProgressBar
+from torch.utils.data import DataLoader, Subset
+
+from moglow.motion.bvh import write_bvh
+from moglow.training.checkpoint import save_checkpoint
+from moglow.training.module import MoGlowModule, step_seed
+
+BEST, LAST, RESUME = "best.pt", "last.pt", "resume.pt"
+
+
+class RunMonitor(pl.Callback):
+    """Validates every `val_every` steps and at the end, keeps best.pt (lowest validation NLL),
+    writes last.pt and resume.pt every `checkpoint_every` steps and at the end, and BVH
+    development samples after each validation.
+
+    payload: the JSON-able checkpoint companions (pipeline, speech_config, style, train_config);
+    val_windows: dataset of fixed validation windows; dev_inputs: [(name, speech (T, Da),
+    style (T, S_corpus))] numpy arrays for the development samples; pipeline: the MotionPipeline.
+    """
+
+    def __init__(self, run_dir: Path, payload: dict, val_windows, dev_inputs: list, pipeline):
+        self.run_dir = Path(run_dir)
+        self.payload = payload
+        self.val_windows = val_windows
+        self.dev_inputs = dev_inputs
+        self.pipeline = pipeline
+        self.best_nll = math.inf
+        self.best_step = -1
+        self.last_metrics: dict = {}
+
+    def state_dict(self) -> dict:
+        return {"best_nll": self.best_nll, "best_step": self.best_step, "last_metrics": self.last_metrics}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.best_nll, self.best_step = float(state["best_nll"]), int(state["best_step"])
+        self.last_metrics = dict(state["last_metrics"])
+
+    def on_train_batch_end(self, trainer, pl_module: MoGlowModule, outputs, batch, batch_idx):
+        config, step = pl_module.config, trainer.global_step
+        final = step >= trainer.max_steps
+        if step % config.val_every == 0 or final:
+            self.last_metrics = self.validate(trainer, pl_module)
+            pl_module.log_dict({f"val/{k}": v for k, v in self.last_metrics.items()})
+            if self.last_metrics["nll_frame"] < self.best_nll:
+                self.best_nll, self.best_step = self.last_metrics["nll_frame"], step
+                self._save(trainer, pl_module, BEST)
+            if config.dev_samples and trainer.is_global_zero:
+                self.write_samples(pl_module, step)
+        if step % config.checkpoint_every == 0 or final:
+            self._save(trainer, pl_module, LAST)
+            trainer.save_checkpoint(self.run_dir / RESUME, weights_only=False)
+
+    def _save(self, trainer, pl_module: MoGlowModule, name: str) -> None:
+        if trainer.is_global_zero:
+            metrics = {f"val_{k}": v for k, v in self.last_metrics.items()}
+            save_checkpoint(self.run_dir / name, pl_module.model, step=trainer.global_step, metrics=metrics, **self.payload)
+
+    @torch.no_grad()
+    def validate(self, trainer, pl_module: MoGlowModule) -> dict:
+        """Mean validation NLL without data dropout: {'nll_frame', 'nll_dim'} in nats."""
+        model = pl_module.model
+        shard = Subset(self.val_windows, range(trainer.global_rank, len(self.val_windows), trainer.world_size))
+        totals = torch.zeros(2, dtype=torch.float64, device=pl_module.device)
+        was_training = model.training
+        model.eval()
+        with trainer.precision_plugin.forward_context():
+            for batch in DataLoader(shard, batch_size=pl_module.config.batch_size):
+                batch = {k: v.to(pl_module.device) for k, v in batch.items()}
+                ll = model.log_likelihood(*pl_module.inputs(batch))
+                totals += torch.stack([-ll.sum().double(), torch.tensor(ll.numel(), device=ll.device).double()])
+        model.train(was_training)
+        totals = trainer.strategy.reduce(totals, reduce_op="sum")
+        nll = float(totals[0] / totals[1])
+        return {"nll_frame": nll, "nll_dim": nll / model.config.motion_dim}
+
+    @torch.no_grad()
+    def write_samples(self, pl_module: MoGlowModule, step: int) -> None:
+        """One BVH per development input, each with its own fixed seed (so steps compare)."""
+        folder = self.run_dir / "samples"
+        folder.mkdir(exist_ok=True)
+        model, device = pl_module.model, pl_module.device
+        start = torch.zeros(model.config.motion_dim, device=device)  # the feature mean pose
+        was_training = model.training
+        model.eval()
+        for k, (name, speech, style) in enumerate(self.dev_inputs):
+            batch = {"motion": None, "speech": torch.from_numpy(speech)[None].to(device),
+                     "style": torch.from_numpy(style)[None].to(device)}
+            _, speech_t, style_t = pl_module.inputs(batch)
+            generator = torch.Generator(device=device).manual_seed(step_seed(pl_module.config.seed, k, stream=1))
+            features = model.sample(speech_t, style_t, start, generator=generator)[0]
+            motion = self.pipeline.inverse(features.float().cpu().numpy().astype(np.float64))
+            write_bvh(motion, folder / f"step{step:07d}_{name}.bvh")
+        model.train(was_training)
+
+
+class StepProgressBar(TQDMProgressBar):
+    """Lightning's tqdm bar counting optimiser steps out of max_steps (the training loader is
+    endless), showing the loss; tqdm's rate is steps per second."""
+
+    def get_metrics(self, trainer, pl_module):
+        metrics = super().get_metrics(trainer, pl_module)
+        metrics.pop("v_num", None)
+        return metrics
+
+    def on_train_epoch_start(self, trainer, *_):
+        super().on_train_epoch_start(trainer)
+        self.train_progress_bar.reset(total=trainer.max_steps)
+        self.train_progress_bar.n = trainer.global_step
+        self.train_progress_bar.set_description("train")
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+        bar = self.train_progress_bar
+        bar.n = trainer.global_step
+        if trainer.global_step % self.refresh_rate == 0 or trainer.global_step >= trainer.max_steps:
+            bar.set_postfix(self.get_metrics(trainer, pl_module), refresh=False)
+            bar.refresh()

@@ -1,0 +1,168 @@
+"""The moglow checkpoint: a dict of plain tensors and JSON-able values, nothing else.
+
+Keys: format_version, moglow_version, model_config, state_dict (name -> tensor), pipeline
+(MotionPipeline.to_dict()), speech_config (SpeechFeatureConfig.to_dict()), style (names,
+channel definitions, percentiles, window_seconds), train_config, step, metrics. It loads with
+torch.load(weights_only=True), so a checkpoint from a stranger cannot run code. Writes are
+atomic (temporary file in the same folder, then rename).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+import moglow
+from moglow.audio.features import SpeechFeatureConfig
+from moglow.errors import CheckpointError, MoglowError
+from moglow.model.config import MoGlowConfig
+from moglow.model.moglow import MoGlow
+from moglow.motion.pipeline import MotionPipeline
+from moglow.training.presets import TrainConfig
+
+FORMAT_VERSION = 1
+KEYS = ("format_version", "moglow_version", "model_config", "state_dict", "pipeline", "speech_config",
+        "style", "train_config", "step", "metrics")
+
+
+@dataclass
+class Checkpoint:
+    """A loaded checkpoint: `model` (MoGlow with its weights, eval mode, on CPU) and what
+    synthesis needs with it. style: {'names', 'channels', 'percentiles', 'window_seconds'};
+    metrics: validation figures at `step` (e.g. 'val_nll_frame', nats)."""
+
+    model: MoGlow
+    model_config: MoGlowConfig
+    pipeline: MotionPipeline
+    speech_config: SpeechFeatureConfig
+    style: dict
+    train_config: TrainConfig
+    step: int
+    metrics: dict
+
+
+def atomic_save(obj, path: str | os.PathLike) -> None:
+    """torch.save `obj` to `path` through a temporary file in the same folder and a rename."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        torch.save(obj, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def checkpoint_dict(model: MoGlow, pipeline: dict, speech_config: dict, style: dict, train_config: dict,
+                    step: int, metrics: dict | None = None) -> dict:
+    """The checkpoint of `model` (weights copied to CPU) with its JSON-able companions."""
+    plain = {"pipeline": pipeline, "speech_config": speech_config, "style": style,
+             "train_config": train_config, "metrics": metrics or {}}
+    plain = json.loads(json.dumps(plain))  # fails early on anything that is not plain data
+    return {
+        "format_version": FORMAT_VERSION,
+        "moglow_version": moglow.__version__,
+        "model_config": model.config.to_dict(),
+        "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
+        "step": int(step),
+        **plain,
+    }
+
+
+def save_checkpoint(path: str | os.PathLike, model: MoGlow, pipeline: dict, speech_config: dict, style: dict,
+                    train_config: dict, step: int, metrics: dict | None = None) -> Path:
+    """Write a checkpoint atomically; returns its path."""
+    atomic_save(checkpoint_dict(model, pipeline, speech_config, style, train_config, step, metrics), path)
+    return Path(path)
+
+
+def read_checkpoint_dict(path: str | os.PathLike) -> dict:
+    """The raw checkpoint dict, loaded with weights_only=True and checked for format and keys."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint file; give the best.pt or last.pt of a training run")
+    try:
+        d = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        raise CheckpointError(
+            f"{path}: holds objects other than tensors and plain values, which moglow checkpoints never do "
+            f"({str(e).splitlines()[0]}); it was not written by moglow and is not loaded for safety"
+        ) from None
+    except (RuntimeError, EOFError, OSError, zipfile.BadZipFile, ValueError) as e:
+        raise CheckpointError(
+            f"{path}: not a readable checkpoint ({str(e).splitlines()[0] if str(e) else type(e).__name__}); "
+            "the file is truncated or corrupt: use another checkpoint of the run (last.pt or best.pt)"
+        ) from None
+    if not isinstance(d, dict) or "format_version" not in d:
+        raise CheckpointError(f"{path}: not a moglow checkpoint (no format_version); give a run's best.pt or last.pt")
+    if d["format_version"] != FORMAT_VERSION:
+        raise CheckpointError(
+            f"{path}: format_version {d['format_version']!r}, but this moglow reads checkpoint format "
+            f"{FORMAT_VERSION}; use the moglow version that wrote it ({d.get('moglow_version', 'unknown')}) or retrain"
+        )
+    missing = [k for k in KEYS if k not in d]
+    if missing:
+        raise CheckpointError(f"{path}: checkpoint lacks {', '.join(missing)}; the file is damaged: retrain or use another")
+    return d
+
+
+def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
+    """Load a checkpoint written by `save_checkpoint` (CheckpointError if it is missing,
+    corrupt, unsafe or of another format version)."""
+    d = read_checkpoint_dict(path)
+    try:
+        model_config = MoGlowConfig.from_dict(d["model_config"], source=f"{path}: model_config")
+        model = MoGlow(model_config)
+        model.load_state_dict(d["state_dict"])
+        return Checkpoint(
+            model=model.eval(),
+            model_config=model_config,
+            pipeline=MotionPipeline.from_dict(d["pipeline"]),
+            speech_config=SpeechFeatureConfig.from_dict(d["speech_config"]),
+            style=d["style"],
+            train_config=TrainConfig.from_dict(d["train_config"], source=f"{path}: train_config"),
+            step=int(d["step"]),
+            metrics=dict(d["metrics"]),
+        )
+    except (MoglowError, RuntimeError, KeyError, TypeError, ValueError) as e:
+        if isinstance(e, CheckpointError):
+            raise
+        raise CheckpointError(f"{path}: inconsistent checkpoint ({str(e).splitlines()[0]}); retrain or use another") from None
+
+
+def describe_checkpoint(path: str | os.PathLike) -> str:
+    """A summary for `moglow inspect CHECKPOINT`: training, model, motion, speech and style."""
+    ckpt = load_checkpoint(path)
+    m, t = ckpt.model_config, ckpt.train_config
+    parameters = sum(p.numel() for p in ckpt.model.parameters())
+    pipe, speech, style = ckpt.pipeline, ckpt.speech_config, ckpt.style
+    metrics = ", ".join(f"{k} {v:.4f}" for k, v in sorted(ckpt.metrics.items())) or "none"
+    lines = [
+        f"{path}: moglow checkpoint (format {FORMAT_VERSION})",
+        f"  training: preset {t.preset}, step {ckpt.step} of {t.max_steps}, batch {t.batch_size} x "
+        f"{t.window_frames} frames, peak lr {t.lr:g}",
+        f"  validation: {metrics}",
+        f"  model: MoGlow, K={m.num_steps} flow steps, {m.conditioner.upper()} {m.lstm_layers} x {m.hidden}, "
+        f"{m.linear} linear, {m.prior} prior, {parameters:,} parameters",
+        f"  control: tau={m.tau} past poses (data dropout {m.data_dropout:g}), speech t-{m.tau}..t+{m.lookahead}, "
+        f"{m.style_dim} style channel(s); {m.control_dim} channels",
+        f"  motion: {m.motion_dim} features at {pipe.config.fps:g} fps, joints {pipe.config.joints}, "
+        f"root {pipe.config.root}, skeleton of {pipe.skeleton.num_joints} joints",
+        f"  speech: {speech.num_features} features ({speech.num_mels} log-mel bands, {speech.fmin:g}-{speech.fmax:g} Hz, "
+        f"mfcc {speech.mfcc}, prosody {'on' if speech.prosody else 'off'}) at {speech.fps:g} fps",
+    ]
+    if style["names"]:
+        for name in style["names"]:
+            qs = style["percentiles"].get(name, {})
+            listed = ", ".join(f"{q}%={v:.3g}" for q, v in sorted(qs.items(), key=lambda kv: float(kv[0])))
+            lines.append(f"  style {name}: {listed or 'no percentiles'}")
+    else:
+        lines.append("  style: none (speech only, MG)")
+    return "\n".join(lines)
+

@@ -1,0 +1,121 @@
+"""The LightningModule: teacher-forced NLL, Adam + Noam, two-stage gradient clipping.
+
+Randomness is a function of the step: the batch of optimiser step s on rank r holds dataset
+items that depend only on (seed, s, r) (`StepBatchSampler`), and its data-dropout mask is drawn
+from a generator seeded by (seed, s, r). Nothing random lives in global RNG state, so resuming
+from step s continues exactly, on any number of ranks.
+"""
+
+from __future__ import annotations
+
+import lightning.pytorch as pl
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset, Sampler
+
+from moglow.errors import MoglowError
+from moglow.model.moglow import MoGlow
+from moglow.training.presets import TrainConfig
+from moglow.training.schedule import noam_scheduler
+
+
+class TrainingDiverged(MoglowError):
+    """The loss or the gradients became NaN or infinite."""
+
+
+def step_seed(seed: int, step: int, rank: int = 0, stream: int = 0) -> int:
+    """A 63-bit seed mixed from non-negative (seed, step, rank) for random `stream` (0: data
+    dropout, 1: development samples)."""
+    return int(np.random.SeedSequence([stream, seed, step, rank]).generate_state(1, np.uint64)[0] >> np.uint64(1))
+
+
+class EpochIndexed(Dataset):
+    """Item g of a WindowDataset-like `windows` (with set_epoch) read as item g % n of epoch g // n."""
+
+    def __init__(self, windows):
+        self.windows = windows
+
+    def __getitem__(self, g: int):
+        epoch, i = divmod(int(g), len(self.windows))
+        self.windows.set_epoch(epoch)
+        return self.windows[i]
+
+
+class StepBatchSampler(Sampler):
+    """Endless batches of global item indices: step s, rank r gets ((s * world + r) * B + j),
+    j < B. `start_step` is the first step yielded (the resumed step)."""
+
+    def __init__(self, batch_size: int, start_step: int = 0, rank: int = 0, world_size: int = 1):
+        self.batch_size, self.start_step, self.rank, self.world_size = batch_size, start_step, rank, world_size
+
+    def __iter__(self):
+        s = self.start_step
+        while True:
+            first = (s * self.world_size + self.rank) * self.batch_size
+            yield list(range(first, first + self.batch_size))
+            s += 1
+
+
+class MoGlowModule(pl.LightningModule):
+    """Trains `model` on batches {'motion', 'speech', 'style'} (B, W, .) of `train_windows`.
+
+    style_columns: the corpus style channels the model takes (empty: speech only). start_step:
+    the step training starts from (the resumed step; Lightning restores the rest).
+    """
+
+    def __init__(self, model: MoGlow, config: TrainConfig, train_windows, style_columns: list[int],
+                 start_step: int = 0):
+        super().__init__()
+        self.model = model
+        self.config = config
+        self.train_windows = train_windows
+        self.register_buffer("style_columns", torch.tensor(style_columns, dtype=torch.long), persistent=False)
+        self.start_step = start_step
+
+    def inputs(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """(motion, speech, style or None) of a batch, style restricted to the model's channels."""
+        style = batch["style"].index_select(-1, self.style_columns) if len(self.style_columns) else None
+        return batch["motion"], batch["speech"], style
+
+    def train_dataloader(self) -> DataLoader:
+        sampler = StepBatchSampler(self.config.batch_size, self.start_step, self.global_rank, self.trainer.world_size)
+        return DataLoader(
+            EpochIndexed(self.train_windows), batch_sampler=sampler, num_workers=self.config.num_workers,
+            pin_memory=self.device.type == "cuda", persistent_workers=self.config.num_workers > 0,
+        )
+
+    def training_step(self, batch, batch_idx):
+        generator = torch.Generator(device=self.device)
+        generator.manual_seed(step_seed(self.config.seed, self.global_step, self.global_rank))
+        ll = self.model.log_likelihood(*self.inputs(batch), dropout=True, generator=generator)
+        nll_frame = -ll.mean()
+        loss = nll_frame / self.model.config.motion_dim
+        if self.trainer.strategy.reduce_boolean_decision(not bool(torch.isfinite(loss)), all=False):
+            raise TrainingDiverged(
+                f"training diverged at step {self.global_step}: the loss is {loss.item()} (NaN or infinite). "
+                "The last checkpoint in the run folder is intact: lower --set lr=..., tighten "
+                "--set grad_clip_norm=..., and restart or --resume from it"
+            )
+        self.log("loss", loss, prog_bar=True)
+        self.log("train/nll_frame", nll_frame)
+        self.log("lr", self.trainer.optimizers[0].param_groups[0]["lr"])
+        return loss
+
+    def configure_gradient_clipping(self, optimizer, gradient_clip_val=None, gradient_clip_algorithm=None):
+        """Clip each gradient entry to +-grad_clip_value, then the total norm to grad_clip_norm;
+        a non-finite gradient stops training."""
+        params = [p for p in self.model.parameters() if p.grad is not None]
+        if self.config.grad_clip_value > 0:
+            torch.nn.utils.clip_grad_value_(params, self.config.grad_clip_value)
+        norm = torch.nn.utils.clip_grad_norm_(params, self.config.grad_clip_norm or float("inf"))
+        if not torch.isfinite(norm):
+            raise TrainingDiverged(
+                f"training diverged at step {self.global_step}: a gradient is NaN or infinite. The last "
+                "checkpoint in the run folder is intact: lower --set lr=... and restart or --resume from it"
+            )
+        self.log("train/grad_norm", norm)
+
+    def configure_optimizers(self):
+        optimizer = torch.optim.Adam(self.model.parameters(), lr=self.config.lr)
+        scheduler = noam_scheduler(optimizer, self.config.warmup_steps, self.config.lr, self.config.lr_floor)
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}

@@ -1,0 +1,39 @@
+"""The resume state: Lightning's training state saved as plain tensors and values.
+
+Lightning's checkpoint dict (weights, optimiser and schedule states, loop counters, callback
+states) holds nothing but tensors, numbers, strings and containers, so this CheckpointIO saves
+it atomically with torch.save and loads it with weights_only=True: resuming a run never
+unpickles code.
+"""
+
+from __future__ import annotations
+
+import pickle
+import zipfile
+
+import torch
+from lightning.pytorch.plugins.io import TorchCheckpointIO
+
+from moglow.errors import CheckpointError
+from moglow.training.checkpoint import atomic_save
+
+
+class SafeCheckpointIO(TorchCheckpointIO):
+    """Atomic saves; weights_only loads (CheckpointError if the file is unreadable)."""
+
+    def save_checkpoint(self, checkpoint, path, storage_options=None) -> None:
+        atomic_save(checkpoint, path)
+
+    def load_checkpoint(self, path, map_location=None, weights_only=None):
+        return load_resume_state(path, map_location)
+
+
+def load_resume_state(path, map_location=None) -> dict:
+    """A run's resume.pt, loaded with weights_only=True."""
+    try:
+        return torch.load(path, map_location=map_location or "cpu", weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, OSError, zipfile.BadZipFile) as e:
+        raise CheckpointError(
+            f"{path}: unreadable resume state ({str(e).splitlines()[0]}); this run cannot be resumed. "
+            "Its best.pt and last.pt remain usable for synthesis; to train again, start a new run with another --out"
+        ) from None

@@ -1,0 +1,205 @@
+"""`moglow train`: fit a MoGlow on a prepared corpus; the run folder holds everything.
+
+Run folder: config.json (the final train and model configs), best.pt (lowest validation NLL)
+and last.pt (moglow checkpoints, see `checkpoint.py`), resume.pt (the full training state),
+logs/metrics.csv (and logs/tensorboard when tensorboard is installed), samples/*.bvh.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import warnings
+from dataclasses import replace
+from pathlib import Path
+
+import lightning.pytorch as pl
+import numpy as np
+import torch
+from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
+from torch.utils.data import Subset, default_collate
+
+from moglow.data.corpus import Corpus
+from moglow.data.windows import OrderedWindowDataset, WindowDataset
+from moglow.errors import CheckpointError, ConfigError
+from moglow.model.moglow import MoGlow
+from moglow.training.callbacks import BEST, RESUME, RunMonitor, StepProgressBar
+from moglow.training.module import EpochIndexed, MoGlowModule
+from moglow.training.presets import TrainConfig, apply_overrides, parse_style, preset_config
+from moglow.training.resume import SafeCheckpointIO, load_resume_state
+
+DEFAULT_PRESET = "cpu-small"
+CONFIG = "config.json"
+RUN_FILES = (CONFIG, BEST, "last.pt", RESUME)
+
+
+def train(corpus_dir: str | os.PathLike, out_dir: str | os.PathLike, preset: str | None = None,
+          style: str | list[str] | None = None, overrides: list[str] = (), resume: bool = False) -> Path:
+    """Train on the corpus at `corpus_dir` into the run folder `out_dir`; returns best.pt.
+
+    preset: tiny, cpu-small (default), preferred or paper; style: style channel names of the
+    corpus ('height,speed' or a list; None: speech only); overrides: 'key=value' TrainConfig
+    changes; resume: continue the run in `out_dir` from its resume.pt, exactly (its saved
+    config, then `overrides`, e.g. a larger max_steps).
+    """
+    out = Path(out_dir)
+    config = _run_config(out, preset, style, list(overrides), resume)
+    corpus = Corpus.load(corpus_dir)
+    style_columns = _style_columns(config.style, corpus)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(config.threads or threads)
+    try:
+        return _fit(corpus, Path(corpus_dir), out, config, style_columns, resume)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _fit(corpus: Corpus, corpus_dir: Path, out: Path, config: TrainConfig, style_columns: list[int],
+         resume: bool) -> Path:
+    """Build the model, data and trainer of a run and fit; returns best.pt."""
+    dims = corpus.dims()
+    model_config = config.model_config(dims["motion"], dims["speech"], len(style_columns))
+    model = MoGlow(model_config, generator=config.seed)
+    norm = corpus.manifest["normalisation"]
+    model.set_normalisation(norm["speech"]["mean"], norm["speech"]["std"],
+                            np.asarray(norm["style"]["mean"])[style_columns], np.asarray(norm["style"]["std"])[style_columns])
+    train_windows = WindowDataset(corpus, "train", config.window_frames, config.seed)
+    val_windows = _validation_windows(corpus, config)
+
+    start_step = 0
+    if resume:
+        start_step = _check_resumable(out, model_config)
+    else:
+        batch = default_collate([EpochIndexed(train_windows)[g] for g in range(config.batch_size)])
+        style_t = batch["style"][..., style_columns] if style_columns else None
+        model.data_init(batch["motion"], batch["speech"], style_t)
+    out.mkdir(parents=True, exist_ok=True)
+    _write_json(out / CONFIG, {"train": config.to_dict(), "model": model_config.to_dict(),
+                               "corpus": str(corpus_dir.resolve())})
+
+    payload = {
+        "pipeline": json.loads((corpus.directory / "pipeline.json").read_text()),
+        "speech_config": corpus.manifest["speech"],
+        "style": _style_entry(corpus, config.style),
+        "train_config": config.to_dict(),
+    }
+    monitor = RunMonitor(out, payload, val_windows, _dev_inputs(corpus, config), corpus.pipeline)
+    module = MoGlowModule(model, config, train_windows, style_columns, start_step)
+    trainer = _trainer(out, config, monitor)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*exists and is not empty.*")
+        trainer.fit(module, ckpt_path=out / RESUME if resume else None, weights_only=True)
+    if trainer.interrupted:
+        raise KeyboardInterrupt(f"training interrupted at step {trainer.global_step}; continue with --resume")
+    return out / BEST
+
+
+def _run_config(out: Path, preset: str | None, style, overrides: list[str], resume: bool) -> TrainConfig:
+    """The new run's config (preset, style, overrides), or the resumed run's saved one."""
+    if not resume:
+        existing = [name for name in RUN_FILES if (out / name).exists()]
+        if existing:
+            raise ConfigError(
+                f"{out} already holds a training run ({', '.join(existing)}); continue it with --resume, "
+                "or choose another --out folder"
+            )
+        config = preset_config(preset or DEFAULT_PRESET)
+        config = replace(config, style=parse_style(style))
+        return apply_overrides(config, overrides)
+    path = out / CONFIG
+    if not path.is_file():
+        raise ConfigError(f"{path} is missing: {out} holds no run to resume; start it without --resume")
+    try:
+        saved = TrainConfig.from_dict(json.loads(path.read_text())["train"], source=str(path))
+    except (json.JSONDecodeError, KeyError, TypeError) as e:
+        raise ConfigError(f"{path}: unreadable run config ({e}); start a new run with another --out") from None
+    if preset is not None and preset != saved.preset:
+        raise ConfigError(f"--preset {preset}: the run in {out} was trained with preset {saved.preset!r}; "
+                          "omit --preset when resuming")
+    if style is not None and parse_style(style) != saved.style:
+        raise ConfigError(f"--style {style}: the run in {out} was trained with style "
+                          f"{','.join(saved.style) or '(none)'}; omit --style when resuming")
+    return apply_overrides(saved, overrides)
+
+
+def _check_resumable(out: Path, model_config) -> int:
+    """The step resume.pt holds, after checking the corpus gives the saved model's sizes."""
+    path = out / RESUME
+    if not path.is_file():
+        raise CheckpointError(f"{path} is missing: the run saved no resume state yet; start it again without --resume")
+    saved = json.loads((out / CONFIG).read_text())["model"]
+    if saved != model_config.to_dict():
+        changed = sorted(k for k in saved if saved[k] != model_config.to_dict().get(k))
+        raise ConfigError(
+            f"{out / CONFIG}: the resumed model differs from the saved one in {', '.join(changed)}; "
+            "resume on the same corpus and without --set changes to the model"
+        )
+    return int(load_resume_state(path)["global_step"])
+
+
+def _style_columns(names: tuple[str, ...], corpus: Corpus) -> list[int]:
+    channels = corpus.style_names
+    unknown = [n for n in names if n not in channels]
+    if unknown:
+        raise ConfigError(
+            f"--style {','.join(names)}: {', '.join(unknown)} not in the corpus {corpus.directory}; "
+            f"its style channels are: {', '.join(channels) or 'none'}"
+        )
+    return [channels.index(n) for n in names]
+
+
+def _style_entry(corpus: Corpus, names: tuple[str, ...]) -> dict:
+    """The checkpoint's style record: the model's channels, their definitions and percentiles."""
+    info = corpus.manifest["style"]
+    return {
+        "names": list(names),
+        "channels": [c for c in info["channels"] if c["name"] in names],
+        "percentiles": {n: info["percentiles"][n] for n in names if n in info["percentiles"]},
+        "window_seconds": info.get("window_seconds"),
+    }
+
+
+def _validation_windows(corpus: Corpus, config: TrainConfig):
+    """At most config.val_windows fixed validation windows, spread evenly over the split."""
+    windows = OrderedWindowDataset(corpus, "val", config.window_frames)
+    picks = np.unique(np.linspace(0, len(windows) - 1, min(len(windows), config.val_windows)).round().astype(int))
+    return Subset(windows, picks.tolist())
+
+
+def _dev_inputs(corpus: Corpus, config: TrainConfig) -> list:
+    """(name, speech, style) of up to dev_samples validation excerpts from distinct places."""
+    frames = max(1, round(config.dev_sample_seconds * corpus.fps))
+    picked, seen = [], set()
+    for segment in corpus.segments("val"):
+        key = (segment.take, segment.start_seconds)
+        if key in seen or segment.length <= config.tau + config.lookahead or len(picked) >= config.dev_samples:
+            continue
+        seen.add(key)
+        window = corpus.window(segment, 0, min(frames, segment.length))
+        picked.append((f"{segment.take}_{segment.start_seconds:.0f}s", window["speech"], window["style"]))
+    return picked
+
+
+def _trainer(out: Path, config: TrainConfig, monitor: RunMonitor) -> pl.Trainer:
+    gpu = config.accelerator in ("auto", "gpu", "cuda") and torch.cuda.is_available()
+    precision = config.precision
+    if precision == "auto":
+        precision = "bf16-mixed" if gpu and torch.cuda.is_bf16_supported() else "32-true"
+    loggers = [CSVLogger(out, name="", version="logs")]
+    if importlib.util.find_spec("tensorboard") is not None:
+        loggers.append(TensorBoardLogger(out / "logs", name="", version="tensorboard"))
+    callbacks = [monitor] + ([StepProgressBar()] if config.progress_bar else [])
+    return pl.Trainer(
+        accelerator=config.accelerator, devices=config.devices, num_nodes=config.num_nodes, precision=precision,
+        max_steps=config.max_steps, max_epochs=-1, limit_val_batches=0, num_sanity_val_steps=0,
+        logger=loggers, callbacks=callbacks, enable_progress_bar=config.progress_bar,
+        enable_checkpointing=False, enable_model_summary=False, log_every_n_steps=config.log_every,
+        use_distributed_sampler=False, plugins=[SafeCheckpointIO()], default_root_dir=out,
+    )
+
+
+def _write_json(path: Path, data: dict) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+    os.replace(tmp, path)

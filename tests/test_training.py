@@ -1,0 +1,187 @@
+"""Training: presets and overrides, the Noam schedule, tiny runs, checkpoints, resume, NaN stop."""
+
+import csv
+import json
+import math
+
+import pytest
+import torch
+
+from moglow.errors import CheckpointError, ConfigError
+from moglow.model.moglow import MoGlow
+from moglow.motion.bvh import read_bvh
+from moglow.training.checkpoint import FORMAT_VERSION, describe_checkpoint, load_checkpoint
+from moglow.training.module import TrainingDiverged
+from moglow.training.presets import PRESETS, TrainConfig, apply_overrides, parse_style, preset_config
+from moglow.training.schedule import NoamFactor
+from moglow.training.train import train
+
+# --- configs -----------------------------------------------------------------------------------
+
+
+def test_presets_match_the_paper_sizes():
+    paper, preferred = PRESETS["paper"], PRESETS["preferred"]
+    assert (paper.num_steps, paper.hidden, paper.lstm_layers, paper.tau, paper.lookahead) == (16, 800, 2, 5, 20)
+    assert (paper.data_dropout, paper.lr, paper.lr_floor, paper.batch_size, paper.max_steps) == (
+        0.4, 1.5e-3, 1.5e-4, 60, 160_000)
+    assert (preferred.hidden, preferred.batch_size, preferred.max_steps, preferred.num_steps) == (512, 80, 80_000, 16)
+    assert all(p.window_frames == 95 for name, p in PRESETS.items() if name != "tiny")
+    with pytest.raises(ConfigError, match="cpu-small"):
+        preset_config("huge")
+
+
+def test_overrides_are_typed_and_checked():
+    cfg = apply_overrides(PRESETS["tiny"], ["batch_size=7", "lr=1e-3", "progress_bar=false",
+                                            "style=height,speed", "accelerator=cpu", "max_steps=1e3"])
+    assert (cfg.batch_size, cfg.lr, cfg.progress_bar, cfg.style, cfg.accelerator, cfg.max_steps) == (
+        7, 1e-3, False, ("height", "speed"), "cpu", 1000)
+    with pytest.raises(ConfigError, match="valid: .*batch_size"):
+        apply_overrides(cfg, ["batchsize=3"])
+    with pytest.raises(ConfigError, match="whole number"):
+        apply_overrides(cfg, ["batch_size=2.5"])
+    with pytest.raises(ConfigError, match="true or false"):
+        apply_overrides(cfg, ["progress_bar=maybe"])
+    with pytest.raises(ConfigError, match="key=value"):
+        apply_overrides(cfg, ["batch_size"])
+    with pytest.raises(ConfigError, match="window_frames"):
+        apply_overrides(cfg, ["window_frames=4"])
+    assert TrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+    assert parse_style(" height, speed ") == ("height", "speed") and parse_style(None) == ()
+    with pytest.raises(ConfigError, match="twice"):
+        parse_style("height,height")
+
+
+def test_noam_schedule():
+    f = NoamFactor(warmup_steps=100, floor_ratio=0.1)
+    assert f(0) == pytest.approx(0.01) and f(49) == pytest.approx(0.5) and f(99) == pytest.approx(1.0)
+    assert f(399) == pytest.approx(0.5)  # sqrt(100 / 400)
+    assert f(10**6) == pytest.approx(0.1)  # the floor
+    rises = [f(s) for s in range(100)]
+    assert rises == sorted(rises)
+
+
+# --- tiny runs ---------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="session")
+def corpus(data_dir, tmp_path_factory):
+    from moglow.data.prepare import prepare_corpus
+
+    return prepare_corpus(data_dir / "zeggs-9j", tmp_path_factory.mktemp("corpus") / "zeggs-9j", progress=False)
+
+
+QUIET = ["progress_bar=false"]
+
+
+def _losses(run):
+    with open(run / "logs" / "metrics.csv") as f:
+        rows = [r for r in csv.DictReader(f) if r["loss"]]
+    return [(int(r["step"]), float(r["loss"])) for r in rows]
+
+
+def _state(path):
+    return torch.load(path, weights_only=True)["state_dict"]
+
+
+@pytest.fixture(scope="session")
+def tiny_run(corpus, tmp_path_factory):
+    run = tmp_path_factory.mktemp("runs") / "tiny"
+    best = train(corpus, run, preset="tiny", style="height,speed", overrides=QUIET + ["max_steps=40"])
+    return run, best
+
+
+def test_tiny_run_writes_a_run_folder_and_learns(tiny_run):
+    run, best = tiny_run
+    assert best == run / "best.pt" and best.is_file() and (run / "last.pt").is_file()
+    saved = json.loads((run / "config.json").read_text())
+    assert saved["train"]["style"] == ["height", "speed"] and saved["train"]["max_steps"] == 40
+    assert saved["model"]["style_dim"] == 2
+    with open(run / "logs" / "metrics.csv") as f:
+        val = [float(r["val/nll_frame"]) for r in csv.DictReader(f) if r["val/nll_frame"]]
+    assert len(set(val)) >= 3 and val[-1] < val[0], val
+    samples = sorted((run / "samples").glob("*.bvh"))
+    assert len(samples) == 4  # one development sample per validation (steps 10, 20, 30, 40)
+    motion = read_bvh(samples[-1])
+    assert motion.num_frames == 20 and motion.skeleton.num_joints == 9
+
+
+def test_checkpoint_round_trip(tiny_run, corpus):
+    run, best = tiny_run
+    for name in ("best.pt", "last.pt", "resume.pt"):
+        torch.load(run / name, weights_only=True)  # no pickled objects anywhere
+    ckpt = load_checkpoint(run / "last.pt")
+    assert ckpt.step == 40 and ckpt.train_config.preset == "tiny"
+    assert ckpt.style["names"] == ["height", "speed"] and set(ckpt.style["percentiles"]) == {"height", "speed"}
+    assert ckpt.model_config.motion_dim == ckpt.pipeline.num_features == 24
+    assert ckpt.speech_config.num_features == ckpt.model_config.speech_dim
+    for k, v in _state(run / "last.pt").items():
+        torch.testing.assert_close(ckpt.model.state_dict()[k], v, rtol=0, atol=0)
+    assert math.isfinite(ckpt.metrics["val_nll_frame"])
+    text = describe_checkpoint(best)
+    assert "K=2" in text and "style height" in text and "step" in text
+    # The loaded model samples.
+    speech = torch.zeros(1, 12, ckpt.model_config.speech_dim)
+    style = torch.zeros(1, 12, 2)
+    out = ckpt.model.sample(speech, style, torch.zeros(24), generator=torch.Generator().manual_seed(0))
+    assert out.shape == (1, 12, 24) and torch.isfinite(out).all()
+
+
+def test_bad_checkpoints_raise_checkpoint_error(tiny_run, tmp_path):
+    run, _ = tiny_run
+    d = torch.load(run / "best.pt", weights_only=True)
+    torch.save({**d, "format_version": FORMAT_VERSION + 1}, tmp_path / "future.pt")
+    with pytest.raises(CheckpointError, match="format_version"):
+        load_checkpoint(tmp_path / "future.pt")
+    (tmp_path / "cut.pt").write_bytes((run / "best.pt").read_bytes()[:1000])
+    with pytest.raises(CheckpointError, match="corrupt"):
+        load_checkpoint(tmp_path / "cut.pt")
+    torch.save({"format_version": FORMAT_VERSION, "evil": MoGlow}, tmp_path / "pickled.pt")
+    with pytest.raises(CheckpointError, match="not loaded for safety"):
+        load_checkpoint(tmp_path / "pickled.pt")
+    with pytest.raises(CheckpointError, match="no such"):
+        load_checkpoint(tmp_path / "missing.pt")
+
+
+def test_run_errors(tiny_run, corpus, tmp_path):
+    run, _ = tiny_run
+    with pytest.raises(ConfigError, match="already holds a training run"):
+        train(corpus, run, preset="tiny")
+    with pytest.raises(ConfigError, match="height, speed, radius, symmetry"):
+        train(corpus, tmp_path / "r", preset="tiny", style="hieght")
+    with pytest.raises(ConfigError, match="preset 'tiny'"):
+        train(corpus, run, preset="paper", resume=True)
+    with pytest.raises(ConfigError, match="no run to resume"):
+        train(corpus, tmp_path / "none", preset="tiny", resume=True)
+
+
+def test_resume_continues_exactly(corpus, tmp_path):
+    """20 steps in one go == 10 steps, resume, 10 more: same losses and weights."""
+    common = QUIET + ["checkpoint_every=10", "val_every=10", "log_every=1"]
+    straight = train(corpus, tmp_path / "straight", preset="tiny", overrides=common + ["max_steps=20"]).parent
+    split = tmp_path / "split"
+    train(corpus, split, preset="tiny", overrides=common + ["max_steps=10"])
+    train(corpus, split, overrides=["max_steps=20"], resume=True)
+    a, b = dict(_losses(straight)), dict(_losses(split))
+    assert sorted(a) == sorted(b) == list(range(0, 20))
+    for step in a:
+        assert a[step] == pytest.approx(b[step], rel=1e-5, abs=1e-6), step
+    for k, v in _state(straight / "last.pt").items():
+        torch.testing.assert_close(_state(split / "last.pt")[k], v, rtol=1e-5, atol=1e-6)
+    assert load_checkpoint(split / "best.pt").step == load_checkpoint(straight / "best.pt").step
+
+
+def test_nan_loss_stops_and_keeps_the_last_checkpoint(corpus, tmp_path, monkeypatch):
+    real = MoGlow.log_likelihood
+    calls = {"n": 0}
+
+    def poisoned(self, *args, **kwargs):
+        ll = real(self, *args, **kwargs)
+        calls["n"] += 1 if self.training else 0
+        return ll * float("nan") if calls["n"] > 13 else ll
+
+    monkeypatch.setattr(MoGlow, "log_likelihood", poisoned)
+    with pytest.raises(TrainingDiverged, match="step 13.*NaN"):
+        train(corpus, tmp_path / "nan", preset="tiny", overrides=QUIET)
+    ckpt = load_checkpoint(tmp_path / "nan" / "last.pt")
+    assert ckpt.step == 10
+    assert all(torch.isfinite(p).all() for p in ckpt.model.parameters())
