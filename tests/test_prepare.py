@@ -15,6 +15,7 @@ from moglow.audio import SpeechFeatureConfig, load_wav, speech_features
 from moglow.data import Corpus, WindowDataset, describe_corpus, find_takes, parse_split, prepare_corpus
 from moglow.data.splits import SplitRange, default_split, take_timelines
 from moglow.errors import ConfigError, CorpusError
+from moglow.motion.bvh import read_bvh
 from moglow.style import style_signals
 
 FPS = 60
@@ -37,7 +38,7 @@ def bvh_text(seconds: float, seed: int, arm_z: float = 0.0) -> str:
             lines.append("\t" * depth + "}")
 
     for j, (name, parent, offset) in enumerate(JOINTS):
-        d = 0 if parent < 0 else next(i for i in range(1, 10) if _depth(parent) == i - 1)
+        d = _depth(j)
         close_to(d)
         tab = "\t" * d
         lines += [f"{tab}{'ROOT' if parent < 0 else 'JOINT'} {name}", tab + "{",
@@ -202,8 +203,6 @@ def test_mirrored_copies_get_their_own_style_height_follows_the_left_hand(two_ta
     # speed, radius and symmetry do not change when a symmetric skeleton is mirrored
     np.testing.assert_allclose(mirrored[:, 1:], original[:, 1:], rtol=1e-4, atol=1e-3)
     mirrored = mirrored[:, 0]
-    from moglow.motion.bvh import read_bvh
-
     pipeline = corpus.pipeline
     seq = pipeline.to_target_rate(read_bvh(two_takes[0] / "b_take.bvh"))[0]
     right, left = pipeline.hand_joints

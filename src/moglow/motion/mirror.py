@@ -1,8 +1,11 @@
 """Left/right mirroring across the character's sagittal plane.
 
-The reflection M negates the lateral axis a (0, 1 or 2). A rotation R reflects to M R M: the
-rotation by the same angle about -M n, so a quaternion (x, y, z, w) keeps its a-component and
-w and negates the other two. Mirroring a take swaps each joint j with its partner j*:
+The reflection M negates the lateral axis a (0, 1 or 2). A rotation R by angle t about the
+unit axis n reflects to M R M, again a rotation (det = +1). For any vector v, M R M v rotates
+v by t about M n with the handedness reversed (M (n x Mv) = -(Mn) x v), i.e. by t about
+-M n. The quaternion (n sin(t/2), cos(t/2)) therefore becomes (-M n sin(t/2), cos(t/2)):
+the a-component and w are kept and the other two negated. Mirroring a take swaps each joint
+j with its partner j*:
 
     world rotation  G'_j = M G_j* M C_j,     local rotation  R'_j = C_p^-1 (M R_j* M) C_j,
     translation     t'_j = C_p^-1 M t_j*     (joints with position channels; p = parent of j),
@@ -54,7 +57,8 @@ def lateral_axis(skeleton: Skeleton, pairs: np.ndarray | None = None) -> int:
 
 def forward_direction(skeleton: Skeleton, pairs: np.ndarray | None = None) -> np.ndarray:
     """(3,) unit vector: the direction the rest pose faces, in the root's frame, Y up:
-    left x up, with left the side where the joints named left lie along the lateral axis."""
+    left x up, with left the side where the joints named left lie along the lateral axis
+    (+axis if no joint is named left)."""
     pairs = _paired(skeleton, pairs)
     axis = lateral_axis(skeleton, pairs)
     if axis == 1:

@@ -10,14 +10,13 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
-import warnings
 from dataclasses import replace
 from pathlib import Path
 
 import lightning.pytorch as pl
 import numpy as np
 import torch
-from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
+from lightning.pytorch.loggers import TensorBoardLogger
 from torch.utils.data import Subset, default_collate
 
 from moglow.data.corpus import Corpus
@@ -25,6 +24,7 @@ from moglow.data.windows import OrderedWindowDataset, WindowDataset
 from moglow.errors import CheckpointError, ConfigError
 from moglow.model.moglow import MoGlow
 from moglow.training.callbacks import BEST, RESUME, RunMonitor, StepProgressBar
+from moglow.training.csvlog import RunCSVLogger
 from moglow.training.module import EpochIndexed, MoGlowModule
 from moglow.training.presets import TrainConfig, apply_overrides, parse_style, preset_config
 from moglow.training.resume import SafeCheckpointIO, load_resume_state
@@ -86,10 +86,8 @@ def _fit(corpus: Corpus, corpus_dir: Path, out: Path, config: TrainConfig, style
     }
     monitor = RunMonitor(out, payload, val_windows, _dev_inputs(corpus, config), corpus.pipeline)
     module = MoGlowModule(model, config, train_windows, style_columns, start_step)
-    trainer = _trainer(out, config, monitor)
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=".*exists and is not empty.*")
-        trainer.fit(module, ckpt_path=out / RESUME if resume else None, weights_only=True)
+    trainer = _trainer(out, config, monitor, start_step)
+    trainer.fit(module, ckpt_path=out / RESUME if resume else None, weights_only=True)
     if trainer.interrupted:
         raise KeyboardInterrupt(f"training interrupted at step {trainer.global_step}; continue with --resume")
     return out / BEST
@@ -181,12 +179,12 @@ def _dev_inputs(corpus: Corpus, config: TrainConfig) -> list:
     return picked
 
 
-def _trainer(out: Path, config: TrainConfig, monitor: RunMonitor) -> pl.Trainer:
+def _trainer(out: Path, config: TrainConfig, monitor: RunMonitor, start_step: int) -> pl.Trainer:
     gpu = config.accelerator in ("auto", "gpu", "cuda") and torch.cuda.is_available()
     precision = config.precision
     if precision == "auto":
         precision = "bf16-mixed" if gpu and torch.cuda.is_bf16_supported() else "32-true"
-    loggers = [CSVLogger(out, name="", version="logs")]
+    loggers = [RunCSVLogger(out / "logs" / "metrics.csv", start_step)]
     if importlib.util.find_spec("tensorboard") is not None:
         loggers.append(TensorBoardLogger(out / "logs", name="", version="tensorboard"))
     callbacks = [monitor] + ([StepProgressBar()] if config.progress_bar else [])

@@ -1,0 +1,62 @@
+"""A CSV log that survives resuming: fixed columns, rows appended as they are logged.
+
+Lightning's CSVLogger deletes an existing metrics.csv when a run restarts; this one keeps it and
+drops only the rows logged after the resumed step (the interrupted session's tail, which the
+resumed run logs again), so the file reads as one uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+from lightning.pytorch.loggers import Logger
+from lightning.pytorch.utilities import rank_zero_only
+
+COLUMNS = ("step", "loss", "train/nll_frame", "train/grad_norm", "lr", "val/nll_frame", "val/nll_dim")
+
+
+class RunCSVLogger(Logger):
+    """Writes `path` with COLUMNS; metric rows of steps >= `start_step` already there are dropped.
+    `step` is the 0-based index of the batch at which the value was logged."""
+
+    def __init__(self, path: Path, start_step: int = 0):
+        super().__init__()
+        self.path = Path(path)
+        self._start(start_step)
+
+    @rank_zero_only
+    def _start(self, start_step: int) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        rows = []
+        if self.path.is_file():
+            with open(self.path, newline="") as f:
+                rows = [r for r in csv.DictReader(f) if int(r["step"]) < start_step]
+        with open(self.path, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=COLUMNS)
+            writer.writeheader()
+            writer.writerows(rows)
+
+    @property
+    def name(self) -> str:
+        return "csv"
+
+    @property
+    def version(self) -> str:
+        return ""
+
+    @property
+    def log_dir(self) -> str:
+        return str(self.path.parent)
+
+    @rank_zero_only
+    def log_hyperparams(self, params, *args, **kwargs) -> None:
+        """The run's config is in config.json; nothing to add here."""
+
+    @rank_zero_only
+    def log_metrics(self, metrics: dict, step: int | None = None) -> None:
+        row = {k: float(v) for k, v in metrics.items() if k in COLUMNS}
+        if not row:
+            return
+        with open(self.path, "a", newline="") as f:
+            csv.DictWriter(f, fieldnames=COLUMNS).writerow({**row, "step": int(step or 0)})
