@@ -109,7 +109,9 @@ def test_zeggs_values_match_the_file_text(data_dir):
     assert motion.skeleton.offsets[0, 1] == pytest.approx(87.035881)
     assert motion.positions[0, 0, 1] == pytest.approx(87.304039)
     # Joints without position channels sit at their OFFSET in every frame.
-    np.testing.assert_array_equal(motion.positions[:, 1:], np.broadcast_to(motion.skeleton.offsets[1:], (2065, 74, 3)))
+    np.testing.assert_array_equal(
+        motion.positions[:, 1:], np.broadcast_to(motion.skeleton.offsets[1:], (2065, 74, 3))
+    )
 
 
 def test_position_channels_on_every_joint(data_dir):
@@ -119,7 +121,9 @@ def test_position_channels_on_every_joint(data_dir):
     assert all(c[:3] == ("Xposition", "Yposition", "Zposition") for c in motion.skeleton.channels)
     np.testing.assert_array_equal(motion.positions[0], raw[:, :3])
     np.testing.assert_allclose(
-        matrices(motion.rotations[0]), Rotation.from_euler("ZYX", raw[:, 3:], degrees=True).as_matrix(), atol=1e-12
+        matrices(motion.rotations[0]),
+        Rotation.from_euler("ZYX", raw[:, 3:], degrees=True).as_matrix(),
+        atol=1e-12,
     )
 
 
@@ -160,8 +164,16 @@ def test_several_roots():
 
 @pytest.mark.parametrize(
     "frame_time, fps",
-    [("0.016667", 60.0), ("0.0166666667", 60.0), ("0.008333", 120.0), ("0.0333333", 30.0), ("1.6667e-2", 60.0),
-     ("0.04", 25.0), ("0.03", 1 / 0.03), ("0.0335", 1 / 0.0335)],
+    [
+        ("0.016667", 60.0),
+        ("0.0166666667", 60.0),
+        ("0.008333", 120.0),
+        ("0.0333333", 30.0),
+        ("1.6667e-2", 60.0),
+        ("0.04", 25.0),
+        ("0.03", 1 / 0.03),
+        ("0.0335", 1 / 0.0335),
+    ],
 )
 def test_fps_from_frame_time(frame_time, fps):
     assert parse_bvh(VALID.replace("0.0333333", frame_time), "x").fps == pytest.approx(fps, rel=1e-12)
@@ -213,22 +225,56 @@ def cut_lines(text: str, start: int, stop: int | None = None) -> str:
 ERRORS = {
     "empty": ("", 0, "empty"),
     "whitespace only": ("  \n\n\t\n", 0, "empty"),
-    "truncated in a row": (VALID[: VALID.index("0 92 0 0") + len("0 92 0 0")], 21, r"has 4 values, expected 9 .*truncated"),
+    "truncated in a row": (
+        VALID[: VALID.index("0 92 0 0") + len("0 92 0 0")],
+        21,
+        r"has 4 values, expected 9 .*truncated",
+    ),
     "truncated rows": (cut_lines(VALID, 21), 20, "ends after 2 of the 3 frames"),
     "truncated hierarchy": (cut_lines(VALID, 9), 8, "missing '}' closing joint 'Chest'"),
-    "row too long": (VALID.replace("0 91 0 0 0 0 4 5 6", "0 91 0 0 0 0 4 5 6 7"), 20, "10 values, expected 9"),
-    "every row short": (VALID.replace("1 2 3\n", "1 2\n").replace("4 5 6\n", "4 5\n").replace("7 8 9\n", "7 8\n"), 19,
-                        "frame rows have 8 values but the CHANNELS of the hierarchy add up to 9"),
-    "non-numeric": (VALID.replace("0 90 0 0 0 0 1 2 3", "0 90 0 0 0 0 1 abc 3"), 19, r"value 8 \(Chest Yrotation\) 'abc' is not a number"),
-    "nan": (VALID.replace("0 91 0 0 0 0 4 5 6", "0 91 0 0 nan 0 4 5 6"), 20, r"value 5 \(Hips Yrotation\) is nan"),
+    "row too long": (
+        VALID.replace("0 91 0 0 0 0 4 5 6", "0 91 0 0 0 0 4 5 6 7"),
+        20,
+        "10 values, expected 9",
+    ),
+    "every row short": (
+        VALID.replace("1 2 3\n", "1 2\n").replace("4 5 6\n", "4 5\n").replace("7 8 9\n", "7 8\n"),
+        19,
+        "frame rows have 8 values but the CHANNELS of the hierarchy add up to 9",
+    ),
+    "non-numeric": (
+        VALID.replace("0 90 0 0 0 0 1 2 3", "0 90 0 0 0 0 1 abc 3"),
+        19,
+        r"value 8 \(Chest Yrotation\) 'abc' is not a number",
+    ),
+    "nan": (
+        VALID.replace("0 91 0 0 0 0 4 5 6", "0 91 0 0 nan 0 4 5 6"),
+        20,
+        r"value 5 \(Hips Yrotation\) is nan",
+    ),
     "inf": (VALID.replace("0 92 0 0 0 0 7 8 9", "0 92 0 0 0 0 7 8 -inf"), 21, r"Chest Xrotation\) is -inf"),
-    "unknown channel": (VALID.replace("Zrotation Yrotation Xrotation\n    End", "Zrotation Yrotation Xrotatio\n    End"), 9,
-                        "unknown channel name 'Xrotatio'"),
-    "repeated channel": (VALID.replace("CHANNELS 3 Zrotation Yrotation", "CHANNELS 3 Zrotation Zrotation"), 9, "repeat"),
+    "unknown channel": (
+        VALID.replace("Zrotation Yrotation Xrotation\n    End", "Zrotation Yrotation Xrotatio\n    End"),
+        9,
+        "unknown channel name 'Xrotatio'",
+    ),
+    "repeated channel": (
+        VALID.replace("CHANNELS 3 Zrotation Yrotation", "CHANNELS 3 Zrotation Zrotation"),
+        9,
+        "repeat",
+    ),
     "channel count": (VALID.replace("CHANNELS 3", "CHANNELS 4"), 9, "says 4 but lists 3"),
-    "too few Frames": (VALID.replace("Frames: 3", "Frames: 2"), 21, "'Frames: 2' but the file has 3 frame rows"),
+    "too few Frames": (
+        VALID.replace("Frames: 3", "Frames: 2"),
+        21,
+        "'Frames: 2' but the file has 3 frame rows",
+    ),
     "too many Frames": (VALID.replace("Frames: 3", "Frames: 5"), 21, "ends after 3 of the 5 frames"),
-    "Frames not a number": (VALID.replace("Frames: 3", "Frames: 3.5"), 17, "Frames '3.5' is not a whole number"),
+    "Frames not a number": (
+        VALID.replace("Frames: 3", "Frames: 3.5"),
+        17,
+        "Frames '3.5' is not a whole number",
+    ),
     "no Frames line": (cut_lines(VALID, 17, 17), 17, "expected 'Frames: N'"),
     "no MOTION section": (cut_lines(VALID, 16), 15, "no MOTION section"),
     "MOTION line missing": (cut_lines(VALID, 16, 16), 16, "unexpected 'Frames:' after the last joint"),
@@ -288,6 +334,10 @@ def test_guess_units_from_standing_height(scale, unit, data_dir):
 
 
 def test_guess_units_without_frames_uses_the_rest_pose():
-    skeleton = Skeleton(["Hips", "Head", "Foot"], np.array([-1, 0, 0]), np.array([[0, 0, 0], [0, 0.7, 0], [0, -0.9, 0]]),
-                        [("Yrotation",), (), ()])
+    skeleton = Skeleton(
+        ["Hips", "Head", "Foot"],
+        np.array([-1, 0, 0]),
+        np.array([[0, 0, 0], [0, 0.7, 0], [0, -0.9, 0]]),
+        [("Yrotation",), (), ()],
+    )
     assert guess_units(skeleton, np.zeros((0, 3, 3))) == "m (measured height 1.6 units)"

@@ -21,6 +21,15 @@ from moglow.flows import (
 COND_DIM = 3
 
 
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    """Tiny tensors: intra-op threads only add synchronisation, which stalls on a busy machine."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 def perturb(module: nn.Module, seed: int = 0, scale: float = 0.3) -> nn.Module:
     """Move every parameter (zero-initialised output layers included) off its initial value."""
     generator = torch.Generator().manual_seed(seed)
@@ -43,31 +52,33 @@ def coupling(dim, kind, seed=0):
     return AffineCoupling(dim, COND_DIM, conditioner)
 
 
-def layers(dim):
-    """One of each transform, and stacks, with non-identity parameters."""
-    return {
-        "actnorm": perturb(ActNorm(dim)),
-        "lu": perturb(InvertibleLinearLU(dim, generator=0), scale=0.1),
-        "plain": perturb(InvertibleLinear(dim, generator=0), scale=0.1),
-        **{f"coupling-{kind}": perturb(coupling(dim, kind)) for kind in CONDITIONERS},
-        **{
-            f"stack-{kind}-{linear}": perturb(
-                FlowStack(dim, COND_DIM, 3, kind, hidden=8, layers=2, linear=linear, generator=0),
-                scale=0.1,
-            )
-            for kind in CONDITIONERS
-            for linear in ("lu", "plain")
-        },
-    }
+LAYER_NAMES = [
+    "actnorm",
+    "lu",
+    "plain",
+    *(f"coupling-{kind}" for kind in CONDITIONERS),
+    *(f"stack-{kind}-{linear}" for kind in CONDITIONERS for linear in ("lu", "plain")),
+]
 
 
-LAYER_NAMES = list(layers(4))
+def make_layer(name, dim):
+    """One of `LAYER_NAMES` (stacks: stack-conditioner-linear), with non-identity parameters."""
+    if name == "actnorm":
+        return perturb(ActNorm(dim))
+    if name in ("lu", "plain"):
+        linear = InvertibleLinearLU if name == "lu" else InvertibleLinear
+        return perturb(linear(dim, generator=0), scale=0.1)
+    kind, _, linear = name.partition("-")[2].partition("-")
+    if name.startswith("coupling"):
+        return perturb(coupling(dim, kind))
+    stack = FlowStack(dim, COND_DIM, 3, kind, hidden=8, layers=2, linear=linear, generator=0)
+    return perturb(stack, scale=0.1)
 
 
 @pytest.mark.parametrize("name", LAYER_NAMES)
 @pytest.mark.parametrize("dim", [5, 6])
 def test_reverse_inverts_forward_and_negates_logdet(name, dim):
-    layer = layers(dim)[name]
+    layer = make_layer(name, dim)
     x, cond = inputs(dim)
     y, logdet, _ = layer(x, cond)
     assert y.shape == x.shape and logdet.shape == x.shape[:2]
@@ -88,7 +99,7 @@ def _jacobian(layer, x, cond):
 @pytest.mark.parametrize("dim", [4, 5, 6])
 @pytest.mark.parametrize("frames", [1, 3])
 def test_logdet_equals_autograd_log_abs_det_jacobian(name, dim, frames):
-    layer = layers(dim)[name].double()
+    layer = make_layer(name, dim).double()
     x, cond = inputs(dim, batch=1, frames=frames, dtype=torch.float64)
     jacobian = _jacobian(layer, x, cond)
     logdet = layer(x, cond)[1][0]
@@ -103,7 +114,7 @@ def test_logdet_equals_autograd_log_abs_det_jacobian(name, dim, frames):
 
 @pytest.mark.parametrize("kind", ["lstm", "gru"])
 def test_recurrent_stack_makes_later_frames_depend_on_earlier(kind):
-    layer = layers(4)[f"stack-{kind}-lu"].double()
+    layer = make_layer(f"stack-{kind}-lu", 4).double()
     x, cond = inputs(4, batch=1, frames=3, dtype=torch.float64)
     blocks = _jacobian(layer, x, cond).reshape(3, 4, 3, 4).permute(0, 2, 1, 3)
     assert blocks[2, 0].abs().max() > 1e-3 and blocks[1, 0].abs().max() > 1e-3
@@ -111,7 +122,7 @@ def test_recurrent_stack_makes_later_frames_depend_on_earlier(kind):
 
 @pytest.mark.parametrize("kind", ["lstm", "gru", "mlp"])
 def test_sequence_in_one_call_equals_frame_by_frame_with_carried_state(kind):
-    stack = layers(5)[f"stack-{kind}-lu"]
+    stack = make_layer(f"stack-{kind}-lu", 5)
     x, cond = inputs(5, frames=6)
     y, logdet, final = stack(x, cond)
     state, ys, logdets = None, [], []
@@ -135,7 +146,7 @@ def test_sequence_in_one_call_equals_frame_by_frame_with_carried_state(kind):
 
 
 def test_sequences_in_a_batch_are_independent():
-    stack = layers(5)["stack-lstm-lu"]
+    stack = make_layer("stack-lstm-lu", 5)
     x, cond = inputs(5, batch=3)
     y, logdet, _ = stack(x, cond)
     y_one, logdet_one, _ = stack(x[1:2], cond[1:2])
@@ -176,15 +187,17 @@ def test_coupling_without_control():
     torch.testing.assert_close(layer.reverse(y)[0], x, atol=1e-5, rtol=0)
 
 
-def test_coupling_scale_is_bounded():
+@pytest.mark.parametrize("raw", [1e3, -1e3])
+def test_coupling_scale_saturates_at_its_bounds(raw):
     layer = coupling(4, "mlp")
     with torch.no_grad():
-        layer.conditioner.net[-1].bias.fill_(1e3)
+        layer.conditioner.net[-1].bias.fill_(raw)
     x, cond = inputs(4)
     _, logdet, _ = layer(x, cond)
-    # scale -> 1 / sigmoid(2) per channel for large raw outputs, from above never beyond.
-    expected = -2 * torch.log(torch.sigmoid(torch.tensor(2.0)) + 1e-6)
-    torch.testing.assert_close(logdet, expected.expand_as(logdet))
+    # scale -> (1 + eps) / (sigmoid(2) + eps) above and eps / (sigmoid(2) + eps) below.
+    at_zero = torch.sigmoid(torch.tensor(2.0)) + 1e-6
+    bound = (1.0 + 1e-6) / at_zero if raw > 0 else 1e-6 / at_zero
+    torch.testing.assert_close(logdet, (2 * torch.log(bound)).expand_as(logdet))
 
 
 def _actnorm_inputs(stack, x, cond):
@@ -246,7 +259,7 @@ def test_linear_starts_orthogonal_and_is_reproducible(linear):
 
 @pytest.mark.parametrize("linear", ["lu", "plain"])
 def test_linear_weight_inverse_and_log_det_agree(linear):
-    layer = layers(6)[linear]
+    layer = make_layer(linear, 6)
     weight = layer.weight()
     torch.testing.assert_close(layer.inverse_weight() @ weight, torch.eye(6), atol=1e-5, rtol=0)
     log_abs_det = torch.linalg.slogdet(weight).logabsdet
@@ -254,7 +267,7 @@ def test_linear_weight_inverse_and_log_det_agree(linear):
 
 
 def test_lu_weight_is_permuted_lower_times_upper():
-    layer = layers(5)["lu"]
+    layer = make_layer("lu", 5)
     lower = torch.tril(layer.lower, -1) + torch.eye(5)
     upper = torch.triu(layer.upper, 1) + torch.diag(layer.sign * layer.log_abs_diag.exp())
     torch.testing.assert_close(layer.weight(), layer.permutation @ lower @ upper)
@@ -262,7 +275,7 @@ def test_lu_weight_is_permuted_lower_times_upper():
 
 
 def test_cached_weights_computes_once_per_block_and_never_goes_stale():
-    layer = layers(5)["lu"]
+    layer = make_layer("lu", 5)
     x, _ = inputs(5)
     outside = layer.reverse(x)[0]
     assert layer.weight() is not layer.weight()
@@ -275,7 +288,7 @@ def test_cached_weights_computes_once_per_block_and_never_goes_stale():
 
 
 def test_under_autocast_only_conditioners_lose_precision():
-    stack = layers(5)["stack-lstm-lu"]
+    stack = make_layer("stack-lstm-lu", 5)
     x, cond = inputs(5)
     y_full, logdet_full, _ = stack(x, cond)
     with torch.autocast("cpu", dtype=torch.bfloat16):
@@ -295,8 +308,8 @@ def test_construction_is_reproducible_with_a_seed():
     second = FlowStack(5, COND_DIM, 3, "lstm", hidden=8, generator=7).state_dict()
     other = FlowStack(5, COND_DIM, 3, "lstm", hidden=8, generator=8).state_dict()
     assert all(torch.equal(first[k], second[k]) for k in first)
-    assert not torch.equal(first["steps.0.coupling.conditioner.rnn.weight_ih_l0"],
-                           other["steps.0.coupling.conditioner.rnn.weight_ih_l0"])
+    name = "steps.0.coupling.conditioner.rnn.weight_ih_l0"
+    assert not torch.equal(first[name], other[name])
 
 
 def test_priors_log_prob_matches_torch_distributions():

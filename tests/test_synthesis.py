@@ -2,13 +2,21 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+import soundfile as sf
+import torch
 
-from moglow.errors import StyleError
+from moglow.errors import AudioError, CheckpointError, ConfigError, StyleError
+from moglow.motion.bvh import read_bvh
+from moglow.synthesis import Synthesizer, synthesize_to_dir
+from moglow.synthesis import output as output_module
 from moglow.synthesis.style import StylePlan, percentile_value, resolve_style
+from moglow.training.checkpoint import read_checkpoint_dict, save_checkpoint
+from synthesis_checkpoints import TAKE_067, speech_clip, tiny_checkpoint
 
 FPS = 20.0
 PERCENTILES = {"height": {"5": 1.0, "15": 2.0, "50": 5.0, "85": 8.0, "95": 9.0},
@@ -86,3 +94,174 @@ def test_plan_frames_in_pieces_equal_the_whole(tmp_path):
 def test_missing_curve_file(tmp_path):
     with pytest.raises(StyleError, match="not found"):
         resolve_style({"height": str(tmp_path / "none.csv")}, ["height"], PERCENTILES, 5, FPS)
+
+
+# --- synthesis end to end ---------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def checkpoint_path(tmp_path_factory):
+    ckpt = tiny_checkpoint("upper")
+    path = tmp_path_factory.mktemp("run") / "best.pt"
+    return save_checkpoint(path, ckpt.model, ckpt.pipeline.to_dict(), ckpt.speech_config.to_dict(), ckpt.style,
+                           ckpt.train_config.to_dict(), step=7)
+
+
+@pytest.fixture(scope="module")
+def synth(checkpoint_path):
+    return Synthesizer(checkpoint_path)
+
+
+@pytest.fixture(scope="module")
+def wav(tmp_path_factory):
+    samples, rate = speech_clip(seconds=2.37)
+    path = tmp_path_factory.mktemp("speech") / "speech.wav"
+    sf.write(path, samples, rate, subtype="PCM_16")
+    return path
+
+
+def test_same_seed_same_bvh_bytes_and_samples_differ(checkpoint_path, wav, tmp_path):
+    first = synthesize_to_dir(checkpoint_path, wav, tmp_path / "a", samples=2, seed=3)
+    second = synthesize_to_dir(checkpoint_path, wav, tmp_path / "b", samples=2, seed=3)
+    other = synthesize_to_dir(checkpoint_path, wav, tmp_path / "c", samples=2, seed=4)
+    assert [p.name for p in first] == ["sample_000.bvh", "sample_001.bvh", "features.npz", "settings.json"]
+    for a, b in zip(first[:2], second[:2]):
+        assert a.read_bytes() == b.read_bytes()
+    assert first[0].read_bytes() != first[1].read_bytes(), "the samples of a batch must differ"
+    assert first[0].read_bytes() != other[0].read_bytes(), "another seed must give another motion"
+
+
+def test_outputs_features_and_settings(checkpoint_path, wav, tmp_path):
+    paths = synthesize_to_dir(checkpoint_path, wav, tmp_path / "out", samples=2, seed=0, style={"height": "85%"})
+    with np.load(paths[2], allow_pickle=False) as npz:
+        assert npz["motion"].shape[0] == 2 and npz["motion"].shape[1] == npz["speech"].shape[0]
+        np.testing.assert_array_equal(npz["style"], 5.0)  # the saved 85th percentile
+        assert list(npz["style_names"]) == ["height"]
+    settings = json.loads(paths[3].read_text())
+    assert settings["seed"] == 0 and settings["style"] == {"height": "85%"} and settings["checkpoint_step"] == 7
+    motion = read_bvh(paths[0])
+    assert motion.skeleton.num_joints == 9 and motion.fps == pytest.approx(20.0)
+
+
+@pytest.mark.parametrize("fps", [None, 30.0, 60.0])
+def test_duration_within_one_frame_of_the_speech(synth, fps):
+    samples, rate = speech_clip(seconds=2.37)
+    motion = synth.synthesize((samples, rate), seed=1, fps=fps)[0]
+    assert motion.fps == pytest.approx(fps or 20.0)
+    assert abs(motion.duration - len(samples) / rate) <= 1.0 / motion.fps
+
+
+def test_python_api_batch_and_samples_at_the_checkpoints_rate(synth):
+    samples, rate = speech_clip(seconds=1.5)
+    motions = synth.synthesize(samples, samples=3, seed=1, style={"height": "85%"})
+    assert len(motions) == 3 and motions[0].num_frames == 30
+    by_path = synth.synthesize((samples, rate), samples=3, seed=1, style={"height": 5.0})
+    np.testing.assert_array_equal(motions[2].rotations, by_path[2].rotations)
+
+
+def test_style_changes_the_motion_and_curves_are_followed(synth, tmp_path):
+    samples, rate = speech_clip(seconds=2.0)
+    low = synth.generate((samples, rate), seed=2, style={"height": "5%"})
+    high = synth.generate((samples, rate), seed=2, style={"height": 10.0})
+    assert not np.allclose(low.motion, high.motion)
+    curve = write(tmp_path / "h.csv", "time,value\n0,-10\n2,10\n")
+    ramp = synth.generate((samples, rate), seed=2, style={"height": str(curve)})
+    np.testing.assert_allclose(ramp.style[:, 0], -10 + 20 * np.arange(40) / 20 / 2, atol=1e-5)
+    short = write(tmp_path / "short.csv", "0,1\n1,2\n")
+    with pytest.raises(StyleError, match="short.csv"):
+        synth.generate((samples, rate), style={"height": str(short)})
+
+
+def test_user_errors(checkpoint_path, synth, tmp_path):
+    with pytest.raises(StyleError, match="wiggle.*height"):
+        synth.synthesize(speech_clip(seconds=1.0), style={"wiggle": "50%"})
+    with pytest.raises(AudioError, match="at least 0.050 s"):
+        synth.synthesize((np.zeros(320, np.float32), 16000))
+    empty = tmp_path / "empty.wav"
+    sf.write(empty, np.zeros(0, np.float32), 16000)
+    with pytest.raises(AudioError, match="empty.wav"):
+        synth.synthesize(empty)
+    with pytest.raises(ConfigError, match="upper-body"):
+        synth.synthesize(speech_clip(seconds=1.0), root=tmp_path / "path.csv")
+    old = read_checkpoint_dict(checkpoint_path)
+    old["format_version"] = 99
+    torch.save(old, tmp_path / "old.pt")
+    with pytest.raises(CheckpointError, match="format_version 99"):
+        Synthesizer(tmp_path / "old.pt")
+
+
+def test_outputs_appear_complete_or_not_at_all(checkpoint_path, wav, tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    real_write = output_module.write_bvh
+
+    def failing_write(motion, path):
+        if path.name == "sample_001.bvh":
+            raise OSError("disk full")
+        real_write(motion, path)
+
+    monkeypatch.setattr(output_module, "write_bvh", failing_write)
+    with pytest.raises(OSError, match="disk full"):
+        synthesize_to_dir(checkpoint_path, wav, out, samples=2)
+    assert list(tmp_path.iterdir()) == [], "a failed run must leave no output and no temporary folder"
+    monkeypatch.setattr(output_module, "write_bvh", real_write)
+    synthesize_to_dir(checkpoint_path, wav, out, samples=3, seed=1)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    monkeypatch.setattr(output_module, "write_bvh", failing_write)
+    with pytest.raises(OSError):
+        synthesize_to_dir(checkpoint_path, wav, out, samples=2, seed=2)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before and len(list(tmp_path.iterdir())) == 1
+    monkeypatch.setattr(output_module, "write_bvh", real_write)
+    synthesize_to_dir(checkpoint_path, wav, out, samples=1, seed=2)
+    assert sorted(p.name for p in out.iterdir()) == ["features.npz", "sample_000.bvh", "settings.json"]
+
+
+def test_int8_sampling_stays_close_to_float(checkpoint_path):
+    samples = speech_clip(seconds=1.0)
+    float32 = Synthesizer(checkpoint_path).generate(samples, seed=5)
+    int8 = Synthesizer(checkpoint_path, quantize=True).generate(samples, seed=5)
+    assert np.abs(int8.motion - float32.motion).max() < 0.05 * np.abs(float32.motion).max()
+
+
+# --- full body: given root path (FB-C) and generated root (FB-U) -----------------------------
+
+@pytest.fixture(scope="module")
+def full_body():
+    return Synthesizer(tiny_checkpoint("full"))
+
+
+def test_full_body_root_is_generated_and_integrated(full_body):
+    generation = full_body.generate(speech_clip("full", seconds=2.0), seed=0)
+    motion = full_body.motions(generation)[0]
+    integrated = full_body.pipeline.inverse(generation.motion[0])  # root from the sampled deltas
+    np.testing.assert_array_equal(motion.positions, integrated.positions)
+    assert np.ptp(motion.positions[:, 0, [0, 2]], axis=0).max() > 1.0  # the root moves (cm)
+
+
+def test_given_root_csv_is_followed(full_body, tmp_path):
+    path = write(tmp_path / "walk.csv", "time,x,z,heading\n0,0,0,0\n1,50,20,45\n2.5,100,20,90\n")
+    generation = full_body.generate(speech_clip("full", seconds=2.0), seed=0, root=str(path))
+    motion = full_body.motions(generation)[0]
+    frames = np.arange(40) / 20
+    expected = np.stack([np.interp(frames, [0, 1, 2.5], [0, 50, 100]), np.interp(frames, [0, 1, 2.5], [0, 20, 20])], 1)
+    xz, heading = generation.root.trajectory(40)
+    np.testing.assert_allclose(xz, expected, atol=1e-9)
+    np.testing.assert_allclose(np.degrees(heading), np.interp(frames, [0, 1, 2.5], [0, 45, 90]), atol=1e-9)
+    # the root features the model saw are the path's, and the hips stay over the path
+    stats = full_body.pipeline.to_dict()
+    deltas = generation.root.deltas()
+    standard = (deltas - np.array(stats["feature_mean"][:3])) / np.array(stats["feature_std"][:3])
+    np.testing.assert_allclose(generation.motion[0, :, :3], standard[:40], atol=1e-5)
+    hips = motion.positions[:, 0, [0, 2]]
+    assert np.abs(hips - expected).max() < 50.0  # the hips' offset from the floor path (cm)
+    assert np.corrcoef(hips[:, 0], expected[:, 0])[0, 1] > 0.9
+    too_short = write(tmp_path / "short.csv", "0,0,0,0\n1,1,1,0\n")
+    with pytest.raises(ConfigError, match="short.csv"):
+        full_body.generate(speech_clip("full", seconds=2.0), root=str(too_short))
+
+
+def test_given_root_from_a_reference_bvh(full_body):
+    generation = full_body.generate(speech_clip("full", seconds=2.0), seed=0, root=TAKE_067.with_suffix(".bvh"))
+    reference = read_bvh(TAKE_067.with_suffix(".bvh"))
+    xz, heading = full_body.pipeline.root_trajectory(full_body.pipeline.to_target_rate(reference)[0])
+    got_xz, got_heading = generation.root.trajectory(40)
+    np.testing.assert_allclose(got_xz, xz[:40], atol=1e-6)
+    np.testing.assert_allclose(got_heading, heading[:40], atol=1e-6)

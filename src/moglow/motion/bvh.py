@@ -147,10 +147,14 @@ class _HierarchyParser:
             self.joint(parent=-1)
         if self.peek() is not None:
             tok, line = self.tokens[self.at]
-            raise self.fail(line, f"unexpected '{tok}' after the last joint (a '}}' too many, or MOTION missing?)")
+            raise self.fail(
+                line, f"unexpected '{tok}' after the last joint (a '}}' too many, or MOTION missing?)"
+            )
         if not self.column_names:
             raise self.fail(self.last_line, "no joint has CHANNELS: there is nothing to animate")
-        return Skeleton(self.names, np.array(self.parents), np.array(self.offsets), self.channels, self.end_sites)
+        return Skeleton(
+            self.names, np.array(self.parents), np.array(self.offsets), self.channels, self.end_sites
+        )
 
     def joint(self, parent: int) -> None:
         keyword, line = self.next("ROOT or JOINT")
@@ -161,7 +165,9 @@ class _HierarchyParser:
         if not name:
             raise self.fail(line, f"{keyword} without a joint name")
         if name in self.first_line:
-            raise self.fail(line, f"joint name '{name}' is used twice (first on line {self.first_line[name]}); rename one")
+            raise self.fail(
+                line, f"joint name '{name}' is used twice (first on line {self.first_line[name]}); rename one"
+            )
         self.first_line[name] = line
         index = len(self.names)
         self.names.append(name)
@@ -179,10 +185,14 @@ class _HierarchyParser:
                 self.next("'}'")
                 return
             elif tok is None:
-                raise self.fail(self.last_line, f"missing '}}' closing joint '{name}' (opened on line {line})")
+                raise self.fail(
+                    self.last_line, f"missing '}}' closing joint '{name}' (opened on line {line})"
+                )
             else:
                 tok, bad_line = self.next("JOINT, End Site or '}'")
-                raise self.fail(bad_line, f"expected JOINT, End Site or '}}' in joint '{name}', found '{tok}'")
+                raise self.fail(
+                    bad_line, f"expected JOINT, End Site or '}}' in joint '{name}', found '{tok}'"
+                )
 
     def offset(self, owner: str) -> list[float]:
         line = self.expect("OFFSET")
@@ -213,18 +223,23 @@ class _HierarchyParser:
             tok = self.next("a channel name")[0]
             if tok.lower() not in _CANONICAL:
                 raise self.fail(
-                    line, f"unknown channel name '{tok}' in joint '{owner}'; expected one of "
-                    + ", ".join(POSITION_CHANNELS + ROTATION_CHANNELS)
+                    line,
+                    f"unknown channel name '{tok}' in joint '{owner}'; expected one of "
+                    + ", ".join(POSITION_CHANNELS + ROTATION_CHANNELS),
                 )
             names.append(_CANONICAL[tok.lower()])
         if len(names) != int(count_tok):
-            raise self.fail(line, f"CHANNELS of '{owner}' says {count_tok} but lists {len(names)} channel names")
+            raise self.fail(
+                line, f"CHANNELS of '{owner}' says {count_tok} but lists {len(names)} channel names"
+            )
         positions = [c for c in names if c in POSITION_CHANNELS]
         order = "".join(c[0] for c in names if c in ROTATION_CHANNELS)
         if len(set(positions)) != len(positions) or not (
             order in EULER_ORDERS or (len(order) < 3 and len(set(order)) == len(order))
         ):
-            raise self.fail(line, f"CHANNELS of '{owner}' repeat a channel ({' '.join(names)}); list each once")
+            raise self.fail(
+                line, f"CHANNELS of '{owner}' repeat a channel ({' '.join(names)}); list each once"
+            )
         self.column_names += [f"{owner} {c}" for c in names]
         return tuple(names)
 
@@ -262,7 +277,9 @@ def _parse_motion_header(lines: list[str], motion_at: int, source: str) -> tuple
     except ValueError:
         raise BVHError(f"{source}: line {time_line}: Frame Time '{time_tok}' is not a number") from None
     if not np.isfinite(frame_time) or frame_time <= 0:
-        raise BVHError(f"{source}: line {time_line}: Frame Time must be a positive number of seconds, got '{time_tok}'")
+        raise BVHError(
+            f"{source}: line {time_line}: Frame Time must be a positive number of seconds, got '{time_tok}'"
+        )
     return _fps(time_tok, frame_time), int(frames_tok), at
 
 
@@ -276,7 +293,9 @@ def _fps(token: str, frame_time: float) -> float:
     return 1.0 / frame_time
 
 
-def _parse_frames(lines: list[str], data_at: int, num_frames: int, columns: list[str], source: str) -> np.ndarray:
+def _parse_frames(
+    lines: list[str], data_at: int, num_frames: int, columns: list[str], source: str
+) -> np.ndarray:
     """(num_frames, C) channel values from lines[data_at:], checked row by row."""
     rows = lines[data_at:]
     width = len(columns)
@@ -336,7 +355,8 @@ def _raise_row_error(rows: list[str], data_at: int, columns: list[str], source: 
                 float(tok)
             except ValueError:
                 raise BVHError(
-                    f"{source}: line {data_at + i + 1}: value {col + 1} ({columns[col]}) '{tok}' is not a number"
+                    f"{source}: line {data_at + i + 1}: value {col + 1} ({columns[col]}) '{tok}' "
+                    "is not a number"
                 ) from None
 
 
@@ -440,7 +460,12 @@ def _format_hierarchy(skeleton: Skeleton, order: list[int]) -> list[str]:
             f"{pad}\tCHANNELS {len(skeleton.channels[j])} {' '.join(skeleton.channels[j])}".rstrip(),
         ]
         if j in skeleton.end_sites:
-            lines += [f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET {_numbers(skeleton.end_sites[j])}", f"{pad}\t}}"]
+            lines += [
+                f"{pad}\tEnd Site",
+                f"{pad}\t{{",
+                f"{pad}\t\tOFFSET {_numbers(skeleton.end_sites[j])}",
+                f"{pad}\t}}",
+            ]
         open_depths.append(int(depth[j]))
     lines += ["\t" * d + "}" for d in reversed(open_depths)]
     return lines

@@ -42,7 +42,7 @@ def euler_to_quat(angles: np.ndarray, order: str, degrees: bool = True) -> np.nd
     sin, cos = np.sin(half), np.cos(half)
     v = [np.zeros_like(cos[0]) for _ in range(3)]  # vector part x, y, z
     v[axes[0]], w = sin[0], cos[0]
-    for m, s, c in zip(axes[1:], sin[1:], cos[1:]):
+    for m, s, c in zip(axes[1:], sin[1:], cos[1:], strict=True):
         # (v, w) * (s e_m, c) = (c v + s w e_m + s v x e_m, c w - s v_m)
         m1, m2 = (m + 1) % 3, (m + 2) % 3
         rotated = [None, None, None]

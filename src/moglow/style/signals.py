@@ -109,7 +109,7 @@ def style_signals(
             speed = np.linalg.norm(_velocity(hands, fps), axis=-1).sum(axis=1)
             out[:, i] = smooth(speed, fps, window_seconds)
         elif name == "radius":
-            offsets = hands[..., horizontal] - positions[:, None, 0, horizontal]
+            offsets = hands[..., horizontal] - positions[:, :1, horizontal]  # from the root (joint 0)
             out[:, i] = smooth(np.linalg.norm(offsets, axis=-1).sum(axis=1), fps, window_seconds)
         else:  # symmetry
             velocity = _velocity(hands, fps)

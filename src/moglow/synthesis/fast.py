@@ -23,6 +23,8 @@ float model's.
 
 from __future__ import annotations
 
+import warnings
+
 import torch
 from torch import nn
 from torch.ao.quantization import quantize_dynamic
@@ -114,7 +116,10 @@ class FastSampler(nn.Module):
         self.requires_grad_(False)
         self.eval()
         if quantize:
-            quantize_dynamic(self, {nn.Linear}, dtype=torch.qint8, inplace=True)
+            with warnings.catch_warnings():
+                # torch >= 2.10 flags torch.ao.quantization as deprecated (for torchao) but ships it
+                warnings.filterwarnings("ignore", message=r".*(torch\.ao\.quantization|quantize_per_tensor)")
+                quantize_dynamic(self, {nn.Linear}, dtype=torch.qint8, inplace=True)
 
     def begin(self, batch_size: int, device="cpu") -> tuple:
         return self._begin(batch_size, device)

@@ -23,6 +23,7 @@ import torch
 import moglow
 from moglow.audio import load_wav, speech_features
 from moglow.errors import AudioError, ConfigError
+from moglow.motion.resample import resample
 from moglow.motion.skeleton import Motion
 from moglow.synthesis.fast import frame_sampler
 from moglow.synthesis.output import write_outputs
@@ -37,12 +38,14 @@ Speech = str | Path | np.ndarray | tuple[np.ndarray, int]
 @dataclass
 class Generation:
     """The sampled features of one call: motion (N, T, Dm) standardised, speech (T, Da) raw,
-    style (T, S) in signal units, and the given root path (FB-C) or None."""
+    style (T, S) in signal units, the given root path (FB-C) or None, and the speech's
+    duration in seconds."""
 
     motion: np.ndarray
     speech: np.ndarray
     style: np.ndarray
     root: RootPath | None
+    seconds: float
 
 
 class Synthesizer:
@@ -84,9 +87,10 @@ class Synthesizer:
         return self.model.config.lookahead / self.fps
 
     # -- inputs -----------------------------------------------------------------------------
-    def speech_features(self, speech: Speech) -> np.ndarray:
+    def speech_features(self, speech: Speech) -> tuple[np.ndarray, float]:
         """Raw speech features (T, Da) of a WAV path, of samples at the checkpoint's sample
-        rate, or of a (samples, sample_rate) pair; T = round(duration * fps)."""
+        rate, or of a (samples, sample_rate) pair, T = round(duration * fps); and the
+        duration in seconds."""
         if isinstance(speech, (str, Path)):
             samples, rate = load_wav(speech)
             source = str(speech)
@@ -97,7 +101,7 @@ class Synthesizer:
             samples, rate = np.asarray(speech, np.float32), self.speech_config.sample_rate
             source = "audio samples"
         self.check_duration(len(samples), rate, source)
-        return speech_features(samples, rate, self.speech_config)
+        return speech_features(samples, rate, self.speech_config), len(samples) / rate
 
     def check_duration(self, num_samples: int, sample_rate: int, source: str) -> None:
         """AudioError unless the audio lasts at least one motion frame."""
@@ -154,7 +158,7 @@ class Synthesizer:
                  style: Mapping[str, StyleValue] | None = None,
                  root: str | Path | RootPath | None = None) -> Generation:
         """Sample `samples` feature sequences for the whole speech (see `Generation`)."""
-        features = self.speech_features(speech)
+        features, seconds = self.speech_features(speech)
         plan, path = self.style_plan(style), self.root_path(root)
         frames = len(features)
         style_values = plan.frames(0, frames)
@@ -162,13 +166,26 @@ class Synthesizer:
             path.check_covers(frames)
         rollout = self.rollout(samples, seed, temperature, plan, path)
         poses = torch.cat([rollout.push(torch.from_numpy(features).to(self.device)), rollout.finish()])
-        return Generation(poses.transpose(0, 1).cpu().numpy(), features, style_values, path)
+        return Generation(poses.transpose(0, 1).cpu().numpy(), features, style_values, path, seconds)
 
     def motions(self, generation: Generation, fps: float | None = None) -> list[Motion]:
         """Motions on the full original skeleton, at the model rate or at `fps`."""
         frames = generation.motion.shape[1]
         trajectory = None if generation.root is None else generation.root.trajectory(frames)
-        return [self.pipeline.inverse(f, fps=fps, root_trajectory=trajectory) for f in generation.motion]
+        motions = [self.pipeline.inverse(f, root_trajectory=trajectory) for f in generation.motion]
+        return [self.at_fps(m, fps, generation.seconds) for m in motions]
+
+    def at_fps(self, motion: Motion, fps: float | None, seconds: float) -> Motion:
+        """`motion` (at the model rate) resampled to `fps` with round(seconds * fps) frames:
+        frames past the last model frame's time (less than one model frame) hold its pose."""
+        if fps is None or abs(fps - self.fps) <= 1e-9 * fps:
+            return motion
+        resampled = resample(motion, fps)
+        frames = math.floor(seconds * fps + 0.5)
+        if resampled.num_frames >= frames:
+            return resampled.slice(0, frames)
+        hold = np.arange(frames).clip(max=resampled.num_frames - 1)
+        return Motion(resampled.skeleton, fps, resampled.rotations[hold], resampled.positions[hold])
 
     def synthesize(self, speech: Speech, samples: int = 1, seed: int = 0, temperature: float = 1.0,
                    style: Mapping[str, StyleValue] | None = None, root: str | Path | RootPath | None = None,

@@ -1,0 +1,92 @@
+"""Streaming synthesis: audio in chunks of any size, pose frames out as soon as possible.
+
+Frame t needs the speech features of frames up to t + r (the lookahead), and feature frame
+t + r needs the audio up to the end of its analysis window. `push` computes the features that
+became final (`StreamingSpeechFeatures`, equal to the offline ones) and samples every frame
+whose lookahead they complete; `finish` pads the end as offline synthesis does and emits the
+rest. With the same seed the frames equal `Synthesizer.synthesize`'s (up to float rounding).
+
+Latency: a frame comes out `latency_seconds` (r / fps plus half an FFT window, plus the
+resampling filter's reach when the audio is not at the model's sample rate) after its time
+in the audio, plus the compute time per frame.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from moglow.errors import AudioError
+from moglow.motion.skeleton import Motion
+from moglow.synthesis.root_path import RootPath
+from moglow.synthesis.speech_stream import StreamingSpeechFeatures
+from moglow.synthesis.style import StyleValue
+
+
+class StreamingSynthesizer:
+    """One streamed performance of `samples` sequences (see `Synthesizer.stream`)."""
+
+    def __init__(self, synthesizer, samples: int = 1, seed: int = 0, temperature: float = 1.0,
+                 style: Mapping[str, StyleValue] | None = None, root: str | Path | RootPath | None = None,
+                 sample_rate: int | None = None):
+        self.synthesizer = synthesizer
+        self.sample_rate = int(sample_rate or synthesizer.speech_config.sample_rate)
+        self.features = StreamingSpeechFeatures(synthesizer.speech_config, self.sample_rate)
+        self.root = synthesizer.root_path(root)
+        self.rollout = synthesizer.rollout(samples, seed, temperature, synthesizer.style_plan(style), self.root)
+        self._poses: list[torch.Tensor] = []
+        self._received = 0
+        self.finished = False
+
+    @property
+    def latency_seconds(self) -> float:
+        """Audio time from a frame's instant to its emission, without compute time."""
+        return self.synthesizer.lookahead_seconds + self.features.latency_seconds
+
+    def push(self, audio: np.ndarray) -> np.ndarray:
+        """Add mono float samples in [-1, 1] at `sample_rate`; returns the newly sampled pose
+        frames (k, N, Dm), standardised features (`Synthesizer.pipeline.inverse` of
+        [:, i] gives sample i's motion; `motions()` does it for all frames so far)."""
+        if self.finished:
+            raise AudioError("streaming synthesis: push after finish(); start a new stream with Synthesizer.stream()")
+        audio = np.asarray(audio, dtype=np.float32).reshape(-1)
+        if not np.isfinite(audio).all():
+            raise AudioError("streaming synthesis: the audio chunk holds NaN or infinite samples; pass finite samples")
+        self._received += len(audio)
+        return self._keep(self.rollout.push(self._tensor(self.features.push(audio))))
+
+    def finish(self) -> np.ndarray:
+        """End of audio: the remaining frames (k, N, Dm), the end padded as offline."""
+        if self.finished:
+            raise AudioError("streaming synthesis: finish() was called already; start a new stream")
+        self.synthesizer.check_duration(self._received, self.sample_rate, "streamed audio")
+        self.finished = True
+        last = self.rollout.push(self._tensor(self.features.finish()))
+        return self._keep(torch.cat([last, self.rollout.finish()]))
+
+    def _tensor(self, features: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(features).to(self.synthesizer.device)
+
+    def _keep(self, poses: torch.Tensor) -> np.ndarray:
+        self._poses.append(poses)
+        return poses.cpu().numpy()
+
+    @property
+    def frames_done(self) -> int:
+        """Pose frames emitted so far."""
+        return self.rollout.frames_done
+
+    def poses(self) -> np.ndarray:
+        """All pose frames emitted so far as (N, T, Dm) standardised features."""
+        return torch.cat(self._poses).transpose(0, 1).cpu().numpy()
+
+    def motions(self, fps: float | None = None) -> list[Motion]:
+        """The motions of the frames emitted so far, on the full skeleton (at `fps` if given)."""
+        poses = self.poses()
+        trajectory = None if self.root is None else self.root.trajectory(poses.shape[1])
+        pipeline = self.synthesizer.pipeline
+        seconds = self._received / self.sample_rate if self.finished else poses.shape[1] / self.synthesizer.fps
+        return [self.synthesizer.at_fps(pipeline.inverse(p, root_trajectory=trajectory), fps, seconds) for p in poses]

@@ -1,0 +1,114 @@
+"""Streaming synthesis: incremental speech features and frames equal to offline synthesis."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from moglow.audio import SpeechFeatureConfig, load_wav, speech_features
+from moglow.errors import AudioError, ConfigError
+from moglow.synthesis import Synthesizer
+from moglow.synthesis.speech_stream import StreamingSpeechFeatures
+from synthesis_checkpoints import speech_clip, tiny_checkpoint
+from conftest import SPEECH
+
+
+def feed(stream, samples: np.ndarray, chunk: int, seed: int = 0) -> list[np.ndarray]:
+    """Push `samples` in chunks of random sizes 1 .. 2 * chunk; returns every push's output."""
+    rng = np.random.default_rng(seed)
+    out, i = [], 0
+    while i < len(samples):
+        n = int(rng.integers(1, 2 * chunk + 1))
+        out.append(stream.push(samples[i : i + n]))
+        i += n
+    return out
+
+
+@pytest.mark.parametrize("chunk", [37, 800, 4000, 100_000])
+@pytest.mark.parametrize("config", [SpeechFeatureConfig(), SpeechFeatureConfig(fps=30.0, mfcc=4)])
+def test_streamed_features_equal_offline(config, chunk):
+    samples, rate = speech_clip(seconds=3.03)
+    stream = StreamingSpeechFeatures(config, rate)
+    streamed = np.concatenate(feed(stream, samples, chunk) + [stream.finish()])
+    offline = speech_features(samples, rate, config)
+    assert streamed.shape == offline.shape
+    np.testing.assert_allclose(streamed, offline, rtol=0, atol=1e-5)
+
+
+def test_streamed_features_resample_like_offline():
+    path = SPEECH / "trinity_audio3_20sec.wav"
+    if not path.is_file():
+        pytest.skip(f"sample speech not found at {path}")
+    samples, rate = load_wav(path)
+    samples = samples[: int(2.5 * rate)]
+    config = SpeechFeatureConfig()
+    stream = StreamingSpeechFeatures(config, rate)
+    streamed = np.concatenate(feed(stream, samples, 3000) + [stream.finish()])
+    np.testing.assert_allclose(streamed, speech_features(samples, rate, config), rtol=0, atol=1e-5)
+
+
+def test_frames_are_final_as_soon_as_their_window_is_complete():
+    config = SpeechFeatureConfig()  # hop 800, window 2048: frame t needs samples < 800 t + 1024
+    stream = StreamingSpeechFeatures(config, 16000)
+    assert len(stream.push(np.zeros(1023, np.float32))) == 0
+    assert len(stream.push(np.zeros(1, np.float32))) == 1
+    assert len(stream.push(np.zeros(800 * 3, np.float32))) == 3
+    assert stream.latency_seconds == pytest.approx(1024 / 16000)
+
+
+def test_prosody_cannot_stream():
+    with pytest.raises(ConfigError, match="prosody"):
+        StreamingSpeechFeatures(SpeechFeatureConfig(prosody=True), 16000)
+
+
+@pytest.fixture(scope="module")
+def synth():
+    return Synthesizer(tiny_checkpoint("upper", lookahead=3))
+
+
+@pytest.mark.parametrize("chunk", [100, 800, 3333, 50_000])
+def test_stream_equals_offline(synth, chunk):
+    samples, rate = speech_clip(seconds=2.6)
+    offline = synth.generate((samples, rate), samples=2, seed=11, style={"height": "85%"}).motion
+    stream = synth.stream(samples=2, seed=11, style={"height": "85%"}, sample_rate=rate)
+    pieces = feed(stream, samples, chunk) + [stream.finish()]
+    streamed = np.concatenate(pieces).transpose(1, 0, 2)
+    assert streamed.shape == offline.shape
+    np.testing.assert_allclose(streamed, offline, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(stream.poses(), offline, rtol=0, atol=1e-5)
+    motions = stream.motions()
+    assert len(motions) == 2 and motions[0].num_frames == offline.shape[1]
+
+
+def test_frames_come_out_after_the_lookahead(synth):
+    r, hop, reach = 3, 800, 1024
+    stream = synth.stream(seed=0)
+    assert stream.latency_seconds == pytest.approx(r / 20 + reach / 16000)
+    samples, _ = speech_clip(seconds=2.0)
+    # frame t needs feature frame t + r, final once 800 (t + r) + 1024 samples are in
+    assert len(stream.push(samples[: hop * r + reach - 1])) == 0
+    assert len(stream.push(samples[hop * r + reach - 1 : hop * r + reach])) == 1
+    assert len(stream.push(samples[hop * r + reach : hop * (r + 5) + reach])) == 5
+    stream.push(samples[hop * (r + 5) + reach :])
+    assert stream.frames_done == 36  # feature frames 0 .. 38 are final: poses up to 38 - r
+    assert len(stream.finish()) == 4 and stream.frames_done == 40
+    with pytest.raises(AudioError, match="after finish"):
+        stream.push(samples[:10])
+
+
+def test_causal_model_streams():
+    synth = Synthesizer(tiny_checkpoint("upper", lookahead=0, style=False))
+    samples, rate = speech_clip(seconds=1.7)
+    offline = synth.generate((samples, rate), seed=4).motion
+    stream = synth.stream(seed=4)
+    assert len(stream.push(samples[:1024])) == 1  # lookahead 0: a frame per complete window
+    pieces = [stream.push(samples[1024:])] + [stream.finish()]
+    assert len(pieces[0]) == len(offline[0]) - 1 - 1  # all but the last frame (needs end padding)
+    np.testing.assert_allclose(np.concatenate(pieces)[:, 0], offline[0, 1:], rtol=0, atol=1e-5)
+
+
+def test_stream_of_too_little_audio(synth):
+    stream = synth.stream()
+    stream.push(np.zeros(100, np.float32))
+    with pytest.raises(AudioError, match="too short"):
+        stream.finish()
