@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 
 from moglow.errors import ConfigError, MoglowError
@@ -30,6 +31,7 @@ def _convert(args: argparse.Namespace) -> None:
 
 def _prepare(args: argparse.Namespace) -> None:
     from moglow.data.prepare import prepare_corpus
+    from moglow.style import DEFAULT_CHANNELS
 
     out = prepare_corpus(
         Path(args.data_dir),
@@ -37,6 +39,9 @@ def _prepare(args: argparse.Namespace) -> None:
         preset=args.preset,
         split=args.split,
         max_mismatch_seconds=args.max_mismatch,
+        style=list(DEFAULT_CHANNELS) + args.style_channel,
+        fps=args.fps,
+        metadata=args.metadata,
     )
     print(f"corpus written to {out}")
 
@@ -123,6 +128,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", default="upper-body", choices=["upper-body", "full-body"])
     p.add_argument("--split", default=None, help="e.g. test=TAKE:90-130,val=TAKE:70-90 (seconds)")
     p.add_argument("--max-mismatch", type=float, default=1.0, help="seconds of audio/motion length mismatch to trim")
+    p.add_argument("--fps", type=float, default=20.0, help="model frame rate")
+    p.add_argument(
+        "--style-channel", action="append", default=[], metavar="NAME=csv:COLUMN|NAME=constant:FIELD",
+        help="an extra style channel from per-take CSVs or the metadata file",
+    )
+    p.add_argument("--metadata", default=None, help="per-take constants (default: DATA_DIR/metadata.json or .csv)")
     p.set_defaults(run=_prepare)
 
     p = sub.add_parser("train", help="train a MoGlow model on a corpus")
@@ -163,8 +174,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line_warning(message, category, filename, lineno, line=None) -> str:
+    return f"warning: {message}\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    warnings.formatwarning = _one_line_warning
     try:
         args.run(args)
     except MoglowError as e:

@@ -1,0 +1,147 @@
+"""Synthesis speed: milliseconds per frame and real-time factor, float32 and int8.
+
+    .venv/bin/python benchmarks/synthesis_speed.py [--frames 100] [--threads 1,2]
+        [--checkpoint RUN/best.pt --corpus CORPUS]
+
+For the `preferred` and `cpu-small` presets (randomly initialised weights of the preset's
+size: speed does not depend on their values) it samples `--frames` frames frame by frame at
+batch 1 and 8 with 1 and 2 threads, through `moglow.synthesis.fast.FastSampler` in float32 and
+int8 (dynamic quantisation), and through `MoGlow.sample` (the model's own step) for
+reference. A frame step at batch 8 gives 8 frames. Real-time factor = (1 / fps) / (seconds
+per frame step): above 1 is faster than real time.
+
+With --checkpoint and --corpus it also reports the mean log-likelihood per frame (nats) of
+the corpus's test split under the float32 and int8 weights, in windows of --window frames.
+Prints a Markdown report.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch
+
+from moglow.data.corpus import Corpus
+from moglow.model.moglow import MoGlow
+from moglow.synthesis.fast import FastSampler
+from moglow.synthesis.sampler import FrameSampler, Rollout
+from moglow.training.checkpoint import load_checkpoint
+from moglow.training.presets import PRESETS
+
+FPS = 20.0
+MOTION_DIM = 42  # upper body: 14 joints below the hips, 3 exponential-map channels each
+SPEECH_DIM = 27
+STYLE_DIM = 1
+
+
+def preset_model(preset: str) -> MoGlow:
+    config = PRESETS[preset].model_config(MOTION_DIM, SPEECH_DIM, STYLE_DIM)
+    return MoGlow(config, generator=0).eval()
+
+
+def time_fast(sampler: FastSampler, batch: int, frames: int, warmup: int = 5) -> float:
+    """Seconds per frame step of the offline frame loop (speech inputs prepared in one block)."""
+    speech = torch.randn(warmup + frames + sampler.config.lookahead, SPEECH_DIM)
+    style = torch.zeros(len(speech), STYLE_DIM)
+    generator = torch.Generator().manual_seed(0)
+    rollout = Rollout(FrameSampler(sampler, torch.zeros(MOTION_DIM), batch, generator), lambda a, b: style[a:b])
+    rollout.push(speech[: warmup + sampler.config.lookahead])
+    start = time.perf_counter()
+    rollout.push(speech[warmup + sampler.config.lookahead :])
+    return (time.perf_counter() - start) / frames
+
+
+def time_model(model: MoGlow, batch: int, frames: int) -> float:
+    """Seconds per frame step of MoGlow.sample."""
+    speech = torch.randn(batch, frames, SPEECH_DIM)
+    style = torch.zeros(batch, frames, STYLE_DIM)
+    generator = torch.Generator().manual_seed(0)
+    model.sample(speech[:, :2], style[:, :2], torch.zeros(MOTION_DIM), generator)
+    start = time.perf_counter()
+    model.sample(speech, style, torch.zeros(MOTION_DIM), generator)
+    return (time.perf_counter() - start) / frames
+
+
+def speed_table(presets: list[str], threads: list[int], frames: int) -> list[str]:
+    rows = ["| preset | threads | weights | batch | ms / frame step | real-time factor |",
+            "| --- | --- | --- | --- | --- | --- |"]
+    for preset in presets:
+        model = preset_model(preset)
+        samplers = {"float32": FastSampler(model), "int8": FastSampler(model, quantize=True)}
+        for n in threads:
+            torch.set_num_threads(n)
+            for batch in (1, 8):
+                timings = {name: time_fast(s, batch, frames) for name, s in samplers.items()}
+                timings["float32, MoGlow.sample"] = time_model(model, batch, max(10, frames // 5))
+                for name, seconds in timings.items():
+                    rows.append(f"| {preset} | {n} | {name} | {batch} | {1000 * seconds:.1f} | "
+                                f"{1 / FPS / seconds:.2f} |")
+                    print(rows[-1], flush=True)
+    return rows
+
+
+def test_windows(corpus: Corpus, window: int) -> list[dict[str, torch.Tensor]]:
+    """Non-overlapping windows of `window` frames covering the test split."""
+    out = []
+    for segment in corpus.segments("test"):
+        for offset in range(0, segment.length - window + 1, window):
+            arrays = corpus.window(segment, offset, window)
+            out.append({k: torch.from_numpy(v.copy())[None] for k, v in arrays.items()})
+    return out
+
+
+def likelihood_table(checkpoint_path: str, corpus_dir: str, window: int) -> list[str]:
+    checkpoint = load_checkpoint(checkpoint_path)
+    corpus = Corpus.load(corpus_dir)
+    columns = [corpus.style_names.index(n) for n in checkpoint.style["names"]]
+    windows = test_windows(corpus, window)
+    if not windows:
+        return [f"(no test windows of {window} frames in {corpus_dir})"]
+    model = checkpoint.model
+    samplers = {"float32": FastSampler(model), "int8": FastSampler(model, quantize=True)}
+    per_frame = {name: [] for name in ["MoGlow.log_likelihood", *samplers]}
+    with torch.inference_mode():
+        for w in windows:
+            style = w["style"][..., columns]
+            per_frame["MoGlow.log_likelihood"].append(model.log_likelihood(w["motion"], w["speech"], style))
+            for name, sampler in samplers.items():
+                per_frame[name].append(sampler.log_likelihood(w["motion"], w["speech"], style))
+    ll = {name: torch.cat(v, dim=1) for name, v in per_frame.items()}
+    gap = ll["int8"] - ll["float32"]
+    frames = ll["float32"].numel()
+    return [
+        f"Test split of {corpus_dir}: {len(windows)} windows of {window} frames ({frames} scored frames), "
+        f"checkpoint {checkpoint_path} (step {checkpoint.step}).",
+        "",
+        "| weights | mean log-likelihood (nats / frame) |",
+        "| --- | --- |",
+        *[f"| {name} | {v.mean().item():.4f} |" for name, v in ll.items()],
+        "",
+        f"int8 - float32: mean {gap.mean().item():+.4f} nats / frame, mean |difference| per frame "
+        f"{gap.abs().mean().item():.4f}, largest {gap.abs().max().item():.4f}; fast float32 vs "
+        f"MoGlow.log_likelihood: largest |difference| "
+        f"{(ll['float32'] - ll['MoGlow.log_likelihood']).abs().max().item():.2e}.",
+    ]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=100, help="timed frame steps per configuration")
+    parser.add_argument("--threads", default="1,2", help="comma-separated torch thread counts")
+    parser.add_argument("--presets", default="preferred,cpu-small")
+    parser.add_argument("--checkpoint", default=None, help="trained checkpoint for the int8 likelihood check")
+    parser.add_argument("--corpus", default=None, help="its corpus (the test split is scored)")
+    parser.add_argument("--window", type=int, default=80, help="frames per scored test window")
+    args = parser.parse_args()
+
+    print("## Synthesis speed\n")
+    rows = speed_table(args.presets.split(","), [int(n) for n in args.threads.split(",")], args.frames)
+    print("\n" + "\n".join(rows))
+    if args.checkpoint and args.corpus:
+        print("\n## int8 log-likelihood check\n")
+        print("\n".join(likelihood_table(args.checkpoint, args.corpus, args.window)))
+
+
+if __name__ == "__main__":
+    main()
