@@ -7,7 +7,9 @@ For the `preferred` and `cpu-small` presets (randomly initialised weights of the
 size: speed does not depend on their values) it samples `--frames` frames frame by frame at
 batch 1 and 8 with 1 and 2 threads, through `moglow.synthesis.fast.FastSampler` in float32 and
 int8 (dynamic quantisation), and through `MoGlow.sample` (the model's own step) for
-reference. A frame step at batch 8 gives 8 frames. Real-time factor = (1 / fps) / (seconds
+reference, and streaming at batch 1 with audio in chunks of one frame (each frame's speech
+inputs then cost a product of their own). A frame step at batch 8 gives 8 frames. Streaming
+latency = r / fps (1 s for r = 20) + half an FFT window (64 ms) + the time per frame. Real-time factor = (1 / fps) / (seconds
 per frame step): above 1 is faster than real time.
 
 With --checkpoint and --corpus it also reports the mean log-likelihood per frame (nats) of
@@ -22,10 +24,12 @@ import time
 
 import torch
 
+from moglow.audio import SpeechFeatureConfig
 from moglow.data.corpus import Corpus
 from moglow.model.moglow import MoGlow
 from moglow.synthesis.fast import FastSampler
 from moglow.synthesis.sampler import FrameSampler, Rollout
+from moglow.synthesis.speech_stream import StreamingSpeechFeatures
 from moglow.training.checkpoint import load_checkpoint
 from moglow.training.presets import PRESETS
 
@@ -52,6 +56,26 @@ def time_fast(sampler: FastSampler, batch: int, frames: int, warmup: int = 5) ->
     return (time.perf_counter() - start) / frames
 
 
+def time_stream(sampler: FastSampler, frames: int, warmup: int = 5) -> float:
+    """Seconds per frame when streaming audio in chunks of one frame (800 samples at 16 kHz):
+    incremental speech features, then one frame's speech inputs and step."""
+    config = SpeechFeatureConfig()
+    hop = int(config.hop_length)
+    audio = 0.1 * torch.randn((warmup + frames + sampler.config.lookahead + 2) * hop, generator=torch.Generator().manual_seed(0))
+    audio = audio.numpy()
+    features = StreamingSpeechFeatures(config, config.sample_rate)
+    generator = torch.Generator().manual_seed(0)
+    rollout = Rollout(FrameSampler(sampler, torch.zeros(MOTION_DIM), 1, generator),
+                      lambda a, b: torch.zeros(b - a, STYLE_DIM))
+    chunks = [audio[i : i + hop] for i in range(0, len(audio), hop)]
+    for chunk in chunks[: warmup + sampler.config.lookahead + 2]:
+        rollout.push(torch.from_numpy(features.push(chunk)))
+    start, done = time.perf_counter(), rollout.frames_done
+    for chunk in chunks[warmup + sampler.config.lookahead + 2 :]:
+        rollout.push(torch.from_numpy(features.push(chunk)))
+    return (time.perf_counter() - start) / (rollout.frames_done - done)
+
+
 def time_model(model: MoGlow, batch: int, frames: int) -> float:
     """Seconds per frame step of MoGlow.sample."""
     speech = torch.randn(batch, frames, SPEECH_DIM)
@@ -63,9 +87,10 @@ def time_model(model: MoGlow, batch: int, frames: int) -> float:
     return (time.perf_counter() - start) / frames
 
 
-def speed_table(presets: list[str], threads: list[int], frames: int) -> list[str]:
-    rows = ["| preset | threads | weights | batch | ms / frame step | real-time factor |",
-            "| --- | --- | --- | --- | --- | --- |"]
+def speed_table(presets: list[str], threads: list[int], frames: int) -> None:
+    """Print the speed table row by row."""
+    print("| preset | threads | weights | batch | ms / frame step | real-time factor |")
+    print("| --- | --- | --- | --- | --- | --- |")
     for preset in presets:
         model = preset_model(preset)
         samplers = {"float32": FastSampler(model), "int8": FastSampler(model, quantize=True)}
@@ -74,11 +99,11 @@ def speed_table(presets: list[str], threads: list[int], frames: int) -> list[str
             for batch in (1, 8):
                 timings = {name: time_fast(s, batch, frames) for name, s in samplers.items()}
                 timings["float32, MoGlow.sample"] = time_model(model, batch, max(10, frames // 5))
+                if batch == 1:
+                    timings.update({f"{name}, streaming": time_stream(s, frames) for name, s in samplers.items()})
                 for name, seconds in timings.items():
-                    rows.append(f"| {preset} | {n} | {name} | {batch} | {1000 * seconds:.1f} | "
-                                f"{1 / FPS / seconds:.2f} |")
-                    print(rows[-1], flush=True)
-    return rows
+                    print(f"| {preset} | {n} | {name} | {batch} | {1000 * seconds:.1f} | {1 / FPS / seconds:.2f} |",
+                          flush=True)
 
 
 def test_windows(corpus: Corpus, window: int) -> list[dict[str, torch.Tensor]]:
@@ -136,8 +161,7 @@ def main() -> None:
     args = parser.parse_args()
 
     print("## Synthesis speed\n")
-    rows = speed_table(args.presets.split(","), [int(n) for n in args.threads.split(",")], args.frames)
-    print("\n" + "\n".join(rows))
+    speed_table(args.presets.split(","), [int(n) for n in args.threads.split(",")], args.frames)
     if args.checkpoint and args.corpus:
         print("\n## int8 log-likelihood check\n")
         print("\n".join(likelihood_table(args.checkpoint, args.corpus, args.window)))

@@ -265,3 +265,47 @@ def test_given_root_from_a_reference_bvh(full_body):
     got_xz, got_heading = generation.root.trajectory(40)
     np.testing.assert_allclose(got_xz, xz[:40], atol=1e-6)
     np.testing.assert_allclose(got_heading, heading[:40], atol=1e-6)
+
+
+# --- the fast sampler against the model's own step ------------------------------------------
+
+def _random_model(conditioner: str = "lstm", layers: int = 2):
+    from moglow.model.config import MoGlowConfig
+    from moglow.model.moglow import MoGlow
+
+    config = MoGlowConfig(motion_dim=7, speech_dim=4, style_dim=2, tau=3, lookahead=2, num_steps=3, hidden=12,
+                          lstm_layers=layers, conditioner=conditioner)
+    model = MoGlow(config, generator=1).eval()
+    generator = torch.Generator().manual_seed(2)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(0.2 * torch.randn(p.shape, generator=generator))
+        model.set_normalisation(torch.randn(4, generator=generator), torch.rand(4, generator=generator) + 0.5,
+                                torch.randn(2, generator=generator), torch.rand(2, generator=generator) + 0.5)
+    return model
+
+
+@pytest.mark.parametrize("conditioner", ["lstm", "gru"])
+def test_frame_loop_equals_moglow_sample(conditioner):
+    from moglow.synthesis.fast import frame_sampler
+    from moglow.synthesis.sampler import FrameSampler, Rollout
+
+    model = _random_model(conditioner)
+    speech, style, start = torch.randn(25, 4), torch.randn(25, 2), torch.randn(7)
+    expected = model.sample(speech.expand(3, -1, -1), style.expand(3, -1, -1), start, torch.Generator().manual_seed(9))
+    loop = Rollout(FrameSampler(frame_sampler(model), start, 3, torch.Generator().manual_seed(9)),
+                   lambda a, b: style[a:b])
+    got = torch.cat([loop.push(speech[:4]), loop.push(speech[4:]), loop.finish()]).transpose(0, 1)
+    torch.testing.assert_close(got, expected, rtol=0, atol=1e-5)
+
+
+def test_fast_log_likelihood_equals_the_models_and_int8_stays_close():
+    from moglow.synthesis.fast import FastSampler
+
+    model = _random_model()
+    generator = torch.Generator().manual_seed(3)
+    motion, speech, style = (torch.randn(2, 30, d, generator=generator) for d in (7, 4, 2))
+    reference = model.log_likelihood(motion, speech, style)
+    torch.testing.assert_close(FastSampler(model).log_likelihood(motion, speech, style), reference, rtol=0, atol=1e-4)
+    int8 = FastSampler(model, quantize=True).log_likelihood(motion, speech, style)
+    assert (int8 - reference).abs().mean() < 0.01 * reference.abs().mean()

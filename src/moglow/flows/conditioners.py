@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from moglow.flows._rng import Seed, as_generator
@@ -44,14 +45,34 @@ class _RecurrentConditioner(nn.Module):
 class LSTMConditioner(_RecurrentConditioner):
     """Batch-first LSTM (`layers` x `hidden`) then a zero-initialised linear layer.
 
-    state: (h, c), each (layers, B, hidden); None starts from zeros.
+    state: (h, c), each (layers, B, hidden); None starts from zeros. A single frame on the CPU
+    takes the LSTM equations directly: oneDNN's fused kernel, fastest on sequences, repacks the
+    weights on every call, which made single-frame sampling about 5x slower.
     """
 
     rnn_class = nn.LSTM
 
     def forward(self, inputs, state=None):
+        if inputs.shape[1] == 1 and inputs.device.type == "cpu":
+            return self._single_frame(inputs, state)
         hidden, state = self.rnn(inputs, state)
         return self.out(hidden), state
+
+    def _single_frame(self, inputs, state):
+        """inputs (B, 1, in) by the equations of torch.nn.LSTM (gate order i, f, g, o)."""
+        layers, width = self.rnn.num_layers, self.rnn.hidden_size
+        if state is None:
+            zeros = inputs.new_zeros(layers, inputs.shape[0], width)
+            state = (zeros, zeros)
+        x, hs, cs = inputs[:, 0], [], []
+        for (w_ih, w_hh, b_ih, b_hh), h, c in zip(self.rnn.all_weights, *state):
+            gates = F.linear(x, w_ih, b_ih) + F.linear(h, w_hh, b_hh)
+            i, f, g, o = gates.chunk(4, dim=-1)
+            c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+            x = torch.sigmoid(o) * torch.tanh(c)
+            hs.append(x)
+            cs.append(c)
+        return self.out(x[:, None]), (torch.stack(hs), torch.stack(cs))
 
 
 class GRUConditioner(_RecurrentConditioner):

@@ -29,10 +29,12 @@ import torch
 from torch import nn
 from torch.ao.quantization import quantize_dynamic
 
+from moglow.errors import ConfigError
 from moglow.model.moglow import MoGlow
 
 
 def _linear(weight: torch.Tensor, bias: torch.Tensor | None) -> nn.Linear:
+    """An nn.Linear holding (out, in) `weight` and `bias` (what quantize_dynamic converts)."""
     layer = nn.Linear(weight.shape[1], weight.shape[0], bias=bias is not None)
     with torch.no_grad():
         layer.weight.copy_(weight)
@@ -41,10 +43,23 @@ def _linear(weight: torch.Tensor, bias: torch.Tensor | None) -> nn.Linear:
     return layer
 
 
+class _Dense(nn.Module):
+    """x @ weight.T + bias with the weight stored transposed, (in, out) contiguous: MKL's
+    fastest layout for products with few rows (about 2x faster than nn.Linear's at 8 rows)."""
+
+    def __init__(self, weight: torch.Tensor, bias: torch.Tensor | None):
+        super().__init__()
+        self.register_buffer("weight_t", weight.detach().t().contiguous())
+        self.register_buffer("bias", None if bias is None else bias.detach().clone())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x @ self.weight_t if self.bias is None else torch.addmm(self.bias, x, self.weight_t)
+
+
 class _Step(nn.Module):
     """One flow step's conditioner (fused LSTM layers and output layer) and its flow maps."""
 
-    def __init__(self, step, hidden: int, layers: int, split: int):
+    def __init__(self, step, hidden: int, layers: int, split: int, dense):
         super().__init__()
         rnn, out = step.coupling.conditioner.rnn, step.coupling.conditioner.out
         self.cells = nn.ModuleList()
@@ -52,12 +67,12 @@ class _Step(nn.Module):
             w_ih, w_hh = getattr(rnn, f"weight_ih_l{layer}"), getattr(rnn, f"weight_hh_l{layer}")
             own = w_ih[:, :split] if layer == 0 else w_ih  # layer 0: x_a only; c_t is shared
             bias = None if layer == 0 else getattr(rnn, f"bias_ih_l{layer}") + getattr(rnn, f"bias_hh_l{layer}")
-            self.cells.append(_linear(torch.cat([own, w_hh], dim=1), bias))
-        self.out = _linear(out.weight, out.bias)
+            self.cells.append(dense(torch.cat([own, w_hh], dim=1), bias))
+        self.out = dense(out.weight, out.bias)
         self.eps = step.coupling.eps
         with torch.no_grad():
             self.register_buffer("weight", step.linear.weight().clone())
-            self.register_buffer("inverse_weight", step.linear.inverse_weight().clone())
+            self.register_buffer("inverse_weight_t", step.linear.inverse_weight().t().contiguous())
             self.register_buffer("log_abs_det", step.linear.log_abs_det().clone())
             self.register_buffer("bias", step.actnorm.bias.detach().clone())
             self.register_buffer("log_scale", step.actnorm.log_scale.detach().clone())
@@ -110,9 +125,10 @@ class FastSampler(nn.Module):
         shared = torch.cat([r.weight_ih_l0[:, self.split :] for r in rnns])  # (K*4H, C)
         bias = torch.cat([r.bias_ih_l0 + r.bias_hh_l0 for r in rnns])
         context = torch.cat([shared[:, :past_dim], shared[:, past_dim + speech_dim :]], dim=1)
-        self.context = _linear(context, bias)  # [past poses, style] -> gates
-        self.speech = _linear(shared[:, past_dim : past_dim + speech_dim], None)
-        self.steps = nn.ModuleList(_Step(s, config.hidden, config.lstm_layers, self.split) for s in steps)
+        dense = _linear if quantize else _Dense
+        self.context = dense(context, bias)  # [past poses, style] -> gates
+        self.speech = dense(shared[:, past_dim : past_dim + speech_dim], None)
+        self.steps = nn.ModuleList(_Step(s, config.hidden, config.lstm_layers, self.split, dense) for s in steps)
         self.requires_grad_(False)
         self.eval()
         if quantize:
@@ -149,7 +165,7 @@ class FastSampler(nn.Module):
             ya, yb = y[:, : self.split], y[:, self.split :]
             shift, raw, states[k] = step.conditioner(ya, gates0[:, k], states[k])
             y = torch.cat([ya, yb / step.scale(raw) - shift], dim=1)
-            y = y @ step.inverse_weight.T
+            y = y @ step.inverse_weight_t
             y = y * step.inverse_scale - step.bias
         return y, tuple(states)
 
@@ -208,5 +224,8 @@ def frame_sampler(model: MoGlow, quantize: bool = False):
     if model.config.conditioner == "lstm":
         return FastSampler(model, quantize=quantize)
     if quantize:
-        raise ValueError(f"quantize=True needs LSTM conditioners, not {model.config.conditioner!r}")
+        raise ConfigError(
+            f"quantize=True: this checkpoint's conditioners are {model.config.conditioner.upper()}, but int8 "
+            "sampling is built for LSTM conditioners; synthesise without quantize"
+        )
     return ModelSampler(model)

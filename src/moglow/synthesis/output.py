@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import tempfile
+import uuid
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -35,7 +35,8 @@ def write_outputs(out_dir: str | Path, motions: Sequence[Motion], arrays: Mappin
     `out_dir` (created if needed). Returns the written paths, settings.json last."""
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.partial-", dir=out_dir.parent))
+    staging = out_dir.parent / f".{out_dir.name}.partial-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+    staging.mkdir()  # with the user's umask, as the folder it may become
     try:
         names = [sample_name(i) for i in range(len(motions))]
         for name, motion in zip(names, motions):

@@ -65,9 +65,8 @@ class Synthesizer:
         if quantize and self.device.type != "cpu":
             raise ConfigError(f"quantize=True runs on the CPU only; use device='cpu' (got {self.device})")
         self.quantize = quantize
-        model = self.checkpoint.model.eval().to(self.device)
-        self.model = model
-        self.sampler = frame_sampler(model, quantize=quantize)
+        self.model = self.checkpoint.model.eval().to(self.device)
+        self.sampler = frame_sampler(self.model, quantize=quantize)
         self.pipeline = self.checkpoint.pipeline
         self.speech_config = self.checkpoint.speech_config
         self.fps = float(self.pipeline.config.fps)
@@ -106,7 +105,7 @@ class Synthesizer:
     def check_duration(self, num_samples: int, sample_rate: int, source: str) -> None:
         """AudioError unless the audio lasts at least one motion frame."""
         seconds, minimum = num_samples / sample_rate, 1.0 / self.fps
-        if math.floor(num_samples * self.fps / sample_rate + 0.5) < 1 or seconds < minimum:
+        if seconds < minimum:
             raise AudioError(
                 f"{source}: {seconds:.3f} s of audio is too short; synthesis needs at least {minimum:.3f} s "
                 f"(one frame at {self.fps:g} fps): give a longer recording"
