@@ -29,7 +29,7 @@ def feed(stream, samples: np.ndarray, chunk: int, seed: int = 0) -> list[np.ndar
 def test_streamed_features_equal_offline(config, chunk):
     samples, rate = speech_clip(seconds=3.03)
     stream = StreamingSpeechFeatures(config, rate)
-    streamed = np.concatenate(feed(stream, samples, chunk) + [stream.finish()])
+    streamed = np.concatenate(feed(stream, samples, chunk) + [stream.flush()])
     offline = speech_features(samples, rate, config)
     assert streamed.shape == offline.shape
     np.testing.assert_allclose(streamed, offline, rtol=0, atol=1e-5)
@@ -43,7 +43,7 @@ def test_streamed_features_resample_like_offline():
     samples = samples[: int(2.5 * rate)]
     config = SpeechFeatureConfig()
     stream = StreamingSpeechFeatures(config, rate)
-    streamed = np.concatenate(feed(stream, samples, 3000) + [stream.finish()])
+    streamed = np.concatenate(feed(stream, samples, 3000) + [stream.flush()])
     np.testing.assert_allclose(streamed, speech_features(samples, rate, config), rtol=0, atol=1e-5)
 
 
@@ -71,7 +71,7 @@ def test_stream_equals_offline(synth, chunk):
     samples, rate = speech_clip(seconds=2.6)
     offline = synth.generate((samples, rate), samples=2, seed=11, style={"height": "85%"}).motion
     stream = synth.stream(samples=2, seed=11, style={"height": "85%"}, sample_rate=rate)
-    pieces = feed(stream, samples, chunk) + [stream.finish()]
+    pieces = feed(stream, samples, chunk) + [stream.flush()]
     streamed = np.concatenate(pieces).transpose(1, 0, 2)
     assert streamed.shape == offline.shape
     np.testing.assert_allclose(streamed, offline, rtol=0, atol=1e-5)
@@ -91,8 +91,8 @@ def test_frames_come_out_after_the_lookahead(synth):
     assert len(stream.push(samples[hop * r + reach : hop * (r + 5) + reach])) == 5
     stream.push(samples[hop * (r + 5) + reach :])
     assert stream.frames_done == 36  # feature frames 0 .. 38 are final: poses up to 38 - r
-    assert len(stream.finish()) == 4 and stream.frames_done == 40
-    with pytest.raises(AudioError, match="after finish"):
+    assert len(stream.flush()) == 4 and stream.frames_done == 40
+    with pytest.raises(AudioError, match="after flush"):
         stream.push(samples[:10])
 
 
@@ -102,7 +102,7 @@ def test_causal_model_streams():
     offline = synth.generate((samples, rate), seed=4).motion
     stream = synth.stream(seed=4)
     assert len(stream.push(samples[:1024])) == 1  # lookahead 0: a frame per complete window
-    pieces = [stream.push(samples[1024:])] + [stream.finish()]
+    pieces = [stream.push(samples[1024:])] + [stream.flush()]
     assert len(pieces[0]) == len(offline[0]) - 1 - 1  # all but the last frame (needs end padding)
     np.testing.assert_allclose(np.concatenate(pieces)[:, 0], offline[0, 1:], rtol=0, atol=1e-5)
 
@@ -111,4 +111,4 @@ def test_stream_of_too_little_audio(synth):
     stream = synth.stream()
     stream.push(np.zeros(100, np.float32))
     with pytest.raises(AudioError, match="too short"):
-        stream.finish()
+        stream.flush()

@@ -295,7 +295,7 @@ def test_frame_loop_equals_moglow_sample(conditioner):
     expected = model.sample(speech.expand(3, -1, -1), style.expand(3, -1, -1), start, torch.Generator().manual_seed(9))
     loop = Rollout(FrameSampler(frame_sampler(model), start, 3, torch.Generator().manual_seed(9)),
                    lambda a, b: style[a:b])
-    got = torch.cat([loop.push(speech[:4]), loop.push(speech[4:]), loop.finish()]).transpose(0, 1)
+    got = torch.cat([loop.push(speech[:4]), loop.push(speech[4:]), loop.flush()]).transpose(0, 1)
     torch.testing.assert_close(got, expected, rtol=0, atol=1e-5)
 
 

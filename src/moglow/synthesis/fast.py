@@ -9,14 +9,15 @@ same function:
 - the speech window's share (most of C: (tau+r+1)*Da channels) does not depend on the
   sampled poses, so it is computed for many frames at once (`prepare`, one matrix product per
   block of ready frames) instead of once per frame;
-- per step, [x_a, h] and [h_below, h] go through one fused weight matrix per LSTM layer;
-- the invertible linear maps' inverses and the ActNorm scales are computed once.
+- per step, [x_a, h] and [h_below, h] go through one fused weight matrix per LSTM layer,
+  stored transposed (the fastest layout for products with few rows);
+- each step's ActNorm and invertible linear map are folded into one affine map, computed once.
 The noise is drawn exactly as `MoGlow.step` draws it (one (B, Dm) draw per frame), so both
 give the same poses up to float rounding.
 
 quantize=True converts every matrix product of the conditioners (`nn.Linear` here) to int8
-with dynamic activation quantisation (`torch.ao.quantization.quantize_dynamic`); the flow's
-invertible maps and ActNorms stay float32. `log_likelihood` evaluates the same weights in the
+with dynamic activation quantisation (`torch.ao.quantization.quantize_dynamic`); the small
+output layers of the conditioners and the flow's invertible maps and ActNorms stay float32. `log_likelihood` evaluates the same weights in the
 density direction, so the int8 model's likelihood of held-out data can be compared with the
 float model's.
 """
@@ -57,9 +58,10 @@ class _Dense(nn.Module):
 
 
 class _Step(nn.Module):
-    """One flow step's conditioner (fused LSTM layers and output layer) and its flow maps."""
+    """One flow step: its conditioner (fused LSTM layers and output layer) and its ActNorm and
+    invertible linear map folded into one affine map per direction."""
 
-    def __init__(self, step, hidden: int, layers: int, split: int, dense):
+    def __init__(self, step, layers: int, split: int, dense):
         super().__init__()
         rnn, out = step.coupling.conditioner.rnn, step.coupling.conditioner.out
         self.cells = nn.ModuleList()
@@ -68,38 +70,47 @@ class _Step(nn.Module):
             own = w_ih[:, :split] if layer == 0 else w_ih  # layer 0: x_a only; c_t is shared
             bias = None if layer == 0 else getattr(rnn, f"bias_ih_l{layer}") + getattr(rnn, f"bias_hh_l{layer}")
             self.cells.append(dense(torch.cat([own, w_hh], dim=1), bias))
-        self.out = dense(out.weight, out.bias)
-        self.eps = step.coupling.eps
+        self.out = _Dense(out.weight, out.bias)  # small: stays float32
         with torch.no_grad():
-            self.register_buffer("weight", step.linear.weight().clone())
-            self.register_buffer("inverse_weight_t", step.linear.inverse_weight().t().contiguous())
-            self.register_buffer("log_abs_det", step.linear.log_abs_det().clone())
-            self.register_buffer("bias", step.actnorm.bias.detach().clone())
-            self.register_buffer("log_scale", step.actnorm.log_scale.detach().clone())
-            self.register_buffer("inverse_scale", torch.exp(-step.actnorm.log_scale.detach()))
-        self.hidden = hidden
+            eps = step.coupling.eps
+            scale = step.actnorm.log_scale.exp()
+            weight_t = step.linear.weight().t()
+            # forward: ((x + b) * s) W^T = x (diag(s) W^T) + (b * s) W^T
+            self.register_buffer("forward_t", (scale[:, None] * weight_t).contiguous())
+            self.register_buffer("forward_bias", (step.actnorm.bias * scale) @ weight_t)
+            # reverse: (y W^-T) / s - b = y (W^-T diag(1/s)) - b
+            inverse_scale = torch.exp(-step.actnorm.log_scale)
+            self.register_buffer("reverse_t", (step.linear.inverse_weight().t() * inverse_scale).contiguous())
+            self.register_buffer("reverse_bias", -step.actnorm.bias.detach().clone())
+            self.register_buffer("log_det", step.actnorm.log_scale.sum() + step.linear.log_abs_det())
+            self.register_buffer("eps", torch.tensor(eps))
+            self.register_buffer("at_zero", torch.sigmoid(torch.tensor(2.0)) + eps)  # as AffineCoupling
 
     def conditioner(self, xa, gates0, state):
-        """(shift, raw) for x_a (B, split) given the shared layer-0 gates (B, 4H) and the state
-        (h, c), each (layers, B, H); returns the new state too."""
+        """(shift, raw) for x_a (B, split) given the shared layer-0 gates (B, 4H) and this
+        step's state ([h], [c]) per layer, each (B, H); returns the new state too."""
         h, c = state
         inputs, new_h, new_c = xa, [], []
         for layer, cell in enumerate(self.cells):
-            gates = cell(torch.cat([inputs, h[layer]], dim=1))
-            if layer == 0:
-                gates = gates + gates0
-            i, f, g, o = gates.chunk(4, dim=1)
-            c_next = torch.sigmoid(f) * c[layer] + torch.sigmoid(i) * torch.tanh(g)
-            inputs = torch.sigmoid(o) * torch.tanh(c_next)
+            x = torch.cat([inputs, h[layer]], dim=1)
+            if layer > 0:
+                gates = cell(x)
+            elif isinstance(cell, _Dense):
+                gates = torch.addmm(gates0, x, cell.weight_t)
+            else:
+                gates = cell(x) + gates0
+            i, f, _, o = torch.sigmoid(gates).chunk(4, dim=1)
+            g = torch.tanh(gates[:, 2 * gates.shape[1] // 4 : 3 * gates.shape[1] // 4])
+            c_next = torch.addcmul(f * c[layer], i, g)
+            inputs = o * torch.tanh(c_next)
             new_h.append(inputs)
             new_c.append(c_next)
         shift, raw = self.out(inputs).chunk(2, dim=1)
-        return shift, raw, (torch.stack(new_h), torch.stack(new_c))
+        return shift, raw, (new_h, new_c)
 
     def scale(self, raw):
         """The coupling's scale, as `AffineCoupling` computes it."""
-        at_zero = torch.sigmoid(raw.new_full((), 2.0)) + self.eps
-        return (torch.sigmoid(raw + 2.0) + self.eps) / at_zero
+        return (torch.sigmoid(raw + 2.0) + self.eps) / self.at_zero
 
 
 class FastSampler(nn.Module):
@@ -115,7 +126,6 @@ class FastSampler(nn.Module):
         if config.conditioner != "lstm":
             raise ValueError(f"FastSampler needs LSTM conditioners, not {config.conditioner!r}")
         self.config, self.prior = config, model.prior
-        self._begin = model.begin  # a bound method: the model itself is not a submodule here
         for name in ("speech_mean", "speech_std", "style_mean", "style_std"):
             self.register_buffer(name, getattr(model, name).detach().clone())
         self.split = config.motion_dim // 2
@@ -128,7 +138,7 @@ class FastSampler(nn.Module):
         dense = _linear if quantize else _Dense
         self.context = dense(context, bias)  # [past poses, style] -> gates
         self.speech = dense(shared[:, past_dim : past_dim + speech_dim], None)
-        self.steps = nn.ModuleList(_Step(s, config.hidden, config.lstm_layers, self.split, dense) for s in steps)
+        self.steps = nn.ModuleList(_Step(s, config.lstm_layers, self.split, dense) for s in steps)
         self.requires_grad_(False)
         self.eval()
         if quantize:
@@ -138,7 +148,13 @@ class FastSampler(nn.Module):
                 quantize_dynamic(self, {nn.Linear}, dtype=torch.qint8, inplace=True)
 
     def begin(self, batch_size: int, device="cpu") -> tuple:
-        return self._begin(batch_size, device)
+        """Zero state: per flow step, ([h], [c]) per LSTM layer, each (B, H)."""
+        c = self.config
+
+        def zeros():
+            return [torch.zeros(batch_size, c.hidden, device=device) for _ in range(c.lstm_layers)]
+
+        return tuple((zeros(), zeros()) for _ in range(c.num_steps))
 
     def _context(self, past, style_t):
         """Shared layer-0 gates from the past poses (B, tau, Dm) and raw style (B, S): (B, K, 4H)."""
@@ -165,8 +181,7 @@ class FastSampler(nn.Module):
             ya, yb = y[:, : self.split], y[:, self.split :]
             shift, raw, states[k] = step.conditioner(ya, gates0[:, k], states[k])
             y = torch.cat([ya, yb / step.scale(raw) - shift], dim=1)
-            y = y @ step.inverse_weight_t
-            y = y * step.inverse_scale - step.bias
+            y = torch.addmm(step.reverse_bias, y, step.reverse_t)
         return y, tuple(states)
 
     @torch.inference_mode()
@@ -187,13 +202,12 @@ class FastSampler(nn.Module):
             gates0 = self._context(motion[:, t - c.tau : t], style_t) + prepared[:, i].unflatten(1, (len(self.steps), -1))
             x, logdet, states = motion[:, t], 0.0, list(state)
             for k, step in enumerate(self.steps):
-                x = (x + step.bias) * step.log_scale.exp()
-                x = x @ step.weight.T
+                x = torch.addmm(step.forward_bias, x, step.forward_t)
                 xa, xb = x[:, : self.split], x[:, self.split :]
                 shift, raw, states[k] = step.conditioner(xa, gates0[:, k], states[k])
                 scale = step.scale(raw)
                 x = torch.cat([xa, (xb + shift) * scale], dim=1)
-                logdet = logdet + step.log_scale.sum() + step.log_abs_det + torch.log(scale).sum(1)
+                logdet = logdet + step.log_det + torch.log(scale).sum(1)
             state = tuple(states)
             out.append(self.prior.log_prob(x[:, None])[:, 0] + logdet)
         return torch.stack(out, dim=1)

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import torch
 
+BLOCK_FRAMES = 256  # frames whose speech inputs are prepared in one product (bounds memory)
+
 
 class FrameSampler:
     """Samples a batch of pose sequences frame by frame, carrying the recurrent state.
@@ -58,7 +60,7 @@ class FrameSampler:
 
 class Rollout:
     """Takes speech feature frames in pieces of any size and samples every pose frame whose
-    lookahead has arrived: frame t once speech frame t + r is known, the rest at `finish()`.
+    lookahead has arrived: frame t once speech frame t + r is known, the rest at `flush()`.
 
     style(start, stop) -> (stop - start, S) tensor gives the model's style input of frames
     [start, stop); root(start, stop) -> (stop - start, 3) tensor their given standardised root
@@ -84,7 +86,7 @@ class Rollout:
         self._last = speech[-1:]
         return self._emit()
 
-    def finish(self) -> torch.Tensor:
+    def flush(self) -> torch.Tensor:
         """End of speech: pad with the last frame and sample the remaining poses, (n, B, Dm)."""
         if self._last is None:
             return self._empty()
@@ -99,11 +101,14 @@ class Rollout:
         start = self.frames_done
         style = self.style(start, start + ready)
         root = None if self.root is None else self.root(start, start + ready)
-        prepared = self.sampler.prepare(self._window.unfold(0, width, 1).transpose(1, 2))
-        poses = [
-            self.sampler.step(prepared[i], style[i], None if root is None else root[i])
-            for i in range(ready)
-        ]
+        windows = self._window.unfold(0, width, 1).transpose(1, 2)  # (ready, width, Da) views
+        poses = []
+        for block in range(0, ready, BLOCK_FRAMES):
+            prepared = self.sampler.prepare(windows[block : block + BLOCK_FRAMES])
+            poses += [
+                self.sampler.step(row, style[i], None if root is None else root[i])
+                for i, row in enumerate(prepared, start=block)
+            ]
         self._window = self._window[ready:]
         self.frames_done += ready
         return torch.stack(poses)

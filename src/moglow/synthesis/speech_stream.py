@@ -67,7 +67,7 @@ class _StreamingResampler:
 
 class StreamingSpeechFeatures:
     """Feed audio chunks (mono float samples in [-1, 1] at `sample_rate` Hz) with `push`; it
-    returns the feature frames (k, D) float32 that became final. `finish()` returns the rest,
+    returns the feature frames (k, D) float32 that became final. `flush()` returns the rest,
     so that all frames together equal `speech_features` of the whole audio."""
 
     def __init__(self, config: SpeechFeatureConfig, sample_rate: int):
@@ -115,7 +115,7 @@ class StreamingSpeechFeatures:
             stop += 1
         return self._frames(stop)
 
-    def finish(self) -> np.ndarray:
+    def flush(self) -> np.ndarray:
         """End of audio: the remaining frames, as many as offline gives for the whole audio."""
         if self.resampler is not None:
             self._append(self.resampler.push(np.zeros(0, np.float32), final=True))

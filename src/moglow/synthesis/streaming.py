@@ -3,7 +3,7 @@
 Frame t needs the speech features of frames up to t + r (the lookahead), and feature frame
 t + r needs the audio up to the end of its analysis window. `push` computes the features that
 became final (`StreamingSpeechFeatures`, equal to the offline ones) and samples every frame
-whose lookahead they complete; `finish` pads the end as offline synthesis does and emits the
+whose lookahead they complete; `flush` pads the end as offline synthesis does and emits the
 rest. With the same seed the frames equal `Synthesizer.synthesize`'s (up to float rounding).
 
 Latency: a frame comes out `latency_seconds` (r / fps plus half an FFT window, plus the
@@ -51,21 +51,21 @@ class StreamingSynthesizer:
         frames (k, N, Dm), standardised features (`Synthesizer.pipeline.inverse` of
         [:, i] gives sample i's motion; `motions()` does it for all frames so far)."""
         if self.finished:
-            raise AudioError("streaming synthesis: push after finish(); start a new stream with Synthesizer.stream()")
+            raise AudioError("streaming synthesis: push after flush(); start a new stream with Synthesizer.stream()")
         audio = np.asarray(audio, dtype=np.float32).reshape(-1)
         if not np.isfinite(audio).all():
             raise AudioError("streaming synthesis: the audio chunk holds NaN or infinite samples; pass finite samples")
         self._received += len(audio)
         return self._keep(self.rollout.push(self._tensor(self.features.push(audio))))
 
-    def finish(self) -> np.ndarray:
+    def flush(self) -> np.ndarray:
         """End of audio: the remaining frames (k, N, Dm), the end padded as offline."""
         if self.finished:
-            raise AudioError("streaming synthesis: finish() was called already; start a new stream")
+            raise AudioError("streaming synthesis: flush() was called already; start a new stream")
         self.synthesizer.check_duration(self._received, self.sample_rate, "streamed audio")
         self.finished = True
-        last = self.rollout.push(self._tensor(self.features.finish()))
-        return self._keep(torch.cat([last, self.rollout.finish()]))
+        last = self.rollout.push(self._tensor(self.features.flush()))
+        return self._keep(torch.cat([last, self.rollout.flush()]))
 
     def _tensor(self, features: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(features).to(self.synthesizer.device)

@@ -164,7 +164,7 @@ class Synthesizer:
         if path is not None:
             path.check_covers(frames)
         rollout = self.rollout(samples, seed, temperature, plan, path)
-        poses = torch.cat([rollout.push(torch.from_numpy(features).to(self.device)), rollout.finish()])
+        poses = torch.cat([rollout.push(torch.from_numpy(features).to(self.device)), rollout.flush()])
         return Generation(poses.transpose(0, 1).cpu().numpy(), features, style_values, path, seconds)
 
     def motions(self, generation: Generation, fps: float | None = None) -> list[Motion]:
@@ -192,8 +192,10 @@ class Synthesizer:
         """`samples` motions for the speech. speech: a WAV path, samples at the checkpoint's
         rate or (samples, sample_rate); style: {channel: "85%" | value | "curve.csv" | (T,)
         array}, unlisted channels at their 50th percentile; root: full-body models only, a CSV
-        (time,x,z,heading) or BVH path the root follows (FB-C), None: the model moves it
-        (FB-U); fps: output frame rate (default: the model's)."""
+        (time,x,z,heading) or BVH path the root follows (FB-C: each sampled frame's root
+        features are replaced by the path's before they enter the next frames' control, and
+        the output root is the path), None: the model moves it (FB-U, its sampled root
+        deltas integrated from the origin); fps: output frame rate (default: the model's)."""
         return self.motions(self.generate(speech, samples, seed, temperature, style, root), fps)
 
     def synthesize_to_dir(self, speech: str | Path, out: str | Path, samples: int = 1, seed: int = 0,
@@ -222,10 +224,14 @@ class Synthesizer:
             "temperature": temperature,
             "style": {name: _describe(value) for name, value in (style or {}).items()},
             "style_defaults": {name: "50%" for name in self.style_names if name not in (style or {})},
+            "style_values": {
+                name: {"min": float(v.min()), "mean": float(v.mean()), "max": float(v.max())}
+                for name, v in zip(self.style_names, generation.style.T)
+            },
             "root": None if root is None else str(root),
             "model_fps": self.fps,
             "fps": fps or self.fps,
-            "frames": int(generation.motion.shape[1]),
+            "model_frames": int(generation.motion.shape[1]),
             "duration_seconds": generation.motion.shape[1] / self.fps,
             "quantize": self.quantize,
             "files": [f"sample_{i:03d}.bvh" for i in range(samples)],

@@ -1,0 +1,128 @@
+"""Training throughput and peak memory of MoGlow presets on CPU (or GPU with --accelerator).
+
+    .venv/bin/python benchmarks/train_throughput.py [--presets preferred,cpu-small]
+        [--threads 2] [--steps 3] [--warmup 1] [--window 95] [--batch N] [--corpus CORPUS]
+        [--set key=value ...] [--accelerator cpu]
+
+Each preset runs in its own process (so peak memory is its own): the real Lightning training
+loop (MoGlowModule: data dropout, teacher-forced NLL, value + norm clipping, Adam, Noam) on
+windows of a corpus (by default zeggs-9j, prepared into a temporary folder: 24 motion, 27
+speech channels, speech only). It times `--steps` optimiser steps after `--warmup` and
+reports the fastest (the least disturbed by other processes) and the median, as
+
+    window frames/s = batch x window frames / seconds per step, and
+    predicted frames/s = batch x (window - tau - r) / seconds per step (the teacher-forced
+    frames that carry the loss);
+
+peak memory is the process's maximum resident set size. Prints a Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "zeggs-9j"
+
+
+def run_one(args) -> dict:
+    """Time one preset in this process; returns the figures."""
+    import lightning.pytorch as pl
+    import torch
+
+    from moglow.data.corpus import Corpus
+    from moglow.data.windows import WindowDataset
+    from moglow.model.moglow import MoGlow
+    from moglow.training.module import MoGlowModule
+    from moglow.training.presets import apply_overrides, preset_config
+
+    torch.set_num_threads(args.threads)
+    overrides = [f"window_frames={args.window}", f"max_steps={args.warmup + args.steps}", *args.set]
+    if args.batch:
+        overrides.append(f"batch_size={args.batch}")
+    config = apply_overrides(preset_config(args.one), overrides)
+    corpus = Corpus.load(args.corpus)
+    dims = corpus.dims()
+    model_config = config.model_config(dims["motion"], dims["speech"], 0)
+    module = MoGlowModule(MoGlow(model_config, generator=0), config, WindowDataset(corpus, "train", config.window_frames, 0), [])
+
+    class Clock(pl.Callback):
+        times: list[float] = []
+
+        def on_train_batch_start(self, *_):
+            self.start = time.perf_counter()
+
+        def on_train_batch_end(self, *_):
+            self.times.append(time.perf_counter() - self.start)
+
+    clock = Clock()
+    trainer = pl.Trainer(
+        accelerator=args.accelerator, devices=1, max_steps=config.max_steps, max_epochs=-1, logger=False,
+        enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
+        limit_val_batches=0, num_sanity_val_steps=0, callbacks=[clock], use_distributed_sampler=False,
+        precision="bf16-mixed" if args.accelerator == "gpu" else "32-true",
+    )
+    trainer.fit(module)
+    timed = clock.times[args.warmup:]
+    window, predicted = config.window_frames, config.window_frames - config.tau - config.lookahead
+    best, median = min(timed), statistics.median(timed)
+    return {
+        "preset": args.one, "batch": config.batch_size, "window": window, "threads": args.threads,
+        "parameters": sum(p.numel() for p in module.model.parameters()),
+        "seconds_per_step_best": best, "seconds_per_step_median": median,
+        "window_frames_per_s": config.batch_size * window / best,
+        "predicted_frames_per_s": config.batch_size * predicted / best,
+        "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--presets", default="preferred,cpu-small")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--steps", type=int, default=3)
+    parser.add_argument("--warmup", type=int, default=1)
+    parser.add_argument("--window", type=int, default=95)
+    parser.add_argument("--batch", type=int, default=0, help="batch size (default: the preset's)")
+    parser.add_argument("--corpus", type=Path, help="a prepared corpus (default: zeggs-9j, prepared here)")
+    parser.add_argument("--set", action="append", default=[], help="TrainConfig override key=value")
+    parser.add_argument("--accelerator", default="cpu")
+    parser.add_argument("--one", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.one:
+        print(json.dumps(run_one(args)))
+        return
+
+    with tempfile.TemporaryDirectory() as tmp:
+        if args.corpus is None:
+            from moglow.data.prepare import prepare_corpus
+
+            args.corpus = prepare_corpus(DATA, Path(tmp) / "corpus", progress=False)
+        rows = []
+        for preset in args.presets.split(","):
+            command = [sys.executable, __file__, "--one", preset, "--corpus", str(args.corpus),
+                       "--threads", str(args.threads), "--steps", str(args.steps), "--warmup", str(args.warmup),
+                       "--window", str(args.window), "--batch", str(args.batch), "--accelerator", args.accelerator]
+            for item in args.set:
+                command += ["--set", item]
+            out = subprocess.run(command, check=True, capture_output=True, text=True).stdout
+            rows.append(json.loads(out.strip().splitlines()[-1]))
+
+    print(f"| preset | batch x window | threads | parameters | s/step (best, median) | window frames/s | "
+          f"predicted frames/s | peak RSS |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for r in rows:
+        print(f"| {r['preset']} | {r['batch']} x {r['window']} | {r['threads']} | {r['parameters'] / 1e6:.1f} M | "
+              f"{r['seconds_per_step_best']:.2f}, {r['seconds_per_step_median']:.2f} | {r['window_frames_per_s']:.0f} | "
+              f"{r['predicted_frames_per_s']:.0f} | {r['peak_rss_gb']:.2f} GB |")
+
+
+if __name__ == "__main__":
+    main()
