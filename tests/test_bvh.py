@@ -263,6 +263,11 @@ ERRORS = {
         9,
         "repeat",
     ),
+    "repeated rotation axis": (  # X, Y, X is an Euler order, but one X angle would be lost
+        VALID.replace("CHANNELS 3 Zrotation Yrotation Xrotation\n    End", "CHANNELS 3 Xrotation Yrotation Xrotation\n    End"),
+        9,
+        "repeat a channel",
+    ),
     "channel count": (VALID.replace("CHANNELS 3", "CHANNELS 4"), 9, "says 4 but lists 3"),
     "too few Frames": (
         VALID.replace("Frames: 3", "Frames: 2"),

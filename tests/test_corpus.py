@@ -188,3 +188,23 @@ def test_load_checks_array_layout(tmp_path):
     (tmp_path / "manifest.json").write_text(json.dumps(manifest))
     with pytest.raises(CorpusError, match="do not match the manifest"):
         Corpus.load(tmp_path)
+
+
+def test_damaged_files_are_corpus_errors_not_tracebacks(tmp_path):
+    corpus, manifest = synthetic_corpus(tmp_path, {"a": (10, "train")})
+    with pytest.raises(CorpusError, match=r"pipeline\.json: cannot be read.*re-run `moglow prepare"):
+        corpus.pipeline
+    (tmp_path / "pipeline.json").write_text("{not json")
+    with pytest.raises(CorpusError, match=r"pipeline\.json: not valid JSON"):
+        Corpus.load(tmp_path).pipeline
+    (tmp_path / "pipeline.json").write_text('{"format_version": 1}')
+    with pytest.raises(CorpusError, match=r"pipeline\.json: .*'config'"):
+        Corpus.load(tmp_path).pipeline
+    path = tmp_path / "arrays" / "a.npz"
+    path.write_bytes(b"\0" * path.stat().st_size)  # same size, not a zip
+    with pytest.raises(CorpusError, match=r"a\.npz: cannot be read"):
+        Corpus.load(tmp_path)
+    del manifest["files"]
+    (tmp_path / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(CorpusError, match=r"manifest\.json: .*'files'"):
+        Corpus.load(tmp_path)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,7 +16,9 @@ from moglow.audio import SpeechFeatureConfig, load_wav, speech_features
 from moglow.data import Corpus, WindowDataset, describe_corpus, find_takes, parse_split, prepare_corpus
 from moglow.data.splits import SplitRange, default_split, take_timelines
 from moglow.errors import ConfigError, CorpusError
-from moglow.motion.bvh import read_bvh
+from moglow.data.prepare import _speech_per_phase
+from moglow.motion.bvh import parse_bvh, read_bvh
+from moglow.motion.resample import phase_sequences
 from moglow.style import style_signals
 
 FPS = 60
@@ -211,6 +214,18 @@ def test_mirrored_copies_get_their_own_style_height_follows_the_left_hand(two_ta
     np.testing.assert_allclose(mirrored, left_height, atol=0.05)
 
 
+def test_phase_speech_is_centred_on_the_phase_frames_also_with_fewer_frames_than_phases():
+    """A 2-frame 60 fps take gives 2 phases at 20 fps, not 3: phase 1 is still at 1/60 s."""
+    motion = parse_bvh(bvh_text(1.0, seed=0), "take").slice(0, 2)
+    sequences = phase_sequences(motion, 20.0)
+    assert len(sequences) == 2
+    samples = np.random.default_rng(0).normal(0, 0.1, 1600).astype(np.float32)
+    config = SpeechFeatureConfig()
+    at_60 = speech_features(samples, 16000, SpeechFeatureConfig(fps=60.0, n_fft=config.resolved_n_fft), num_frames=2)
+    phases = _speech_per_phase(samples, 16000, config, sequences, motion.fps)
+    np.testing.assert_allclose(np.concatenate(phases), at_60, rtol=1e-6)
+
+
 def test_csv_and_constant_style_channels(tmp_path):
     data = tmp_path / "data"
     make_take(data, "t1", seconds=3.0, seed=3)
@@ -262,6 +277,13 @@ def test_length_mismatch_is_trimmed_with_a_warning_or_refused(tmp_path):
         prepare_corpus(tmp_path / "far", tmp_path / "c3", max_mismatch_seconds=2.5, progress=False)
 
 
+def test_take_without_a_common_frame_is_refused_naming_it(tmp_path):
+    make_take(tmp_path / "data", "blip", seconds=0.5, audio_seconds=0.005)  # 80 samples: no 60 fps frame
+    with pytest.raises(CorpusError, match=r"take blip: .*blip\.wav.*less than one motion frame"):
+        prepare_corpus(tmp_path / "data", tmp_path / "corpus", progress=False)
+    assert not (tmp_path / "corpus").exists()
+
+
 def test_rerun_gives_byte_identical_files(two_takes, tmp_path):
     data, first = two_takes
     second = prepare(data, tmp_path / "again")
@@ -297,6 +319,27 @@ def test_interrupted_run_leaves_no_corpus_and_keeps_the_old_one(two_takes, tmp_p
     monkeypatch.setattr(prep, "save_npz", interrupted)
     with pytest.raises(KeyboardInterrupt):
         prepare(data, out, split="test=a_take:0-1")
+    assert (out / "manifest.json").read_bytes() == before and Corpus.load(out)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["corpus"]
+
+
+def test_failed_final_rename_puts_the_old_corpus_back(two_takes, tmp_path, monkeypatch):
+    data, _ = two_takes
+    out = prepare(data, tmp_path / "corpus")
+    before = (out / "manifest.json").read_bytes()
+    import moglow.data.prepare as prep
+
+    real_replace = prep.os.replace
+
+    def failing(src, dst):
+        if Path(src).name.startswith(".corpus.partial-"):
+            raise OSError(28, "No space left on device")
+        real_replace(src, dst)
+
+    monkeypatch.setattr(prep.os, "replace", failing)
+    with pytest.raises(OSError):
+        prepare(data, out, split="test=a_take:0-1")
+    monkeypatch.undo()
     assert (out / "manifest.json").read_bytes() == before and Corpus.load(out)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["corpus"]
 

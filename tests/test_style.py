@@ -208,7 +208,8 @@ def test_csv_channel_is_interpolated_to_frame_times(tmp_path):
 @pytest.mark.parametrize(
     "text, match",
     [("energy\n1\n", "'time' column"), ("time,energy\n0,1\n1,x\n", "numbers"),
-     ("time,energy\n1,1\n0,2\n", "increase")],
+     ("time,energy\n1,1\n0,2\n", "increase"), ("time,energy\n0,1\n1,nan\n", r"line 3.*'energy'.*finite"),
+     ("time,energy\n0,1\ninf,2\n", r"line 3.*'time'.*finite")],
 )
 def test_bad_style_csv(tmp_path, text, match):
     path = tmp_path / "bad.csv"
@@ -232,6 +233,14 @@ def test_constant_channel_from_metadata(tmp_path, suffix):
     np.testing.assert_array_equal(out, -1.0)
     with pytest.raises(StyleError, match=r"metadata.*no field 'mood' for take 'c'"):
         channel_values(channels, pos, FPS, RIGHT, LEFT, LATERAL, take="c", metadata=meta, metadata_path=path)
+
+
+@pytest.mark.parametrize("suffix, text", [(".json", '{"a": {"mood": NaN}}'), (".csv", "take,mood\na,inf\n")])
+def test_metadata_constants_must_be_finite(tmp_path, suffix, text):
+    path = tmp_path / f"metadata{suffix}"
+    path.write_text(text)
+    with pytest.raises(StyleError, match=r"take 'a', field 'mood'.*finite"):
+        read_metadata(path)
 
 
 def test_metadata_labels_must_be_numbers(tmp_path):

@@ -26,7 +26,8 @@ def align(
     take: Take, motion: Motion, samples: np.ndarray, sample_rate: int, max_mismatch_seconds: float
 ) -> tuple[Motion, np.ndarray, Alignment]:
     """(motion, samples) cut to a common length, and their durations. A mismatch of a motion
-    frame or more is reported with a warning; above `max_mismatch_seconds` it is a CorpusError."""
+    frame or more is reported with a warning; above `max_mismatch_seconds`, or with no frame in
+    common, it is a CorpusError."""
     motion_seconds = motion.duration
     audio_seconds = len(samples) / sample_rate
     mismatch = abs(motion_seconds - audio_seconds)
@@ -37,6 +38,12 @@ def align(
             "allowed); check that they are the same recording, or raise max_mismatch_seconds"
         )
     frames = min(motion.num_frames, int(round(audio_seconds * motion.fps)))
+    if frames == 0:
+        raise CorpusError(
+            f"take {take.name}: motion {take.bvh} ({motion.num_frames} frames) and audio {take.wav} "
+            f"({audio_seconds:.3f} s) share less than one motion frame; give the take motion and speech "
+            "of the same recording, or remove it"
+        )
     if mismatch >= 1.0 / motion.fps:
         warnings.warn(
             f"take {take.name}: motion lasts {motion_seconds:.3f} s, audio {audio_seconds:.3f} s; "

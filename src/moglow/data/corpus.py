@@ -10,6 +10,7 @@ The window datasets (`moglow.data.windows`) and `describe_corpus` are importable
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -59,8 +60,11 @@ def _load_arrays(directory: Path, manifest: dict) -> dict[str, dict[str, np.ndar
                 f"{path}: missing or of another size than {directory / MANIFEST} records; "
                 "the corpus is damaged: re-run `moglow prepare`"
             )
-        with np.load(path, allow_pickle=False) as npz:
-            data = {stream: npz[stream] for stream in STREAMS if stream in npz.files}
+        try:
+            with np.load(path, allow_pickle=False) as npz:
+                data = {stream: npz[stream] for stream in STREAMS if stream in npz.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+            raise CorpusError(f"{path}: cannot be read as .npz ({e}); the corpus is damaged: re-run `moglow prepare`") from None
         shapes = {stream: a.shape for stream, a in data.items()}
         if set(data) != set(STREAMS) or any(
             shapes[s] != (info["frames"], widths[s]) or data[s].dtype != np.float32 for s in STREAMS
@@ -89,7 +93,13 @@ class Corpus:
         damaged or of another format version)."""
         directory = Path(directory)
         manifest = read_manifest(directory)
-        corpus = cls(directory, manifest, _load_arrays(directory, manifest))
+        try:
+            corpus = cls(directory, manifest, _load_arrays(directory, manifest))
+        except (KeyError, TypeError) as e:
+            raise CorpusError(
+                f"{directory / MANIFEST}: a field is missing or malformed ({e!r}); the corpus is damaged: "
+                "re-run `moglow prepare`"
+            ) from None
         for s in corpus._segments:
             frames = manifest["files"].get(s.file, {}).get("frames", 0)
             if not 0 <= s.start < s.stop <= frames:
@@ -102,7 +112,16 @@ class Corpus:
     @cached_property
     def pipeline(self) -> MotionPipeline:
         """The fitted MotionPipeline (from pipeline.json)."""
-        return MotionPipeline.from_dict(json.loads((self.directory / PIPELINE).read_text()))
+        path = self.directory / PIPELINE
+        fix = "the corpus is damaged: re-run `moglow prepare`"
+        try:
+            return MotionPipeline.from_dict(json.loads(path.read_text()))
+        except OSError as e:
+            raise CorpusError(f"{path}: cannot be read ({e.strerror}); {fix}") from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise CorpusError(f"{path}: not valid JSON ({e}); {fix}") from None
+        except (KeyError, TypeError, ValueError) as e:
+            raise CorpusError(f"{path}: a field is missing or malformed ({e!r}); {fix}") from None
 
     @property
     def fps(self) -> float:

@@ -121,11 +121,12 @@ class _LoadedTake:
 
 
 def _speech_per_phase(
-    samples: np.ndarray, sample_rate: int, speech: SpeechFeatureConfig, sequences: list[Motion]
+    samples: np.ndarray, sample_rate: int, speech: SpeechFeatureConfig, sequences: list[Motion], source_fps: float
 ) -> list[np.ndarray]:
-    """Speech features centred on each phase sequence's frames: with k phases, features at
-    k * fps (same FFT size) taken every k-th frame from frame p."""
-    k = len(sequences)
+    """Speech features centred on each phase sequence's frames: for phase sequences of a take
+    at k * fps (k = source_fps / fps; a take shorter than k frames has fewer than k phases),
+    features at k * fps (same FFT size) taken every k-th frame from frame p."""
+    k = int(round(source_fps / speech.fps)) if len(sequences) > 1 else 1
     dense = dataclasses.replace(speech, fps=speech.fps * k, n_fft=speech.resolved_n_fft) if k > 1 else speech
     frames = max(p + k * (seq.num_frames - 1) + 1 for p, seq in enumerate(sequences))
     features = speech_features(samples, sample_rate, dense, num_frames=frames)
@@ -156,7 +157,7 @@ def _read_takes(
         offsets = [p / source_fps for p in range(len(sequences))] if len(sequences) > 1 else [0.0]
         loaded.append(_LoadedTake(
             take, alignment, source_fps, sequences, offsets,
-            _speech_per_phase(samples, rate, speech, sequences),
+            _speech_per_phase(samples, rate, speech, sequences, source_fps),
             read_style_csv(take.csv) if take.csv else None,
         ))
         bar.update()
@@ -266,6 +267,24 @@ def _write_json(path: Path, data: dict) -> None:
     path.write_text(json.dumps(data, sort_keys=True, indent=1) + "\n")
 
 
+def _move_into_place(tmp: Path, out_dir: Path) -> None:
+    """Rename `tmp` to `out_dir`; an old `out_dir` is deleted once replaced, or put back if
+    the rename fails."""
+    if not out_dir.exists():
+        os.replace(tmp, out_dir)
+        return
+    old = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.old-", dir=out_dir.parent))
+    try:
+        os.replace(out_dir, old / out_dir.name)
+        try:
+            os.replace(tmp, out_dir)
+        except BaseException:
+            os.replace(old / out_dir.name, out_dir)
+            raise
+    finally:
+        shutil.rmtree(old)
+
+
 @contextmanager
 def _staging(out_dir: Path) -> Iterator[Path]:
     """A hidden temporary folder next to `out_dir`, moved to `out_dir` (replacing an old
@@ -275,13 +294,7 @@ def _staging(out_dir: Path) -> Iterator[Path]:
     try:
         yield tmp
         os.chmod(tmp, 0o755)
-        if out_dir.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.old-", dir=out_dir.parent))
-            os.replace(out_dir, old / out_dir.name)
-            os.replace(tmp, out_dir)
-            shutil.rmtree(old)
-        else:
-            os.replace(tmp, out_dir)
+        _move_into_place(tmp, out_dir)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

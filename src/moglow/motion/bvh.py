@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from moglow.errors import BVHError
-from moglow.motion.rotations import EULER_ORDERS, euler_to_quat, quat_to_euler
+from moglow.motion.rotations import euler_to_quat, quat_to_euler
 from moglow.motion.skeleton import POSITION_CHANNELS, ROTATION_CHANNELS, Motion, Skeleton
 
 _CANONICAL = {name.lower(): name for name in POSITION_CHANNELS + ROTATION_CHANNELS}
@@ -232,11 +232,7 @@ class _HierarchyParser:
             raise self.fail(
                 line, f"CHANNELS of '{owner}' says {count_tok} but lists {len(names)} channel names"
             )
-        positions = [c for c in names if c in POSITION_CHANNELS]
-        order = "".join(c[0] for c in names if c in ROTATION_CHANNELS)
-        if len(set(positions)) != len(positions) or not (
-            order in EULER_ORDERS or (len(order) < 3 and len(set(order)) == len(order))
-        ):
+        if len(set(names)) != len(names):  # distinct rotation axes are always a BVH order
             raise self.fail(
                 line, f"CHANNELS of '{owner}' repeat a channel ({' '.join(names)}); list each once"
             )

@@ -115,6 +115,13 @@ def read_style_csv(path: Path) -> StyleCSV:
         raise StyleError(f"{path}: every row after the header must hold {len(header)} numbers ({e})") from None
     if table.shape[0] == 0 or table.shape[1] != len(header):
         raise StyleError(f"{path}: expected rows of {len(header)} numbers under the header, got {table.shape}")
+    bad = ~np.isfinite(table)
+    if bad.any():
+        row, col = np.argwhere(bad)[0]
+        raise StyleError(
+            f"{path}: line {row + 2}: column {header[col]!r} is {table[row, col]}; every value must be a "
+            "finite number (fill or drop the row)"
+        )
     times = table[:, header.index("time")]
     if np.any(np.diff(times) <= 0):
         raise StyleError(f"{path}: the 'time' column must increase strictly (seconds); sort the rows")
@@ -144,12 +151,15 @@ def read_metadata(path: Path) -> dict[str, dict[str, float]]:
         table[take] = {}
         for field, value in fields.items():
             try:
-                table[take][field] = float(value)
+                number = float(value)
             except (TypeError, ValueError):
                 raise StyleError(
                     f"{path}: take {take!r}, field {field!r}: {value!r} is not a number; "
                     "style constants must be numeric (code labels as numbers, or one 0/1 field per label)"
                 ) from None
+            if not np.isfinite(number):
+                raise StyleError(f"{path}: take {take!r}, field {field!r}: {value!r}; give a finite number")
+            table[take][field] = number
     return table
 
 
