@@ -51,30 +51,35 @@ def run_one(args) -> dict:
     corpus = Corpus.load(args.corpus)
     dims = corpus.dims()
     model_config = config.model_config(dims["motion"], dims["speech"], 0)
-    module = MoGlowModule(MoGlow(model_config, generator=0), config, WindowDataset(corpus, "train", config.window_frames, 0), [])
+    windows = WindowDataset(corpus, "train", config.window_frames, 0)
+    micro = config.micro_batch_size(gpu=args.accelerator == "gpu")
+    module = MoGlowModule(MoGlow(model_config, generator=0), config, windows, [], micro)
 
     class Clock(pl.Callback):
-        times: list[float] = []
+        """Wall time at the end of each optimiser step (data loading included)."""
 
-        def on_train_batch_start(self, *_):
-            self.start = time.perf_counter()
+        ends: list[float] = []
 
-        def on_train_batch_end(self, *_):
-            self.times.append(time.perf_counter() - self.start)
+        def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+            if (batch_idx + 1) % pl_module.accumulate == 0:
+                self.ends.append(time.perf_counter())
 
     clock = Clock()
+    start = time.perf_counter()
     trainer = pl.Trainer(
         accelerator=args.accelerator, devices=1, max_steps=config.max_steps, max_epochs=-1, logger=False,
+        accumulate_grad_batches=module.accumulate,
         enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
         limit_val_batches=0, num_sanity_val_steps=0, callbacks=[clock], use_distributed_sampler=False,
         precision="bf16-mixed" if args.accelerator == "gpu" else "32-true",
     )
     trainer.fit(module)
-    timed = clock.times[args.warmup:]
+    timed = [b - a for a, b in zip([start, *clock.ends], clock.ends)][args.warmup:]
     window, predicted = config.window_frames, config.window_frames - config.tau - config.lookahead
     best, median = min(timed), statistics.median(timed)
     return {
-        "preset": args.one, "batch": config.batch_size, "window": window, "threads": args.threads,
+        "preset": args.one, "batch": config.batch_size, "micro_batch": micro, "window": window,
+        "threads": args.threads,
         "parameters": sum(p.numel() for p in module.model.parameters()),
         "seconds_per_step_best": best, "seconds_per_step_median": median,
         "window_frames_per_s": config.batch_size * window / best,
@@ -115,11 +120,11 @@ def main() -> None:
             out = subprocess.run(command, check=True, capture_output=True, text=True).stdout
             rows.append(json.loads(out.strip().splitlines()[-1]))
 
-    print(f"| preset | batch x window | threads | parameters | s/step (best, median) | window frames/s | "
+    print(f"| preset | batch (micro) x window | threads | parameters | s/step (best, median) | window frames/s | "
           f"predicted frames/s | peak RSS |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
-        print(f"| {r['preset']} | {r['batch']} x {r['window']} | {r['threads']} | {r['parameters'] / 1e6:.1f} M | "
+        print(f"| {r['preset']} | {r['batch']} ({r['micro_batch']}) x {r['window']} | {r['threads']} | {r['parameters'] / 1e6:.1f} M | "
               f"{r['seconds_per_step_best']:.2f}, {r['seconds_per_step_median']:.2f} | {r['window_frames_per_s']:.0f} | "
               f"{r['predicted_frames_per_s']:.0f} | {r['peak_rss_gb']:.2f} GB |")
 

@@ -12,6 +12,7 @@ import soundfile as sf
 from conftest import SPEECH, ZEGGS_9J
 from moglow.audio import SpeechFeatureConfig, load_wav, speech_features, wav_features
 from moglow.audio.features import _hz_to_mel, _mel_to_hz
+from moglow.audio.pitch import F0_MAX_HZ, F0_MIN_HZ, log_f0_track, yin, yin_frame_length
 from moglow.errors import AudioError, ConfigError
 
 ZEGGS_WAV = ZEGGS_9J / "001_Neutral_0_x_1_0.wav"
@@ -309,3 +310,17 @@ def test_config_refuses_bad_values_naming_the_field(field, value):
 def test_too_many_bands_for_the_fft_is_a_config_error():
     with pytest.raises(ConfigError, match="num_mels=128 holds no FFT bin at n_fft=64"):
         speech_features(np.zeros(1600, np.float32), 16000, SpeechFeatureConfig(num_mels=128, n_fft=64))
+
+
+def test_yin_on_frames_and_the_log_f0_track():
+    rate = 16000
+    length = yin_frame_length(rate)
+    t = np.arange(length) / rate
+    frames = np.stack([np.sin(2 * np.pi * 123.0 * t), np.zeros(length)])
+    pitch = yin(frames, rate)
+    assert pitch[0, 1] == 1.0 and abs(pitch[0, 0] / 123.0 - 1) < 0.01
+    np.testing.assert_array_equal(pitch[1], [0.0, 0.0])  # silence is unvoiced
+    track = log_f0_track(np.array([0.0, 100.0, 0.0, 400.0, 0.0]), np.array([False, True, False, True, False]))
+    np.testing.assert_allclose(track[[0, 1, 3, 4]], np.log([100, 100, 400, 400]))
+    assert np.isclose(track[2], 0.5 * (np.log(100) + np.log(400)))  # linear in log F0
+    np.testing.assert_allclose(log_f0_track(np.zeros(3), np.zeros(3, bool)), 0.5 * np.log(F0_MIN_HZ * F0_MAX_HZ))

@@ -264,7 +264,7 @@ ERRORS = {
         "repeat",
     ),
     "repeated rotation axis": (  # X, Y, X is an Euler order, but one X angle would be lost
-        VALID.replace("CHANNELS 3 Zrotation Yrotation Xrotation\n    End", "CHANNELS 3 Xrotation Yrotation Xrotation\n    End"),
+        VALID.replace("3 Zrotation Yrotation Xrotation\n    End", "3 Xrotation Yrotation Xrotation\n    End"),
         9,
         "repeat a channel",
     ),

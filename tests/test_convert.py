@@ -91,3 +91,14 @@ def test_unknown_joint_names_the_file(data_dir, tmp_path):
     with pytest.raises(ConfigError, match=r"067_Speech_2_x_1_0\.bvh: joints: no joint named 'Tail'"):
         convert_bvh(SOURCE_067, tmp_path / "x.bvh", joints=["Tail"])
     assert not list(tmp_path.iterdir())
+
+
+def test_a_preset_that_does_not_fit_names_the_file(tmp_path):
+    path = tmp_path / "armless.bvh"
+    path.write_text(
+        "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 3 Zrotation Yrotation Xrotation\n"
+        " JOINT Head\n {\n  OFFSET 0 50 0\n  CHANNELS 3 Zrotation Yrotation Xrotation\n }\n}\n"
+        "MOTION\nFrames: 1\nFrame Time: 0.05\n0 0 0 0 0 0\n"
+    )
+    with pytest.raises(ConfigError, match=r"armless\.bvh: joints upper-body: no right hand joint"):
+        convert_bvh(path, tmp_path / "out.bvh", joints="upper-body")

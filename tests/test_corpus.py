@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from moglow.data.corpus import Corpus, Segment
+from moglow.data.describe import describe_corpus
 from moglow.data.manifest import FORMAT_VERSION
 from moglow.data.npz import save_npz
 from moglow.data.windows import OrderedWindowDataset, WindowDataset
@@ -200,11 +201,23 @@ def test_damaged_files_are_corpus_errors_not_tracebacks(tmp_path):
     (tmp_path / "pipeline.json").write_text('{"format_version": 1}')
     with pytest.raises(CorpusError, match=r"pipeline\.json: .*'config'"):
         Corpus.load(tmp_path).pipeline
-    path = tmp_path / "arrays" / "a.npz"
-    path.write_bytes(b"\0" * path.stat().st_size)  # same size, not a zip
-    with pytest.raises(CorpusError, match=r"a\.npz: cannot be read"):
-        Corpus.load(tmp_path)
+    files = manifest["files"]
+    for damage in ({"files": []}, {"segments": [{"file": "arrays/a.npz"}]}, {"files": None}):
+        (tmp_path / "manifest.json").write_text(json.dumps({**manifest, **damage}))
+        with pytest.raises(CorpusError, match=r"manifest\.json: a field is missing or malformed"):
+            Corpus.load(tmp_path)
     del manifest["files"]
     (tmp_path / "manifest.json").write_text(json.dumps(manifest))
     with pytest.raises(CorpusError, match=r"manifest\.json: .*'files'"):
         Corpus.load(tmp_path)
+    (tmp_path / "manifest.json").write_text(json.dumps({**manifest, "files": files}))
+    path = tmp_path / "arrays" / "a.npz"
+    path.write_bytes(b"\0" * path.stat().st_size)  # same size, not a zip
+    with pytest.raises(CorpusError, match=r"a\.npz: cannot be read"):
+        Corpus.load(tmp_path)
+
+
+def test_describe_a_damaged_manifest_is_a_corpus_error(tmp_path):
+    (tmp_path / "manifest.json").write_text(json.dumps({"format_version": FORMAT_VERSION, "fps": 20.0}))
+    with pytest.raises(CorpusError, match=r"manifest\.json: a field is missing or malformed"):
+        describe_corpus(tmp_path)

@@ -247,6 +247,17 @@ def test_csv_and_constant_style_channels(tmp_path):
         prepare(data, tmp_path / "corpus2", style=["mood=constant:mood"])
 
 
+@pytest.mark.parametrize(
+    "preset, problem", [("upper-body", "no right hand joint"), ("full-body", "no left/right joints")]
+)
+def test_a_skeleton_that_does_not_fit_names_the_bvh(tmp_path, preset, problem):
+    make_take(tmp_path / "data", "odd", seconds=1.0)
+    bvh = tmp_path / "data" / "odd.bvh"
+    bvh.write_text(bvh_text(1.0, 0).replace("Right", "Dexter").replace("Left", "Sinister"))
+    with pytest.raises(ConfigError, match=rf"odd\.bvh: .*{problem}"):
+        prepare(tmp_path / "data", tmp_path / "corpus", preset=preset)
+
+
 def test_split_spec_by_take_and_time_range(tmp_path):
     make_take(tmp_path / "data", "a", seconds=4.0, seed=5)
     make_take(tmp_path / "data", "b", seconds=4.0, seed=6)
@@ -374,6 +385,11 @@ def test_bad_options(tmp_path, two_takes):
         prepare(data, tmp_path / "c", preset="legs")
     with pytest.raises(ConfigError, match="fps"):
         prepare(data, tmp_path / "c", speech=SpeechFeatureConfig(fps=30.0))
+    for option, value in [("max_mismatch_seconds", -1.0), ("style_window_seconds", 0.0),
+                          ("percentiles", (50, 101)), ("max_mismatch_seconds", float("nan"))]:
+        with pytest.raises(ConfigError, match=option):
+            prepare(data, tmp_path / "c", **{option: value})
+    assert not (tmp_path / "c").exists()
 
 
 def test_describe_corpus(two_takes):

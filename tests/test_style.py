@@ -218,6 +218,21 @@ def test_bad_style_csv(tmp_path, text, match):
         read_style_csv(path)
 
 
+@pytest.mark.parametrize("name", ["take.csv", "metadata.csv", "metadata.json"])
+def test_binary_style_files_are_style_errors(tmp_path, name):
+    path = tmp_path / name
+    path.write_bytes(b"time,energy\n\xff\xfe\x00\x81,1\n")
+    read = read_style_csv if name == "take.csv" else read_metadata
+    with pytest.raises(StyleError, match=rf"{name}: is not a UTF-8 text file"):
+        read(path)
+
+
+def test_style_csv_saved_with_a_byte_order_mark(tmp_path):
+    path = tmp_path / "take.csv"
+    path.write_bytes("time,energy\n0,1\n1,3\n".encode("utf-8-sig"))
+    np.testing.assert_allclose(read_style_csv(path).at("energy", np.array([0.5])), [2.0])
+
+
 @pytest.mark.parametrize("suffix", [".json", ".csv"])
 def test_constant_channel_from_metadata(tmp_path, suffix):
     path = tmp_path / f"metadata{suffix}"

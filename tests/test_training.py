@@ -11,7 +11,7 @@ from moglow.errors import CheckpointError, ConfigError
 from moglow.model.moglow import MoGlow
 from moglow.motion.bvh import read_bvh
 from moglow.training.checkpoint import FORMAT_VERSION, describe_checkpoint, load_checkpoint
-from moglow.training.module import TrainingDiverged
+from moglow.training.module import StepBatchSampler, TrainingDiverged
 from moglow.training.presets import PRESETS, TrainConfig, apply_overrides, parse_style, preset_config
 from moglow.training.schedule import NoamFactor
 from moglow.training.train import train
@@ -155,8 +155,9 @@ def test_run_errors(tiny_run, corpus, tmp_path):
 
 
 def test_resume_continues_exactly(corpus, tmp_path):
-    """20 steps in one go == 10 steps, resume, 10 more: same losses and weights."""
-    common = QUIET + ["checkpoint_every=10", "val_every=10", "log_every=1"]
+    """20 steps in one go == 10 steps, resume, 10 more: same losses and weights (with batches
+    of 4 accumulated from micro-batches of 2)."""
+    common = QUIET + ["checkpoint_every=10", "val_every=10", "log_every=1", "micro_batch=2"]
     straight = train(corpus, tmp_path / "straight", preset="tiny", overrides=common + ["max_steps=20"]).parent
     split = tmp_path / "split"
     train(corpus, split, preset="tiny", overrides=common + ["max_steps=10"])
@@ -168,6 +169,18 @@ def test_resume_continues_exactly(corpus, tmp_path):
     for k, v in _state(straight / "last.pt").items():
         torch.testing.assert_close(_state(split / "last.pt")[k], v, rtol=1e-5, atol=1e-6)
     assert load_checkpoint(split / "best.pt").step == load_checkpoint(straight / "best.pt").step
+
+
+def test_step_batches_split_into_micro_batches_and_ranks():
+    def batches(micro, rank=0, world=2, start=0, count=6):
+        it = iter(StepBatchSampler(6, micro, start, rank, world))
+        return [next(it) for _ in range(count)]
+
+    whole = batches(6, count=2)
+    assert whole == [list(range(0, 6)), list(range(12, 18))]  # rank 1 takes 6..11, 18..23
+    assert batches(2, count=6) == [whole[0][:2], whole[0][2:4], whole[0][4:], whole[1][:2], whole[1][2:4], whole[1][4:]]
+    assert not set(sum(batches(3, rank=0), [])) & set(sum(batches(3, rank=1), []))
+    assert batches(3, start=1, count=2) == batches(3, count=4)[2:]  # resuming at step 1
 
 
 def test_nan_loss_stops_and_keeps_the_last_checkpoint(corpus, tmp_path, monkeypatch):

@@ -84,6 +84,8 @@ def _synthesize(args: argparse.Namespace) -> None:
         style=_parse_style(args.style),
         root=args.root,
         fps=args.fps,
+        device=args.device,
+        quantize=args.quantize,
     )
     for p in paths:
         print(f"wrote {p}")
@@ -155,6 +157,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--style", action="append", default=[], metavar="NAME=VALUE|NAME=PCT%|NAME=curve.csv")
     p.add_argument("--root", default=None, help="full body: given root path (CSV of time,x,z,heading or a BVH)")
     p.add_argument("--fps", type=float, default=None, help="output frame rate (default: the model's)")
+    p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
+    p.add_argument("--quantize", action="store_true", help="int8 dynamic quantisation of the LSTMs (CPU)")
     p.set_defaults(run=_synthesize)
 
     p = sub.add_parser("render", help="render BVH motion to an MP4 with sound")

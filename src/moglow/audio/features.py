@@ -12,8 +12,8 @@ pad_mode="constant"`), so frames asked for beyond the end are silence.
 - Log-mel: natural log of max(mel power, log_floor), so silence gives log(log_floor).
 - MFCC: orthonormal DCT-II of the log-mel over the bands, coefficients 0 .. mfcc-1.
 - Prosody: log energy (log of the window-weighted mean square; a full-scale sine gives
-  log 0.5), log F0 in Hz by YIN (de Cheveigne and Kawahara 2002) between 50 and 500 Hz,
-  interpolated linearly through unvoiced frames, and voicing (1.0 voiced, 0.0 not).
+  log 0.5), log F0 in Hz by YIN between 50 and 500 Hz (`moglow.audio.pitch`), interpolated
+  linearly through unvoiced frames, and voicing (1.0 voiced, 0.0 not).
 """
 
 from __future__ import annotations
@@ -32,13 +32,11 @@ import scipy.fft
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.signal import get_window, resample_poly
 
+from moglow.audio.pitch import log_f0_track, yin, yin_frame_length
 from moglow.audio.wav import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, load_wav
 from moglow.errors import ConfigError
 
 PROSODY_NAMES = ("log_energy", "log_f0", "voiced")
-F0_MIN_HZ = 50.0
-F0_MAX_HZ = 500.0
-YIN_THRESHOLD = 0.15  # a frame is voiced if its normalised difference dips below this
 _BLOCK_FRAMES = 2048  # frames transformed at once: bounds memory on long recordings
 
 
@@ -196,15 +194,10 @@ def _prosody(x: np.ndarray, centres: np.ndarray, config: SpeechFeatureConfig) ->
         return ((frames * window) ** 2).sum(axis=1) / (window**2).sum()
 
     log_energy = np.log(np.maximum(_framewise(mean_square, x, centres, n_fft), config.log_floor))
-    tau_max = math.ceil(config.sample_rate / F0_MIN_HZ)
-    pitch = _framewise(lambda frames: _yin(frames, config.sample_rate), x, centres, 2 * tau_max)
-    f0, voiced = pitch[:, 0], pitch[:, 1] > 0
-    t = np.arange(len(f0))
-    if voiced.any():
-        log_f0 = np.interp(t, t[voiced], np.log(f0[voiced]))
-    else:
-        log_f0 = np.full(len(f0), 0.5 * math.log(F0_MIN_HZ * F0_MAX_HZ))
-    return np.stack([log_energy, log_f0, voiced.astype(np.float64)], axis=1)
+    length = yin_frame_length(config.sample_rate)
+    pitch = _framewise(lambda frames: yin(frames, config.sample_rate), x, centres, length)
+    voiced = pitch[:, 1] > 0
+    return np.stack([log_energy, log_f0_track(pitch[:, 0], voiced), voiced.astype(np.float64)], axis=1)
 
 
 @lru_cache(maxsize=16)
@@ -268,38 +261,3 @@ def _framewise(
     return np.concatenate(
         [fn(windows[centres[i : i + _BLOCK_FRAMES]]) for i in range(0, len(centres), _BLOCK_FRAMES)]
     )
-
-
-def _yin(frames: np.ndarray, sample_rate: int) -> np.ndarray:
-    """(B, 2): F0 in Hz and voicing (1/0) of frames (B, 2 * tau_max) by YIN.
-
-    The difference function d(tau) = sum_j (x_j - x_{j+tau})^2 over the first half of the
-    frame is normalised by its running mean; the first local minimum below YIN_THRESHOLD
-    between the F0_MAX_HZ and F0_MIN_HZ periods is refined by a parabola.
-    """
-    x = frames.astype(np.float64)
-    tau_max = x.shape[1] // 2
-    size = scipy.fft.next_fast_len(x.shape[1])
-    cross = scipy.fft.irfft(
-        np.conj(scipy.fft.rfft(x[:, :tau_max], size, axis=1)) * scipy.fft.rfft(x, size, axis=1), size, axis=1
-    )[:, : tau_max + 1]
-    energy = np.concatenate([np.zeros((len(x), 1)), np.cumsum(x**2, axis=1)], axis=1)
-    lags = np.arange(tau_max + 1)
-    shifted = energy[:, lags + tau_max] - energy[:, lags]
-    diff = np.maximum(energy[:, [tau_max]] + shifted - 2 * cross, 0.0)
-    running = np.cumsum(diff[:, 1:], axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        normalised = np.where(running > 0, diff[:, 1:] * lags[1:] / running, 1.0)
-    normalised = np.concatenate([np.ones((len(x), 1)), normalised], axis=1)
-
-    tau_min = max(1, math.floor(sample_rate / F0_MAX_HZ))
-    prev, here, nxt = normalised[:, tau_min - 1 : -2], normalised[:, tau_min:-1], normalised[:, tau_min + 1 :]
-    dip = (here < YIN_THRESHOLD) & (here <= prev) & (here < nxt)
-    voiced = dip.any(axis=1)
-    first = np.argmax(dip, axis=1)
-    rows = np.arange(len(x))
-    y0, y1, y2 = prev[rows, first], here[rows, first], nxt[rows, first]
-    curvature = y0 - 2 * y1 + y2
-    offset = np.where(curvature > 0, 0.5 * (y0 - y2) / np.where(curvature > 0, curvature, 1.0), 0.0)
-    f0 = sample_rate / (tau_min + first + offset)
-    return np.stack([np.where(voiced, f0, 0.0), voiced.astype(np.float64)], axis=1)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from moglow.data.describe import describe_corpus
-from moglow.data.manifest import MANIFEST, PIPELINE, STREAMS, read_manifest
+from moglow.data.manifest import MANIFEST, PIPELINE, STREAMS, malformed, read_manifest
 from moglow.data.splits import SPLITS
 from moglow.data.windows import OrderedWindowDataset, WindowDataset
 from moglow.errors import CorpusError
@@ -64,7 +64,9 @@ def _load_arrays(directory: Path, manifest: dict) -> dict[str, dict[str, np.ndar
             with np.load(path, allow_pickle=False) as npz:
                 data = {stream: npz[stream] for stream in STREAMS if stream in npz.files}
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
-            raise CorpusError(f"{path}: cannot be read as .npz ({e}); the corpus is damaged: re-run `moglow prepare`") from None
+            raise CorpusError(
+                f"{path}: cannot be read as .npz ({e}); the corpus is damaged: re-run `moglow prepare`"
+            ) from None
         shapes = {stream: a.shape for stream, a in data.items()}
         if set(data) != set(STREAMS) or any(
             shapes[s] != (info["frames"], widths[s]) or data[s].dtype != np.float32 for s in STREAMS
@@ -95,18 +97,15 @@ class Corpus:
         manifest = read_manifest(directory)
         try:
             corpus = cls(directory, manifest, _load_arrays(directory, manifest))
-        except (KeyError, TypeError) as e:
-            raise CorpusError(
-                f"{directory / MANIFEST}: a field is missing or malformed ({e!r}); the corpus is damaged: "
-                "re-run `moglow prepare`"
-            ) from None
-        for s in corpus._segments:
-            frames = manifest["files"].get(s.file, {}).get("frames", 0)
-            if not 0 <= s.start < s.stop <= frames:
-                raise CorpusError(
-                    f"{directory / MANIFEST}: segment {s.start}-{s.stop} of {s.file} lies outside its "
-                    f"{frames} frames; the corpus is damaged: re-run `moglow prepare`"
-                )
+            for s in corpus._segments:
+                frames = manifest["files"].get(s.file, {}).get("frames", 0)
+                if not 0 <= s.start < s.stop <= frames:
+                    raise CorpusError(
+                        f"{directory / MANIFEST}: segment {s.start}-{s.stop} of {s.file} lies outside its "
+                        f"{frames} frames; the corpus is damaged: re-run `moglow prepare`"
+                    )
+        except (KeyError, TypeError, AttributeError) as e:
+            raise malformed(directory, e) from None
         return corpus
 
     @cached_property

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections import defaultdict
 from pathlib import Path
 
-from moglow.data.manifest import read_manifest
+from moglow.data.manifest import malformed, read_manifest
 from moglow.data.splits import SPLITS
 
 
@@ -14,6 +14,13 @@ def describe_corpus(directory: str | Path) -> str:
     percentiles of the corpus at `directory` (CorpusError if it is not a complete corpus)."""
     directory = Path(directory)
     m = read_manifest(directory)
+    try:
+        return _describe(directory, m)
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise malformed(directory, e) from None
+
+
+def _describe(directory: Path, m: dict) -> str:
     fps = m["fps"]
     dims = {k: len(v) for k, v in m["features"].items()}
     source = m.get("source", {})

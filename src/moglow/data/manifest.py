@@ -33,3 +33,11 @@ def read_manifest(directory: Path) -> dict:
             f"re-run `moglow prepare DATA_DIR --out {directory}` with this moglow"
         )
     return manifest
+
+
+def malformed(directory: Path, error: Exception) -> CorpusError:
+    """The CorpusError for a manifest at `directory` with a missing or mistyped field."""
+    return CorpusError(
+        f"{directory / MANIFEST}: a field is missing or malformed ({error!r}); the corpus is damaged: "
+        "re-run `moglow prepare`"
+    )

@@ -67,6 +67,16 @@ def preset_config(preset: str, fps: float) -> PipelineConfig:
     return PipelineConfig(fps=fps, joints=joints, root=root)
 
 
+def _check_options(max_mismatch_seconds: float, style_window_seconds: float, percentiles: Sequence[float]) -> None:
+    """ConfigError naming the first out-of-range option."""
+    if not max_mismatch_seconds >= 0:
+        raise ConfigError(f"max_mismatch_seconds={max_mismatch_seconds!r}: give 0 or more seconds (--max-mismatch)")
+    if not style_window_seconds > 0:
+        raise ConfigError(f"style_window_seconds={style_window_seconds!r}: give a positive number of seconds, e.g. 4")
+    if not all(0 <= q <= 100 for q in percentiles):
+        raise ConfigError(f"percentiles={tuple(percentiles)!r}: give percentages from 0 to 100")
+
+
 def _metadata(data_dir: Path, path: Path | None, channels: Sequence[StyleChannel]):
     """(per-take constants, their file) if a channel needs them, else (None, None)."""
     if not any(c.kind == "constant" for c in channels):
@@ -143,7 +153,10 @@ def _read_takes(
         bar.set_postfix_str(f"reading {take.name}")
         motion = read_bvh(take.bvh)
         if pipeline is None:
-            pipeline = MotionPipeline(config, motion.skeleton)
+            try:
+                pipeline = MotionPipeline(config, motion.skeleton)
+            except ConfigError as e:  # the preset does not fit this skeleton
+                raise ConfigError(f"{take.bvh}: {e}") from None
         first = pipeline.skeleton
         if motion.skeleton.names != first.names or not np.array_equal(motion.skeleton.parents, first.parents):
             raise CorpusError(
@@ -325,6 +338,7 @@ def prepare_corpus(
     the style signals' centred window; percentiles: those saved (0-100).
     """
     data_dir, out_dir = Path(data_dir), Path(out_dir)
+    _check_options(max_mismatch_seconds, style_window_seconds, percentiles)
     speech = speech or SpeechFeatureConfig(fps=fps)
     if abs(speech.fps - fps) > 1e-9 * fps:
         raise ConfigError(f"speech feature config: fps={speech.fps:g} must equal the corpus fps {fps:g}")

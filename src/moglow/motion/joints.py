@@ -86,9 +86,10 @@ def _with_ancestors(skeleton: Skeleton, joints: Iterable[int]) -> list[int]:
     return sorted(keep)
 
 
-def hand_joints(skeleton: Skeleton) -> tuple[int, int]:
+def hand_joints(skeleton: Skeleton, source: str = "skeleton") -> tuple[int, int]:
     """(right, left) hand joint indices: the joint nearest the root on each side whose name
-    ends in "hand" or "wrist" and is not a finger. ConfigError if a side has none."""
+    ends in "hand" or "wrist" and is not a finger. ConfigError (prefixed by `source`) if a
+    side has none."""
     found: dict[str, int] = {}
     for j, name in enumerate(skeleton.names):
         side = joint_side(name)
@@ -96,30 +97,30 @@ def hand_joints(skeleton: Skeleton) -> tuple[int, int]:
             found[side] = j
     if len(found) < 2:
         raise ConfigError(
-            f"skeleton: no {'right' if 'right' not in found else 'left'} hand joint (a name "
+            f"{source}: no {'right' if 'right' not in found else 'left'} hand joint (a name "
             f"ending in 'Hand' or 'Wrist' with Left/Right or L/R in it) among: "
             f"{', '.join(skeleton.names)}. Rename the joints or pass a joint list instead of a preset."
         )
     return found["right"], found["left"]
 
 
-def _upper_body(skeleton: Skeleton) -> list[int]:
+def _upper_body(skeleton: Skeleton, source: str = "skeleton") -> list[int]:
     heads = [j for j, n in enumerate(skeleton.names) if _HEAD.search(n)]
-    return _with_ancestors(skeleton, [*hand_joints(skeleton), *heads])
+    return _with_ancestors(skeleton, [*hand_joints(skeleton, source), *heads])
 
 
 def _is_end_helper(skeleton: Skeleton, j: int) -> bool:
     return bool(_END_HELPER.search(skeleton.names[j])) and not skeleton.children(j)
 
 
-def _full_body(skeleton: Skeleton) -> list[int]:
+def _full_body(skeleton: Skeleton, source: str = "skeleton") -> list[int]:
     return _with_ancestors(
         skeleton,
         [j for j, n in enumerate(skeleton.names) if not is_finger(n) and not _is_end_helper(skeleton, j)],
     )
 
 
-JOINT_PRESETS: dict[str, Callable[[Skeleton], list[int]]] = {
+JOINT_PRESETS: dict[str, Callable[..., list[int]]] = {  # (skeleton, source="skeleton") -> indices
     "upper-body": _upper_body,
     "full-body": _full_body,
 }
@@ -130,8 +131,9 @@ def select_joints(skeleton: Skeleton, spec: str | Iterable[str], source: str = "
     comma-separated list of names, or a list of names. Ancestors are added, so the result is
     a tree rooted at joint 0. `source` (e.g. the BVH path) prefixes error messages."""
     if isinstance(spec, str):
-        if spec.strip().lower() in JOINT_PRESETS:
-            return JOINT_PRESETS[spec.strip().lower()](skeleton)
+        preset = spec.strip().lower()
+        if preset in JOINT_PRESETS:
+            return JOINT_PRESETS[preset](skeleton, f"{source}: joints {preset}")
         spec = [s for s in spec.split(",") if s.strip()]
     names = list(spec)
     if not names:

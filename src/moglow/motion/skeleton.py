@@ -124,11 +124,6 @@ class Motion:
         """Seconds (num_frames / fps)."""
         return self.num_frames / self.fps
 
-    @property
-    def root_translation(self) -> np.ndarray:
-        """(T, 3) root position in world coordinates (BVH units)."""
-        return self.positions[:, 0]
-
     def slice(self, start: int, stop: int) -> "Motion":
         """Frames [start, stop)."""
         return replace(self, rotations=self.rotations[start:stop], positions=self.positions[start:stop])

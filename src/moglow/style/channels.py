@@ -99,18 +99,28 @@ class StyleCSV:
         return np.interp(times, self.times, self.columns[column])
 
 
+def _read_text(path: Path) -> str:
+    """The text of a style CSV or metadata file (UTF-8, a byte order mark allowed)."""
+    try:
+        return path.read_text(encoding="utf-8-sig")
+    except OSError as e:
+        raise StyleError(f"{path}: cannot be read ({e.strerror}); check the path") from None
+    except UnicodeDecodeError:
+        raise StyleError(f"{path}: is not a UTF-8 text file; save it as CSV or JSON text") from None
+
+
 def read_style_csv(path: Path) -> StyleCSV:
     """Read a style CSV (header with a `time` column in seconds, numeric rows)."""
     path = Path(path)
-    with open(path, newline="") as f:
-        header = [h.strip() for h in next(csv.reader(f), [])]
+    lines = _read_text(path).splitlines()
+    header = [h.strip() for h in next(csv.reader(lines[:1]), [])]
     if "time" not in header or len(header) < 2:
         raise StyleError(
             f"{path}: line 1 must be a header with a 'time' column (seconds) and at least one "
             f"signal column, got {header}"
         )
     try:
-        table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=np.float64)
+        table = np.loadtxt(lines[1:], delimiter=",", ndmin=2, dtype=np.float64)
     except ValueError as e:
         raise StyleError(f"{path}: every row after the header must hold {len(header)} numbers ({e})") from None
     if table.shape[0] == 0 or table.shape[1] != len(header):
@@ -135,14 +145,13 @@ def read_metadata(path: Path) -> dict[str, dict[str, float]]:
     path = Path(path)
     if path.suffix.lower() == ".json":
         try:
-            raw = json.loads(path.read_text())
+            raw = json.loads(_read_text(path))
         except json.JSONDecodeError as e:
             raise StyleError(f"{path}: not valid JSON ({e}); write {{take: {{field: number}}}}") from None
         if not isinstance(raw, dict) or not all(isinstance(v, dict) for v in raw.values()):
             raise StyleError(f"{path}: expected an object {{take: {{field: number}}}}")
     else:
-        with open(path, newline="") as f:
-            rows = list(csv.DictReader(f))
+        rows = list(csv.DictReader(_read_text(path).splitlines()))
         if not rows or "take" not in rows[0]:
             raise StyleError(f"{path}: line 1 must be a header with a 'take' column, then one row per take")
         raw = {row.pop("take"): row for row in rows}

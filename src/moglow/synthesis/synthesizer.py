@@ -76,9 +76,8 @@ class Synthesizer:
         mean_pose = self.pipeline.transform(self.pipeline.mean_pose())[0]
         self.initial_pose = torch.from_numpy(mean_pose).to(self.device)
         self.full_body = self.pipeline.config.root == "full-body"
-        stats = self.pipeline.to_dict()
-        self._root_mean = np.asarray(stats["feature_mean"][:3], np.float32)
-        self._root_std = np.asarray(stats["feature_std"][:3], np.float32)
+        self._root_mean = self.pipeline.feature_mean[:3].astype(np.float32)
+        self._root_std = self.pipeline.feature_std[:3].astype(np.float32)
 
     @property
     def lookahead_seconds(self) -> float:

@@ -51,6 +51,8 @@ class RunMonitor(pl.Callback):
         self.last_metrics = dict(state["last_metrics"])
 
     def on_train_batch_end(self, trainer, pl_module: MoGlowModule, outputs, batch, batch_idx):
+        if (batch_idx + 1) % pl_module.accumulate:
+            return  # a micro-batch: the optimiser has not stepped yet
         config, step = pl_module.config, trainer.global_step
         final = step >= trainer.max_steps
         if step % config.val_every == 0 or final:
@@ -124,6 +126,8 @@ class StepProgressBar(TQDMProgressBar):
         self.train_progress_bar.set_description("train")
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+        if (batch_idx + 1) % pl_module.accumulate:
+            return
         bar = self.train_progress_bar
         bar.n = trainer.global_step
         if trainer.global_step % self.refresh_rate == 0 or trainer.global_step >= trainer.max_steps:

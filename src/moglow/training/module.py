@@ -1,9 +1,10 @@
 """The LightningModule: teacher-forced NLL, Adam + Noam, two-stage gradient clipping.
 
 Randomness is a function of the step: the batch of optimiser step s on rank r holds dataset
-items that depend only on (seed, s, r) (`StepBatchSampler`), and its data-dropout mask is drawn
-from a generator seeded by (seed, s, r). Nothing random lives in global RNG state, so resuming
-from step s continues exactly, on any number of ranks.
+items that depend only on (seed, s, r) (`StepBatchSampler`), and the data-dropout mask of its
+micro-batch m is drawn from a generator seeded by (seed, s, r, m). Nothing random lives in
+global RNG state, so resuming from step s continues exactly, on any number of ranks. A batch
+is split into micro-batches whose gradients Lightning accumulates (accumulate_grad_batches).
 """
 
 from __future__ import annotations
@@ -23,10 +24,11 @@ class TrainingDiverged(MoglowError):
     """The loss or the gradients became NaN or infinite."""
 
 
-def step_seed(seed: int, step: int, rank: int = 0, stream: int = 0) -> int:
-    """A 63-bit seed mixed from non-negative (seed, step, rank) for random `stream` (0: data
-    dropout, 1: development samples)."""
-    return int(np.random.SeedSequence([stream, seed, step, rank]).generate_state(1, np.uint64)[0] >> np.uint64(1))
+def step_seed(seed: int, step: int, rank: int = 0, micro: int = 0, stream: int = 0) -> int:
+    """A 63-bit seed mixed from non-negative (seed, step, rank, micro-batch) for random `stream`
+    (0: data dropout, 1: development samples)."""
+    entropy = [stream, seed, step, rank, micro]
+    return int(np.random.SeedSequence(entropy).generate_state(1, np.uint64)[0] >> np.uint64(1))
 
 
 class EpochIndexed(Dataset):
@@ -42,32 +44,39 @@ class EpochIndexed(Dataset):
 
 
 class StepBatchSampler(Sampler):
-    """Endless batches of global item indices: step s, rank r gets ((s * world + r) * B + j),
-    j < B. `start_step` is the first step yielded (the resumed step)."""
+    """Endless micro-batches of global item indices: the batch of step s on rank r is items
+    (s * world + r) * B + j, j < B, yielded in micro-batches of `micro_batch` items, from step
+    `start_step` (the resumed step) on."""
 
-    def __init__(self, batch_size: int, start_step: int = 0, rank: int = 0, world_size: int = 1):
-        self.batch_size, self.start_step, self.rank, self.world_size = batch_size, start_step, rank, world_size
+    def __init__(self, batch_size: int, micro_batch: int, start_step: int = 0, rank: int = 0, world_size: int = 1):
+        self.batch_size, self.micro_batch = batch_size, micro_batch
+        self.start_step, self.rank, self.world_size = start_step, rank, world_size
 
     def __iter__(self):
         s = self.start_step
         while True:
             first = (s * self.world_size + self.rank) * self.batch_size
-            yield list(range(first, first + self.batch_size))
+            for m in range(first, first + self.batch_size, self.micro_batch):
+                yield list(range(m, m + self.micro_batch))
             s += 1
 
 
 class MoGlowModule(pl.LightningModule):
     """Trains `model` on batches {'motion', 'speech', 'style'} (B, W, .) of `train_windows`.
 
-    style_columns: the corpus style channels the model takes (empty: speech only). start_step:
-    the step training starts from (the resumed step; Lightning restores the rest).
+    style_columns: the corpus style channels the model takes (empty: speech only); micro_batch:
+    windows per pass (a divisor of config.batch_size; the Trainer must accumulate
+    `accumulate` passes); start_step: the step training starts from (the resumed step;
+    Lightning restores the rest).
     """
 
     def __init__(self, model: MoGlow, config: TrainConfig, train_windows, style_columns: list[int],
-                 start_step: int = 0):
+                 micro_batch: int, start_step: int = 0):
         super().__init__()
         self.model = model
         self.config = config
+        self.micro_batch = micro_batch
+        self.accumulate = config.batch_size // micro_batch
         self.train_windows = train_windows
         self.register_buffer("style_columns", torch.tensor(style_columns, dtype=torch.long), persistent=False)
         self.start_step = start_step
@@ -78,15 +87,16 @@ class MoGlowModule(pl.LightningModule):
         return batch["motion"], batch["speech"], style
 
     def train_dataloader(self) -> DataLoader:
-        sampler = StepBatchSampler(self.config.batch_size, self.start_step, self.global_rank, self.trainer.world_size)
+        sampler = StepBatchSampler(self.config.batch_size, self.micro_batch, self.start_step, self.global_rank,
+                                   self.trainer.world_size)
         return DataLoader(
             EpochIndexed(self.train_windows), batch_sampler=sampler, num_workers=self.config.num_workers,
             pin_memory=self.device.type == "cuda", persistent_workers=self.config.num_workers > 0,
         )
 
     def training_step(self, batch, batch_idx):
-        generator = torch.Generator(device=self.device)
-        generator.manual_seed(step_seed(self.config.seed, self.global_step, self.global_rank))
+        seed = step_seed(self.config.seed, self.global_step, self.global_rank, micro=batch_idx % self.accumulate)
+        generator = torch.Generator(device=self.device).manual_seed(seed)
         ll = self.model.log_likelihood(*self.inputs(batch), dropout=True, generator=generator)
         nll_frame = -ll.mean()
         loss = nll_frame / self.model.config.motion_dim

@@ -9,12 +9,17 @@ from moglow.errors import ConfigError
 from moglow.model.config import MoGlowConfig
 
 
+CPU_MICRO_BATCH = 40  # on 2 CPU cores, passes of 40 windows run as fast per window as of 80
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """A training run's settings. Steps count optimiser steps; times are in frames of the corpus.
 
     Model: num_steps (K), hidden (H), lstm_layers, conditioner, linear, prior, tau, lookahead
     (r), data_dropout (p). Optimisation: batch_size windows of window_frames frames, max_steps,
+    micro_batch windows per forward/backward pass, accumulated into one batch (0: auto, the whole
+    batch on GPU and at most CPU_MICRO_BATCH on CPU, which bounds memory at no cost in speed),
     Adam at peak lr after warmup_steps (Noam decay, never below lr_floor), gradients clipped to
     +-grad_clip_value and then to norm grad_clip_norm (0 disables either). Monitoring: validation
     NLL every val_every steps on val_windows fixed windows; checkpoints every checkpoint_every
@@ -36,6 +41,7 @@ class TrainConfig:
     lookahead: int = 20
     data_dropout: float = 0.4
     batch_size: int = 60
+    micro_batch: int = 0
     window_frames: int = 95
     max_steps: int = 160_000
     lr: float = 1.5e-3
@@ -68,6 +74,11 @@ class TrainConfig:
                      "dev_sample_seconds", "num_workers", "threads"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"train config field {name!r} = {getattr(self, name)}: must be >= 0")
+        if self.micro_batch < 0 or (self.micro_batch and self.batch_size % self.micro_batch):
+            raise ConfigError(
+                f"train config field 'micro_batch' = {self.micro_batch}: use 0 (auto) or a divisor of "
+                f"batch_size = {self.batch_size}"
+            )
         if not 0 < self.lr_floor <= self.lr:
             raise ConfigError(f"train config: lr_floor = {self.lr_floor} must be in (0, lr = {self.lr}]")
         if self.window_frames <= self.tau + self.lookahead:
@@ -75,6 +86,15 @@ class TrainConfig:
                 f"train config field 'window_frames' = {self.window_frames}: must exceed tau + lookahead"
                 f" = {self.tau + self.lookahead} (the context frames); raise it or lower tau/lookahead"
             )
+
+    def micro_batch_size(self, gpu: bool) -> int:
+        """Windows per pass: micro_batch, or for 0 the whole batch on GPU and on CPU the largest
+        divisor of batch_size up to CPU_MICRO_BATCH."""
+        if self.micro_batch:
+            return self.micro_batch
+        if gpu:
+            return self.batch_size
+        return max(d for d in range(1, min(self.batch_size, CPU_MICRO_BATCH) + 1) if self.batch_size % d == 0)
 
     def model_config(self, motion_dim: int, speech_dim: int, style_dim: int) -> MoGlowConfig:
         """The MoGlowConfig of this run for a corpus with the given feature sizes."""

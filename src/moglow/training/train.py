@@ -85,8 +85,9 @@ def _fit(corpus: Corpus, corpus_dir: Path, out: Path, config: TrainConfig, style
         "train_config": config.to_dict(),
     }
     monitor = RunMonitor(out, payload, val_windows, _dev_inputs(corpus, config), corpus.pipeline)
-    module = MoGlowModule(model, config, train_windows, style_columns, start_step)
-    trainer = _trainer(out, config, monitor, start_step)
+    gpu = config.accelerator in ("auto", "gpu", "cuda") and torch.cuda.is_available()
+    module = MoGlowModule(model, config, train_windows, style_columns, config.micro_batch_size(gpu), start_step)
+    trainer = _trainer(out, config, monitor, start_step, gpu, module.accumulate)
     trainer.fit(module, ckpt_path=out / RESUME if resume else None, weights_only=True)
     if trainer.interrupted:
         raise KeyboardInterrupt(f"training interrupted at step {trainer.global_step}; continue with --resume")
@@ -179,8 +180,8 @@ def _dev_inputs(corpus: Corpus, config: TrainConfig) -> list:
     return picked
 
 
-def _trainer(out: Path, config: TrainConfig, monitor: RunMonitor, start_step: int) -> pl.Trainer:
-    gpu = config.accelerator in ("auto", "gpu", "cuda") and torch.cuda.is_available()
+def _trainer(out: Path, config: TrainConfig, monitor: RunMonitor, start_step: int, gpu: bool,
+             accumulate: int) -> pl.Trainer:
     precision = config.precision
     if precision == "auto":
         precision = "bf16-mixed" if gpu and torch.cuda.is_bf16_supported() else "32-true"
@@ -190,7 +191,8 @@ def _trainer(out: Path, config: TrainConfig, monitor: RunMonitor, start_step: in
     callbacks = [monitor] + ([StepProgressBar()] if config.progress_bar else [])
     return pl.Trainer(
         accelerator=config.accelerator, devices=config.devices, num_nodes=config.num_nodes, precision=precision,
-        max_steps=config.max_steps, max_epochs=-1, limit_val_batches=0, num_sanity_val_steps=0,
+        max_steps=config.max_steps, max_epochs=-1, accumulate_grad_batches=accumulate,
+        limit_val_batches=0, num_sanity_val_steps=0,
         logger=loggers, callbacks=callbacks, enable_progress_bar=config.progress_bar,
         enable_checkpointing=False, enable_model_summary=False, log_every_n_steps=config.log_every,
         use_distributed_sampler=False, plugins=[SafeCheckpointIO()], default_root_dir=out,
