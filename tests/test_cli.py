@@ -48,3 +48,8 @@ def test_convert_to_20fps_upper_body(tmp_path):
     assert r.returncode == 0, r.stderr
     r = moglow("inspect", out)
     assert r.returncode == 0 and "20" in r.stdout
+
+
+def test_convert_rejects_absurd_fps(tmp_path):
+    r = moglow("convert", ZEGGS_9J / "001_Neutral_0_x_1_0.bvh", tmp_path / "o.bvh", "--fps", "1e9")
+    assert r.returncode == 2 and "--fps" in r.stderr and not (tmp_path / "o.bvh").exists()

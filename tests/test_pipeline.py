@@ -239,3 +239,14 @@ def test_user_errors(synthetic, takes):
     full = fitted(skeleton, pipe.to_target_rate(take), joints="full-body", root="full-body")
     with pytest.raises(ConfigError, match="root_trajectory has shapes"):
         full.inverse(np.zeros((4, full.num_features)), root_trajectory=(np.zeros((3, 2)), np.zeros(3)))
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_a_take_without_frames_transforms_and_inverts_to_no_frames(synthetic, preset):
+    skeleton, take = synthetic
+    pipe = fitted(skeleton, MotionPipeline(PipelineConfig(), skeleton).to_target_rate(take), **PRESETS[preset])
+    empty = take.slice(0, 0)
+    empty.fps = pipe.config.fps
+    assert pipe.transform(empty).shape == (0, pipe.num_features)
+    back = pipe.inverse(np.zeros((0, pipe.num_features)), fps=60.0)
+    assert back.num_frames == 0 and back.skeleton is pipe.skeleton

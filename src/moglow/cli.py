@@ -6,6 +6,7 @@ User errors (MoglowError) are printed without a traceback and exit with status 2
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import warnings
 from pathlib import Path
@@ -190,6 +191,9 @@ def main(argv: list[str] | None = None) -> int:
     except MoglowError as e:
         print(f"moglow {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away, e.g. `moglow inspect X | head`
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except KeyboardInterrupt:
         print(f"moglow {args.command}: interrupted", file=sys.stderr)
         return 130

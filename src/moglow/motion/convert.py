@@ -6,6 +6,7 @@ import os
 
 import numpy as np
 
+from moglow.errors import ConfigError
 from moglow.motion.bvh import read_bvh, write_bvh
 from moglow.motion.joints import select_joints
 from moglow.motion.resample import resample
@@ -27,6 +28,9 @@ def subset_motion(motion: Motion, keep: list[int]) -> Motion:
     return Motion(skeleton, motion.fps, motion.rotations[:, keep], motion.positions[:, keep])
 
 
+MAX_FPS = 1000.0
+
+
 def convert_bvh(
     in_path: str | os.PathLike,
     out_path: str | os.PathLike,
@@ -36,6 +40,8 @@ def convert_bvh(
     """Read `in_path`, keep the joints `joints` (preset or names, see `select_joints`; all if
     None), resample to `fps` (frames/second; unchanged if None) and write `out_path`
     atomically. Returns the Motion written."""
+    if fps is not None and not 0 < fps <= MAX_FPS:
+        raise ConfigError(f"--fps {fps}: the frame rate must be above 0 and at most {MAX_FPS:g} frames/second")
     motion = read_bvh(in_path)
     if joints is not None:
         motion = subset_motion(motion, select_joints(motion.skeleton, joints, source=str(in_path)))

@@ -178,7 +178,8 @@ class MotionPipeline:
             xz, heading = self.root_trajectory(motion)
             offset, rotation = to_root_frame(hips_pos, hips_rot, xz, heading)
             parts += [root_deltas(xz, heading), offset, _expmaps(rotation[:, None])[:, 0]]
-        parts.append(_expmaps(motion.rotations[:, self._rotation_joints]).reshape(motion.num_frames, -1))
+        joints = self._rotation_joints
+        parts.append(_expmaps(motion.rotations[:, joints]).reshape(motion.num_frames, 3 * len(joints)))
         return np.concatenate(parts, axis=1)
 
     def fit(self, motions: list[Motion]) -> "MotionPipeline":
@@ -254,7 +255,7 @@ class MotionPipeline:
                 )
             positions[:, 0], rotations[:, 0] = from_root_frame(values[:, 3:6], expmap_to_quat(values[:, 6:9]), xz, heading)
             values = values[:, 9:]
-        rotations[:, self._rotation_joints] = expmap_to_quat(values.reshape(T, -1, 3))
+        rotations[:, self._rotation_joints] = expmap_to_quat(values.reshape(T, len(self._rotation_joints), 3))
         motion = Motion(self.skeleton, self.config.fps, rotations, positions)
         if fps is not None and abs(fps - self.config.fps) > 1e-9 * fps:
             motion = resample(motion, fps)
