@@ -44,6 +44,7 @@ def run_one(args) -> dict:
     from moglow.training.presets import apply_overrides, preset_config
 
     torch.set_num_threads(args.threads)
+    torch.set_flush_denormal(True)  # as `moglow.training.train` does
     overrides = [f"window_frames={args.window}", f"max_steps={args.warmup + args.steps}", *args.set]
     if args.batch:
         overrides.append(f"batch_size={args.batch}")
@@ -53,7 +54,10 @@ def run_one(args) -> dict:
     model_config = config.model_config(dims["motion"], dims["speech"], 0)
     windows = WindowDataset(corpus, "train", config.window_frames, 0)
     micro = config.micro_batch_size(gpu=args.accelerator == "gpu")
-    module = MoGlowModule(MoGlow(model_config, generator=0), config, windows, [], micro)
+    model = MoGlow(model_config, generator=0)
+    norm = corpus.manifest["normalisation"]["speech"]
+    model.set_normalisation(norm["mean"], norm["std"])
+    module = MoGlowModule(model, config, windows, [], micro)
 
     class Clock(pl.Callback):
         """Wall time at the end of each optimiser step (data loading included)."""

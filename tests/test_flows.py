@@ -10,6 +10,7 @@ from moglow.flows import (
     ActNorm,
     AffineCoupling,
     FlowStack,
+    FrameFlow,
     GaussianPrior,
     InvertibleLinear,
     InvertibleLinearLU,
@@ -341,3 +342,86 @@ def test_student_t_samples_follow_the_distribution(dof):
 def test_gaussian_samples_follow_the_distribution():
     z = GaussianPrior(1).sample((20000,), torch.Generator().manual_seed(0), temperature=0.7)
     assert stats.kstest(z[:, 0].numpy(), stats.norm(scale=0.7).cdf).pvalue > 1e-3
+
+
+# --- FrameFlow: the fast single-frame path ----------------------------------------------------
+
+FRAME_COND = 7
+
+
+def _frame_stack(kind, layers, seed=0):
+    stack = FlowStack(5, FRAME_COND, 3, kind, hidden=8, layers=layers, generator=seed)
+    return perturb(stack, seed=seed, scale=0.2)
+
+
+@pytest.mark.parametrize("kind", list(CONDITIONERS))
+@pytest.mark.parametrize("layers", [1, 2])
+def test_frame_flow_equals_the_stack_frame_by_frame(kind, layers):
+    stack = _frame_stack(kind, layers)
+    groups = [[0, 1, 5, 6], [2, 3, 4]]  # any partition of the control channels
+    fast = FrameFlow(stack, groups)
+    y, cond = (torch.randn(3, 6, d, generator=torch.Generator().manual_seed(4)) for d in (5, FRAME_COND))
+    state, fast_state, forward_state = None, fast.begin(3), fast.begin(3)
+    with cached_weights(stack):
+        for t in range(y.shape[1]):
+            x_t, logdet_t, state = stack.reverse(y[:, t : t + 1], cond[:, t : t + 1], state)
+            control = sum(fast.project(cond[:, t, g], i) for i, g in enumerate(groups))
+            got, logdet, fast_state = fast.reverse(y[:, t], control, fast_state)
+            torch.testing.assert_close(got, x_t[:, 0], atol=1e-5, rtol=0)
+            torch.testing.assert_close(logdet, logdet_t[:, 0], atol=1e-5, rtol=0)
+            back, forward_logdet, forward_state = fast(got, control, forward_state)
+            torch.testing.assert_close(back, y[:, t], atol=1e-5, rtol=0)
+            torch.testing.assert_close(forward_logdet, -logdet, atol=1e-5, rtol=0)
+
+
+def test_frame_flow_projects_blocks_of_frames_and_broadcasts_over_the_batch():
+    stack = _frame_stack("lstm", 2)
+    fast = FrameFlow(stack, [[0, 1, 2], [3, 4, 5, 6]])
+    cond = torch.randn(4, FRAME_COND, generator=torch.Generator().manual_seed(1))
+    block = fast.project(cond[:, 3:], 1)  # four frames' share of group 1 in one product
+    assert block.shape == (4, 3, 32)  # K = 3 steps, G = 4H = 32
+    torch.testing.assert_close(block[2], fast.project(cond[2:3, 3:], 1)[0], atol=1e-6, rtol=0)
+    y = torch.randn(2, 5, generator=torch.Generator().manual_seed(2))
+    shared = fast.project(cond[:1, :3], 0) + block[:1]  # (1, K, G): the same control for both rows
+    x, _, _ = fast.reverse(y, shared, fast.begin(2))
+    expected = stack.reverse(y[:, None], cond[:1, None].expand(2, -1, -1))[0][:, 0]
+    torch.testing.assert_close(x, expected, atol=1e-5, rtol=0)
+
+
+def test_frame_flow_without_control_and_in_float64():
+    stack = FlowStack(4, 0, 2, "gru", hidden=6, layers=2, generator=0)
+    stack = perturb(stack, scale=0.2).double()
+    fast = FrameFlow(stack)
+    y = torch.randn(2, 4, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    x, logdet, _ = fast.reverse(y, None, fast.begin(2))
+    expected, expected_logdet, _ = stack.reverse(y[:, None])
+    assert x.dtype == torch.float64
+    torch.testing.assert_close(x, expected[:, 0], atol=1e-12, rtol=0)
+    torch.testing.assert_close(logdet, expected_logdet[:, 0], atol=1e-12, rtol=0)
+
+
+@pytest.mark.parametrize("kind", list(CONDITIONERS))
+def test_frame_flow_int8_stays_close(kind):
+    stack = _frame_stack(kind, 2)
+    y, cond = torch.randn(4, 5, generator=torch.Generator().manual_seed(3)), torch.randn(4, FRAME_COND)
+    exact, _, _ = stack.reverse(y[:, None], cond[:, None])
+    int8 = FrameFlow(stack, quantize=True)
+    x, _, _ = int8.reverse(y, int8.project(cond), int8.begin(4))
+    assert (x - exact[:, 0]).abs().max() < 0.05 * exact.abs().max()
+    assert not torch.equal(x, exact[:, 0])
+
+
+def test_frame_flow_refuses_what_it_cannot_compute():
+    stack = _frame_stack("lstm", 1)
+    with pytest.raises(ValueError, match="exactly once"):
+        FrameFlow(stack, [[0, 1, 2], [2, 3, 4, 5, 6]])
+
+    class Custom(nn.Module):
+        def forward(self, inputs, state=None):
+            return torch.zeros(*inputs.shape[:-1], 6), state
+
+    custom = FlowStack(5, FRAME_COND, 2, "mlp", hidden=8, generator=0)
+    for step in custom.steps:
+        step.coupling.conditioner = Custom()
+    with pytest.raises(TypeError, match="Custom.*FlowStack.reverse"):
+        FrameFlow(custom)

@@ -150,6 +150,15 @@ def test_duration_within_one_frame_of_the_speech(synth, fps):
     assert abs(motion.duration - len(samples) / rate) <= 1.0 / motion.fps
 
 
+def test_sample_i_of_a_batch_is_the_single_run_with_seed_plus_i(synth):
+    speech = speech_clip(seconds=1.5)
+    batch = synth.generate(speech, samples=3, seed=4).motion
+    for i in range(3):
+        alone = synth.generate(speech, samples=1, seed=4 + i).motion
+        np.testing.assert_allclose(batch[i], alone[0], rtol=0, atol=1e-5)
+    assert np.abs(batch[0] - batch[1]).max() > 0.1
+
+
 def test_python_api_batch_and_samples_at_the_checkpoints_rate(synth):
     samples, rate = speech_clip(seconds=1.5)
     motions = synth.synthesize(samples, samples=3, seed=1, style={"height": "85%"})
@@ -269,7 +278,8 @@ def test_given_root_from_a_reference_bvh(full_body):
 
 # --- the fast sampler against the model's own step ------------------------------------------
 
-def _random_model(conditioner: str = "lstm", layers: int = 2):
+def _random_model(conditioner: str = "lstm", layers: int = 2, scale: float = 0.2):
+    """A small MoGlow with every parameter moved by `scale` * N(0, 1) (larger makes MLPs diverge)."""
     from moglow.model.config import MoGlowConfig
     from moglow.model.moglow import MoGlow
 
@@ -279,24 +289,26 @@ def _random_model(conditioner: str = "lstm", layers: int = 2):
     generator = torch.Generator().manual_seed(2)
     with torch.no_grad():
         for p in model.parameters():
-            p.add_(0.2 * torch.randn(p.shape, generator=generator))
+            p.add_(scale * torch.randn(p.shape, generator=generator))
         model.set_normalisation(torch.randn(4, generator=generator), torch.rand(4, generator=generator) + 0.5,
                                 torch.randn(2, generator=generator), torch.rand(2, generator=generator) + 0.5)
     return model
 
 
-@pytest.mark.parametrize("conditioner", ["lstm", "gru"])
-def test_frame_loop_equals_moglow_sample(conditioner):
-    from moglow.synthesis.fast import frame_sampler
+@pytest.mark.parametrize("conditioner, scale", [("lstm", 0.2), ("gru", 0.2), ("mlp", 0.1)])
+def test_frame_loop_equals_moglow_sample_per_sample(conditioner, scale):
+    from moglow.synthesis.fast import FastSampler
     from moglow.synthesis.sampler import FrameSampler, Rollout
 
-    model = _random_model(conditioner)
-    speech, style, start = torch.randn(25, 4), torch.randn(25, 2), torch.randn(7)
-    expected = model.sample(speech.expand(3, -1, -1), style.expand(3, -1, -1), start, torch.Generator().manual_seed(9))
-    loop = Rollout(FrameSampler(frame_sampler(model), start, 3, torch.Generator().manual_seed(9)),
-                   lambda a, b: style[a:b])
+    model = _random_model(conditioner, scale=scale)
+    generator = torch.Generator().manual_seed(5)
+    speech, style, start = (torch.randn(*shape, generator=generator) for shape in ((25, 4), (25, 2), (7,)))
+    generators = [torch.Generator().manual_seed(9 + i) for i in range(3)]
+    loop = Rollout(FrameSampler(FastSampler(model), start, generators), lambda a, b: style[a:b])
     got = torch.cat([loop.push(speech[:4]), loop.push(speech[4:]), loop.flush()]).transpose(0, 1)
-    torch.testing.assert_close(got, expected, rtol=0, atol=1e-5)
+    for i in range(3):  # sample i of the batch is MoGlow.sample alone with its own generator
+        expected = model.sample(speech[None], style[None], start, torch.Generator().manual_seed(9 + i))
+        torch.testing.assert_close(got[i : i + 1], expected, rtol=0, atol=1e-5)
 
 
 def test_fast_log_likelihood_equals_the_models_and_int8_stays_close():

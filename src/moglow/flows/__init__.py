@@ -9,12 +9,14 @@ start. Recurrent state is passed in and returned, never kept on a module.
 
 A model is FlowStack + a prior: log p(x) = prior.log_prob(z) + logdet with (z, logdet, _) =
 stack(x, cond). Call `data_init(stack, x, cond)` once on a first batch before training, and
-sample frame by frame inside `cached_weights(stack)`.
+sample frame by frame inside `cached_weights(stack)`, or faster with `FrameFlow(stack)` (see
+`inference.py`).
 """
 
 from moglow.flows.actnorm import ActNorm, data_init
 from moglow.flows.conditioners import CONDITIONERS, GRUConditioner, LSTMConditioner, MLPConditioner
-from moglow.flows.coupling import AffineCoupling
+from moglow.flows.coupling import AffineCoupling, coupling_scale
+from moglow.flows.inference import FrameFlow
 from moglow.flows.linear import (
     InvertibleLinear,
     InvertibleLinearLU,
@@ -31,6 +33,7 @@ __all__ = [
     "AffineCoupling",
     "FlowStack",
     "FlowStep",
+    "FrameFlow",
     "GRUConditioner",
     "GaussianPrior",
     "InvertibleLinear",
@@ -39,6 +42,7 @@ __all__ = [
     "MLPConditioner",
     "StudentTPrior",
     "cached_weights",
+    "coupling_scale",
     "data_init",
     "random_orthogonal",
 ]

@@ -30,6 +30,24 @@ def _uniform_(module: nn.Module, bound: float, generator: torch.Generator | None
         nn.init.uniform_(parameter, -bound, bound, generator=generator)
 
 
+def lstm_update(gates: torch.Tensor, c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """One step of torch.nn.LSTM's cell from its pre-activation gates (B, 4H) (order i, f, g,
+    o: input and hidden products plus both biases) and cell state c (B, H): (h, c) new."""
+    width = c.shape[-1]
+    i, f, _, o = torch.sigmoid(gates).chunk(4, dim=-1)
+    c = torch.addcmul(f * c, i, torch.tanh(gates[..., 2 * width : 3 * width]))
+    return o * torch.tanh(c), c
+
+
+def gru_update(input_gates: torch.Tensor, hidden_gates: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+    """One step of torch.nn.GRU's cell from the input and hidden products with their biases,
+    each (B, 3H) (order r, z, n), and state h (B, H): the new h."""
+    width = h.shape[-1]
+    r, z = torch.sigmoid(input_gates[..., : 2 * width] + hidden_gates[..., : 2 * width]).chunk(2, dim=-1)
+    n = torch.tanh(torch.addcmul(input_gates[..., 2 * width :], r, hidden_gates[..., 2 * width :]))
+    return torch.lerp(n, h, z)
+
+
 class _RecurrentConditioner(nn.Module):
     rnn_class: type[nn.RNNBase]
 
@@ -66,10 +84,7 @@ class LSTMConditioner(_RecurrentConditioner):
             state = (zeros, zeros)
         x, hs, cs = inputs[:, 0], [], []
         for (w_ih, w_hh, b_ih, b_hh), h, c in zip(self.rnn.all_weights, *state):
-            gates = F.linear(x, w_ih, b_ih) + F.linear(h, w_hh, b_hh)
-            i, f, g, o = gates.chunk(4, dim=-1)
-            c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
-            x = torch.sigmoid(o) * torch.tanh(c)
+            x, c = lstm_update(F.linear(x, w_ih, b_ih) + F.linear(h, w_hh, b_hh), c)
             hs.append(x)
             cs.append(c)
         return self.out(x[:, None]), (torch.stack(hs), torch.stack(cs))

@@ -2,8 +2,24 @@
 
 from __future__ import annotations
 
+import functools
+
 import torch
 from torch import nn
+
+
+@functools.cache
+def _scale_at_zero(dtype: torch.dtype, device_type: str, eps: float) -> float:
+    """sigmoid(2) + eps by torch's own kernel in `dtype` on the device type (a float exactly
+    representable in `dtype`), computed once."""
+    return (torch.sigmoid(torch.tensor(2.0, dtype=dtype, device=device_type)) + eps).item()
+
+
+def coupling_scale(raw: torch.Tensor, eps: float) -> torch.Tensor:
+    """The coupling's scale (sigmoid(raw + 2) + eps) / (sigmoid(2) + eps), elementwise: exactly
+    1 at raw = 0 (the divisor is the numerator there, by the same kernel in the same dtype), in
+    (1.14 eps, 1.14) everywhere."""
+    return (torch.sigmoid(raw + 2.0) + eps) / _scale_at_zero(raw.dtype, raw.device.type, eps)
 
 
 class AffineCoupling(nn.Module):
@@ -13,7 +29,7 @@ class AffineCoupling(nn.Module):
     state); use `AffineCoupling.conditioner_features(dim, cond_dim)` for its sizes. h splits
     into shift and raw (each D - D // 2 channels) and
 
-        scale = (sigmoid(raw + 2) + eps) / (sigmoid(2) + eps),
+        scale = coupling_scale(raw, eps) = (sigmoid(raw + 2) + eps) / (sigmoid(2) + eps),
 
     the authors' sigmoid(raw + 2) + eps divided by its value at raw = 0, so that a conditioner
     whose output layer starts at zero makes a new coupling exactly the identity. The scale lies
@@ -36,9 +52,7 @@ class AffineCoupling(nn.Module):
         inputs = xa if cond is None else torch.cat([xa, cond], dim=-1)
         h, state = self.conditioner(inputs, state)
         shift, raw = h.to(xa.dtype).chunk(2, dim=-1)
-        # The same kernel as below on the same dtype, so raw = 0 gives a scale of exactly 1.
-        at_zero = torch.sigmoid(raw.new_full((), 2.0)) + self.eps
-        return shift, (torch.sigmoid(raw + 2.0) + self.eps) / at_zero, state
+        return shift, coupling_scale(raw, self.eps), state
 
     def forward(self, x, cond=None, state=None):
         xa, xb = x[..., : self.split], x[..., self.split :]

@@ -2,9 +2,10 @@
 
 Frame t is sampled from the model given the tau previous poses (the mean pose before the
 start), the speech features of frames t-tau .. t+r (the first frame repeated before the
-start, the last one after the end, as `MoGlow.sample` pads) and the style of frame t. Noise is
-drawn by `MoGlow.step` from one torch.Generator, one (B, Dm) draw per frame, so feeding the
-same features in any pieces gives the same poses.
+start, the last one after the end, as `MoGlow.sample` pads) and the style of frame t. Sample i
+of a batch draws its noise from its own torch.Generator, one (1, Dm) draw per frame, as
+`MoGlow.sample` does at batch 1: so sample i does not depend on the batch size nor on the
+other samples, and feeding the same features in any pieces gives the same poses.
 
 Full body with a given root (FB-C): after each step the root feature columns of the sampled
 pose are overwritten with the given root features of that frame, so the following frames are
@@ -14,6 +15,8 @@ itself is drawn jointly with a root that is then discarded.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import torch
 
 BLOCK_FRAMES = 256  # frames whose speech inputs are prepared in one product (bounds memory)
@@ -22,23 +25,31 @@ BLOCK_FRAMES = 256  # frames whose speech inputs are prepared in one product (bo
 class FrameSampler:
     """Samples a batch of pose sequences frame by frame, carrying the recurrent state.
 
-    sampler: a `fast.FastSampler` or `fast.ModelSampler` of the model; initial_pose: (Dm,)
-    standardised features of the start pose; batch: number of samples; root_columns: indices
-    of the root features in the pose vector (FB-C), or None."""
+    sampler: a `fast.FastSampler` of the model; initial_pose: (Dm,) standardised features of
+    the start pose; generators: one per sample (the batch size); root_columns: indices of the
+    root features in the pose vector (FB-C), or None."""
 
-    def __init__(self, sampler, initial_pose: torch.Tensor, batch: int, generator: torch.Generator,
+    def __init__(self, sampler, initial_pose: torch.Tensor, generators: Sequence[torch.Generator],
                  temperature: float = 1.0, root_columns: list[int] | None = None):
         self.sampler = sampler
         self.config = sampler.config
-        self.generator = generator
+        self.generators = list(generators)
         self.temperature = float(temperature)
         self.root_columns = root_columns
+        batch = len(self.generators)
         self.past = initial_pose.reshape(1, 1, -1).expand(batch, self.config.tau, -1).clone()
         self.state = sampler.begin(batch, initial_pose.device)
 
     def prepare(self, speech_windows: torch.Tensor) -> torch.Tensor:
-        """Per-frame speech inputs (n, P) of n frames' speech windows (n, tau + r + 1, Da)."""
+        """Per-frame speech inputs of n frames' speech windows (n, tau + r + 1, Da)."""
         return self.sampler.prepare(speech_windows)
+
+    def noise(self) -> torch.Tensor:
+        """One frame's prior noise (B, Dm): a (1, Dm) draw from each sample's generator."""
+        prior, past = self.sampler.prior, self.past
+        draws = [prior.sample((1,), g, self.temperature, device=past.device, dtype=past.dtype)
+                 for g in self.generators]
+        return draws[0] if len(draws) == 1 else torch.cat(draws)
 
     @torch.inference_mode()
     def step(self, prepared_t: torch.Tensor, style_t: torch.Tensor,
@@ -48,8 +59,7 @@ class FrameSampler:
         or None. Returns the poses x_t, (B, Dm)."""
         batch = self.past.shape[0]
         x_t, self.state = self.sampler.step(
-            self.past, prepared_t, style_t.unsqueeze(0).expand(batch, -1), self.state,
-            self.generator, self.temperature,
+            self.past, prepared_t, style_t.unsqueeze(0).expand(batch, -1), self.noise(), self.state
         )
         if root_t is not None:
             x_t = x_t.clone()

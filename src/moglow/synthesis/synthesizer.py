@@ -5,9 +5,10 @@
     motions = s.synthesize("speech.wav", samples=3, seed=1, style={"height": "85%"})
 
 Speech features are computed with the checkpoint's SpeechFeatureConfig, exactly as in
-training. Every sample starts from the corpus mean pose; the N samples of a call are one batch
-drawn from one torch.Generator seeded with `seed`, frame by frame (see `sampler.py`), so a
-seed gives the same motions and the samples of a batch differ.
+training. Every sample starts from the corpus mean pose; the N samples of a call are one batch,
+sampled frame by frame (see `sampler.py`), sample i with noise from a torch.Generator seeded
+with seed + i: a seed gives the same motions, the samples of a batch differ, and sample i of
+a batch is the motion that `samples=1, seed=seed + i` gives (up to float rounding).
 """
 
 from __future__ import annotations
@@ -25,8 +26,8 @@ from moglow.audio import load_wav, speech_features
 from moglow.errors import AudioError, ConfigError
 from moglow.motion.resample import resample
 from moglow.motion.skeleton import Motion
-from moglow.synthesis.fast import frame_sampler
-from moglow.synthesis.output import write_outputs
+from moglow.synthesis.fast import FastSampler
+from moglow.synthesis.output import sample_name, write_outputs
 from moglow.synthesis.root_path import RootPath, read_root_path
 from moglow.synthesis.sampler import FrameSampler, Rollout
 from moglow.synthesis.style import StylePlan, StyleValue
@@ -52,8 +53,8 @@ class Synthesizer:
     """Samples gestures from a checkpoint (a path or a loaded `Checkpoint`).
 
     device: torch device of the model; threads: torch CPU threads (None: torch's default;
-    it is process-wide); quantize: int8 dynamic quantisation of the recurrent conditioners
-    and linear layers (CPU only; see `fast.py`)."""
+    it is process-wide); quantize: int8 dynamic quantisation of the conditioners' matrix
+    products (CPU only; see `moglow.flows.inference`)."""
 
     def __init__(self, checkpoint: str | Path | Checkpoint, device: str | torch.device = "cpu",
                  threads: int | None = None, quantize: bool = False):
@@ -66,7 +67,7 @@ class Synthesizer:
             raise ConfigError(f"quantize=True runs on the CPU only; use device='cpu' (got {self.device})")
         self.quantize = quantize
         self.model = self.checkpoint.model.eval().to(self.device)
-        self.sampler = frame_sampler(self.model, quantize=quantize)
+        self.sampler = FastSampler(self.model, quantize=quantize)
         self.pipeline = self.checkpoint.pipeline
         self.speech_config = self.checkpoint.speech_config
         self.fps = float(self.pipeline.config.fps)
@@ -137,13 +138,14 @@ class Synthesizer:
 
     def rollout(self, samples: int, seed: int, temperature: float, plan: StylePlan,
                 root: RootPath | None) -> Rollout:
-        """A frame loop for `samples` sequences with noise from a generator seeded with `seed`."""
+        """A frame loop for `samples` sequences, sample i with noise from a generator seeded
+        with seed + i."""
         if samples < 1:
             raise ConfigError(f"samples={samples}: ask for at least 1 sample")
         if temperature < 0:
             raise ConfigError(f"temperature={temperature}: use a value >= 0 (1 samples the model as trained)")
-        generator = torch.Generator().manual_seed(int(seed))
-        sampler = FrameSampler(self.sampler, self.initial_pose, samples, generator, temperature,
+        generators = [torch.Generator().manual_seed(int(seed) + i) for i in range(samples)]
+        sampler = FrameSampler(self.sampler, self.initial_pose, generators, temperature,
                                root_columns=[0, 1, 2] if root is not None else None)
 
         def style(start: int, stop: int) -> torch.Tensor:
@@ -233,7 +235,8 @@ class Synthesizer:
             "model_frames": int(generation.motion.shape[1]),
             "duration_seconds": generation.motion.shape[1] / self.fps,
             "quantize": self.quantize,
-            "files": [f"sample_{i:03d}.bvh" for i in range(samples)],
+            "files": [sample_name(i) for i in range(samples)],
+            "sample_seeds": [seed + i for i in range(samples)],
         }
         return write_outputs(out, motions, arrays, settings)
 

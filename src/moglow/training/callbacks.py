@@ -8,10 +8,10 @@ its share of the fixed validation windows; files are written by rank 0 only.
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 import lightning.pytorch as pl
-import numpy as np
 import torch
 from lightning.pytorch.callbacks import TQDMProgressBar
 from torch.utils.data import DataLoader, Subset
@@ -42,6 +42,16 @@ class RunMonitor(pl.Callback):
         self.best_nll = math.inf
         self.best_step = -1
         self.last_metrics: dict = {}
+        self.saved_step: int | None = None  # the step resume.pt holds
+
+    def on_train_start(self, trainer, pl_module) -> None:
+        self.saved_step = trainer.global_step
+
+    def on_exception(self, trainer, pl_module, exception: BaseException) -> None:
+        if trainer.is_global_zero and self.saved_step is not None:
+            print(f"\ntraining stopped at step {trainer.global_step}; {self.run_dir / RESUME} holds step "
+                  f"{self.saved_step}: continue with `moglow train CORPUS --out {self.run_dir} --resume`",
+                  file=sys.stderr)
 
     def state_dict(self) -> dict:
         return {"best_nll": self.best_nll, "best_step": self.best_step, "last_metrics": self.last_metrics}
@@ -57,7 +67,8 @@ class RunMonitor(pl.Callback):
         final = step >= trainer.max_steps
         if step % config.val_every == 0 or final:
             self.last_metrics = self.validate(trainer, pl_module)
-            pl_module.log_dict({f"val/{k}": v for k, v in self.last_metrics.items()})
+            for logger in trainer.loggers:  # once, at this step (self.log would repeat it on later rows)
+                logger.log_metrics({f"val/{k}": v for k, v in self.last_metrics.items()}, step=step - 1)
             if self.last_metrics["nll_frame"] < self.best_nll:
                 self.best_nll, self.best_step = self.last_metrics["nll_frame"], step
                 self._save(trainer, pl_module, BEST)
@@ -66,6 +77,7 @@ class RunMonitor(pl.Callback):
         if step % config.checkpoint_every == 0 or final:
             self._save(trainer, pl_module, LAST)
             trainer.save_checkpoint(self.run_dir / RESUME, weights_only=False)
+            self.saved_step = step
 
     def _save(self, trainer, pl_module: MoGlowModule, name: str) -> None:
         if trainer.is_global_zero:
@@ -100,12 +112,11 @@ class RunMonitor(pl.Callback):
         was_training = model.training
         model.eval()
         for k, (name, speech, style) in enumerate(self.dev_inputs):
-            batch = {"motion": None, "speech": torch.from_numpy(speech)[None].to(device),
-                     "style": torch.from_numpy(style)[None].to(device)}
-            _, speech_t, style_t = pl_module.inputs(batch)
+            speech_t = torch.from_numpy(speech)[None].to(device)
+            style_t = pl_module.select_style(torch.from_numpy(style)[None].to(device))
             generator = torch.Generator(device=device).manual_seed(step_seed(pl_module.config.seed, k, stream=1))
             features = model.sample(speech_t, style_t, start, generator=generator)[0]
-            motion = self.pipeline.inverse(features.float().cpu().numpy().astype(np.float64))
+            motion = self.pipeline.inverse(features.float().cpu().numpy())
             write_bvh(motion, folder / f"step{step:07d}_{name}.bvh")
         model.train(was_training)
 

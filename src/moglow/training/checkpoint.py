@@ -99,6 +99,11 @@ def read_checkpoint_dict(path: str | os.PathLike) -> dict:
             f"{path}: not a readable checkpoint ({str(e).splitlines()[0] if str(e) else type(e).__name__}); "
             "the file is truncated or corrupt: use another checkpoint of the run (last.pt or best.pt)"
         ) from None
+    if isinstance(d, dict) and "pytorch-lightning_version" in d:
+        raise CheckpointError(
+            f"{path}: a run's resume state (for `moglow train --resume`), not a model checkpoint; "
+            "give the run's best.pt or last.pt"
+        )
     if not isinstance(d, dict) or "format_version" not in d:
         raise CheckpointError(f"{path}: not a moglow checkpoint (no format_version); give a run's best.pt or last.pt")
     if d["format_version"] != FORMAT_VERSION:
@@ -152,8 +157,9 @@ def describe_checkpoint(path: str | os.PathLike) -> str:
         f"{m.linear} linear, {m.prior} prior, {parameters:,} parameters",
         f"  control: tau={m.tau} past poses (data dropout {m.data_dropout:g}), speech t-{m.tau}..t+{m.lookahead}, "
         f"{m.style_dim} style channel(s); {m.control_dim} channels",
-        f"  motion: {m.motion_dim} features at {pipe.config.fps:g} fps, joints {pipe.config.joints}, "
-        f"root {pipe.config.root}, skeleton of {pipe.skeleton.num_joints} joints",
+        f"  motion: {m.motion_dim} features at {pipe.config.fps:g} fps: {len(pipe.selected)} of the skeleton's "
+        f"{pipe.skeleton.num_joints} joints ({pipe.config.joints if isinstance(pipe.config.joints, str) else 'listed'}), "
+        f"root {pipe.config.root}",
         f"  speech: {speech.num_features} features ({speech.num_mels} log-mel bands, {speech.fmin:g}-{speech.fmax:g} Hz, "
         f"mfcc {speech.mfcc}, prosody {'on' if speech.prosody else 'off'}) at {speech.fps:g} fps",
     ]

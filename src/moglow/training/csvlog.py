@@ -18,7 +18,8 @@ COLUMNS = ("step", "loss", "train/nll_frame", "train/grad_norm", "lr", "val/nll_
 
 class RunCSVLogger(Logger):
     """Writes `path` with COLUMNS; metric rows of steps >= `start_step` already there are dropped.
-    `step` is the 0-based index of the batch at which the value was logged."""
+    `step` is the 0-based index of the optimiser step after which the value was logged (as
+    Lightning counts): training values of step s, validation after s + 1 updates."""
 
     def __init__(self, path: Path, start_step: int = 0):
         super().__init__()

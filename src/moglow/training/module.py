@@ -1,4 +1,4 @@
-"""The LightningModule: teacher-forced NLL, Adam + Noam, two-stage gradient clipping.
+"""The LightningModule: teacher-forced NLL, Adam(W) + Noam, two-stage gradient clipping.
 
 Randomness is a function of the step: the batch of optimiser step s on rank r holds dataset
 items that depend only on (seed, s, r) (`StepBatchSampler`), and the data-dropout mask of its
@@ -81,10 +81,13 @@ class MoGlowModule(pl.LightningModule):
         self.register_buffer("style_columns", torch.tensor(style_columns, dtype=torch.long), persistent=False)
         self.start_step = start_step
 
+    def select_style(self, style: torch.Tensor) -> torch.Tensor | None:
+        """The model's channels of corpus style (..., S_corpus), or None for a speech-only model."""
+        return style.index_select(-1, self.style_columns) if len(self.style_columns) else None
+
     def inputs(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
-        """(motion, speech, style or None) of a batch, style restricted to the model's channels."""
-        style = batch["style"].index_select(-1, self.style_columns) if len(self.style_columns) else None
-        return batch["motion"], batch["speech"], style
+        """(motion, speech, style or None) of a batch {'motion', 'speech', 'style'}."""
+        return batch["motion"], batch["speech"], self.select_style(batch["style"])
 
     def train_dataloader(self) -> DataLoader:
         sampler = StepBatchSampler(self.config.batch_size, self.micro_batch, self.start_step, self.global_rank,
@@ -126,6 +129,6 @@ class MoGlowModule(pl.LightningModule):
         self.log("train/grad_norm", norm)
 
     def configure_optimizers(self):
-        optimizer = torch.optim.Adam(self.model.parameters(), lr=self.config.lr)
+        optimizer = torch.optim.AdamW(self.model.parameters(), lr=self.config.lr, weight_decay=self.config.weight_decay)
         scheduler = noam_scheduler(optimizer, self.config.warmup_steps, self.config.lr, self.config.lr_floor)
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}

@@ -20,7 +20,8 @@ class TrainConfig:
     (r), data_dropout (p). Optimisation: batch_size windows of window_frames frames, max_steps,
     micro_batch windows per forward/backward pass, accumulated into one batch (0: auto, the whole
     batch on GPU and at most CPU_MICRO_BATCH on CPU, which bounds memory at no cost in speed),
-    Adam at peak lr after warmup_steps (Noam decay, never below lr_floor), gradients clipped to
+    Adam at peak lr after warmup_steps (Noam decay, never below lr_floor) with decoupled
+    weight_decay (AdamW; 0: plain Adam, as the paper), gradients clipped to
     +-grad_clip_value and then to norm grad_clip_norm (0 disables either). Monitoring: validation
     NLL every val_every steps on val_windows fixed windows; checkpoints every checkpoint_every
     steps and on the best validation NLL; dev_samples BVH samples of dev_sample_seconds at each
@@ -47,6 +48,7 @@ class TrainConfig:
     lr: float = 1.5e-3
     lr_floor: float = 1.5e-4
     warmup_steps: int = 3000
+    weight_decay: float = 0.0
     grad_clip_value: float = 5.0
     grad_clip_norm: float = 100.0
     val_every: int = 1000
@@ -70,7 +72,7 @@ class TrainConfig:
         for name in positive:
             if getattr(self, name) < 1:
                 raise ConfigError(f"train config field {name!r} = {getattr(self, name)}: must be >= 1")
-        for name in ("lookahead", "warmup_steps", "grad_clip_value", "grad_clip_norm", "dev_samples",
+        for name in ("lookahead", "warmup_steps", "weight_decay", "grad_clip_value", "grad_clip_norm", "dev_samples",
                      "dev_sample_seconds", "num_workers", "threads"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"train config field {name!r} = {getattr(self, name)}: must be >= 0")

@@ -28,10 +28,10 @@ class SafeCheckpointIO(TorchCheckpointIO):
         return load_resume_state(path, map_location)
 
 
-def load_resume_state(path, map_location=None) -> dict:
-    """A run's resume.pt, loaded with weights_only=True."""
+def load_resume_state(path, map_location=None, mmap: bool = False) -> dict:
+    """A run's resume.pt, loaded with weights_only=True (mmap: tensors mapped, not read)."""
     try:
-        return torch.load(path, map_location=map_location or "cpu", weights_only=True)
+        return torch.load(path, map_location=map_location or "cpu", weights_only=True, mmap=mmap)
     except (pickle.UnpicklingError, RuntimeError, EOFError, OSError, zipfile.BadZipFile) as e:
         raise CheckpointError(
             f"{path}: unreadable resume state ({str(e).splitlines()[0]}); this run cannot be resumed. "

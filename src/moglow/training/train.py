@@ -49,9 +49,12 @@ def train(corpus_dir: str | os.PathLike, out_dir: str | os.PathLike, preset: str
     style_columns = _style_columns(config.style, corpus)
     threads = torch.get_num_threads()
     torch.set_num_threads(config.threads or threads)
+    # Saturated gates make denormal gradients, which run 3-5x slower on x86 CPUs: flush them.
+    torch.set_flush_denormal(True)
     try:
         return _fit(corpus, Path(corpus_dir), out, config, style_columns, resume)
     finally:
+        torch.set_flush_denormal(False)
         torch.set_num_threads(threads)
 
 
@@ -89,8 +92,6 @@ def _fit(corpus: Corpus, corpus_dir: Path, out: Path, config: TrainConfig, style
     module = MoGlowModule(model, config, train_windows, style_columns, config.micro_batch_size(gpu), start_step)
     trainer = _trainer(out, config, monitor, start_step, gpu, module.accumulate)
     trainer.fit(module, ckpt_path=out / RESUME if resume else None, weights_only=True)
-    if trainer.interrupted:
-        raise KeyboardInterrupt(f"training interrupted at step {trainer.global_step}; continue with --resume")
     return out / BEST
 
 
@@ -134,7 +135,7 @@ def _check_resumable(out: Path, model_config) -> int:
             f"{out / CONFIG}: the resumed model differs from the saved one in {', '.join(changed)}; "
             "resume on the same corpus and without --set changes to the model"
         )
-    return int(load_resume_state(path)["global_step"])
+    return int(load_resume_state(path, mmap=True)["global_step"])
 
 
 def _style_columns(names: tuple[str, ...], corpus: Corpus) -> list[int]:
