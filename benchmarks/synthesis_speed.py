@@ -5,12 +5,14 @@
 
 For the `preferred` and `cpu-small` presets (randomly initialised weights of the preset's
 size: speed does not depend on their values) it samples `--frames` frames frame by frame at
-batch 1 and 8 with 1 and 2 threads, through `moglow.synthesis.fast.FastSampler` in float32 and
-int8 (dynamic quantisation), and through `MoGlow.sample` (the model's own step) for
-reference, and streaming at batch 1 with audio in chunks of one frame (each frame's speech
-inputs then cost a product of their own). A frame step at batch 8 gives 8 frames. Streaming
-latency = r / fps (1 s for r = 20) + half an FFT window (64 ms) + the time per frame. Real-time factor = (1 / fps) / (seconds
-per frame step): above 1 is faster than real time.
+batch 1 and 8 with 1 and 2 threads, through `moglow.synthesis.fast.FastSampler` (on
+`moglow.flows.FrameFlow`) in float32 and int8 (dynamic quantisation), and through
+`MoGlow.sample` (the model's own step) for reference, and streaming at batch 1 with audio in
+chunks of one frame (each frame's speech inputs then cost a product of their own). A frame
+step at batch 8 gives 8 frames. Real-time factor = (1 / fps) / (seconds per frame step):
+above 1 is faster than real time. Streaming latency, from a frame's instant in the audio to
+its pose: `StreamingSynthesizer.latency_seconds` (r / fps, 1 s for r = 20, plus half an FFT
+window, 64 ms) plus the measured time per streamed frame.
 
 With --checkpoint and --corpus it also reports the mean log-likelihood per frame (nats) of
 the corpus's test split under the float32 and int8 weights, in windows of --window frames.
@@ -48,8 +50,8 @@ def time_fast(sampler: FastSampler, batch: int, frames: int, warmup: int = 5) ->
     """Seconds per frame step of the offline frame loop (speech inputs prepared in one block)."""
     speech = torch.randn(warmup + frames + sampler.config.lookahead, SPEECH_DIM)
     style = torch.zeros(len(speech), STYLE_DIM)
-    generator = torch.Generator().manual_seed(0)
-    rollout = Rollout(FrameSampler(sampler, torch.zeros(MOTION_DIM), batch, generator), lambda a, b: style[a:b])
+    generators = [torch.Generator().manual_seed(i) for i in range(batch)]
+    rollout = Rollout(FrameSampler(sampler, torch.zeros(MOTION_DIM), generators), lambda a, b: style[a:b])
     rollout.push(speech[: warmup + sampler.config.lookahead])
     start = time.perf_counter()
     rollout.push(speech[warmup + sampler.config.lookahead :])
@@ -64,8 +66,7 @@ def time_stream(sampler: FastSampler, frames: int, warmup: int = 5) -> float:
     audio = 0.1 * torch.randn((warmup + frames + sampler.config.lookahead + 2) * hop, generator=torch.Generator().manual_seed(0))
     audio = audio.numpy()
     features = StreamingSpeechFeatures(config, config.sample_rate)
-    generator = torch.Generator().manual_seed(0)
-    rollout = Rollout(FrameSampler(sampler, torch.zeros(MOTION_DIM), 1, generator),
+    rollout = Rollout(FrameSampler(sampler, torch.zeros(MOTION_DIM), [torch.Generator().manual_seed(0)]),
                       lambda a, b: torch.zeros(b - a, STYLE_DIM))
     chunks = [audio[i : i + hop] for i in range(0, len(audio), hop)]
     for chunk in chunks[: warmup + sampler.config.lookahead + 2]:
@@ -78,7 +79,7 @@ def time_stream(sampler: FastSampler, frames: int, warmup: int = 5) -> float:
 
 def time_model(model: MoGlow, batch: int, frames: int) -> float:
     """Seconds per frame step of MoGlow.sample."""
-    speech = torch.randn(batch, frames, SPEECH_DIM)
+    speech = torch.randn(batch, frames, SPEECH_DIM, generator=torch.Generator().manual_seed(0))
     style = torch.zeros(batch, frames, STYLE_DIM)
     generator = torch.Generator().manual_seed(0)
     model.sample(speech[:, :2], style[:, :2], torch.zeros(MOTION_DIM), generator)
@@ -89,10 +90,13 @@ def time_model(model: MoGlow, batch: int, frames: int) -> float:
 
 def speed_table(presets: list[str], threads: list[int], frames: int) -> None:
     """Print the speed table row by row."""
-    print("| preset | threads | weights | batch | ms / frame step | real-time factor |")
-    print("| --- | --- | --- | --- | --- | --- |")
+    print("| preset | threads | weights | batch | ms / frame step | real-time factor | streaming latency (ms) |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    config = SpeechFeatureConfig()
+    audio_latency = StreamingSpeechFeatures(config, config.sample_rate).latency_seconds  # half a window
     for preset in presets:
         model = preset_model(preset)
+        lookahead = model.config.lookahead / FPS
         samplers = {"float32": FastSampler(model), "int8": FastSampler(model, quantize=True)}
         for n in threads:
             torch.set_num_threads(n)
@@ -102,8 +106,9 @@ def speed_table(presets: list[str], threads: list[int], frames: int) -> None:
                 if batch == 1:
                     timings.update({f"{name}, streaming": time_stream(s, frames) for name, s in samplers.items()})
                 for name, seconds in timings.items():
-                    print(f"| {preset} | {n} | {name} | {batch} | {1000 * seconds:.1f} | {1 / FPS / seconds:.2f} |",
-                          flush=True)
+                    latency = f"{1000 * (lookahead + audio_latency + seconds):.0f}" if "streaming" in name else ""
+                    print(f"| {preset} | {n} | {name} | {batch} | {1000 * seconds:.1f} | {1 / FPS / seconds:.2f} "
+                          f"| {latency} |", flush=True)
 
 
 def test_windows(corpus: Corpus, window: int) -> list[dict[str, torch.Tensor]]:

@@ -201,6 +201,19 @@ def test_coupling_scale_saturates_at_its_bounds(raw):
     torch.testing.assert_close(logdet, (2 * torch.log(bound)).expand_as(logdet))
 
 
+def test_coupling_trains_after_running_under_inference_mode():
+    in_features, out_features = AffineCoupling.conditioner_features(4, COND_DIM)
+    conditioner = CONDITIONERS["mlp"](in_features, out_features, hidden=8, layers=1, generator=0)
+    layer = perturb(AffineCoupling(4, COND_DIM, conditioner, eps=3.5e-6))  # an eps no other test uses
+    x, cond = inputs(4)
+    with torch.inference_mode():
+        first, _, _ = layer(x, cond)
+    y, logdet, _ = layer(x, cond)
+    (y.square().sum() + logdet.sum()).backward()
+    assert torch.equal(y.detach(), first)
+    assert all(p.grad is not None for p in layer.parameters())
+
+
 def _actnorm_inputs(stack, x, cond):
     """The input each ActNorm of the stack sees in a forward pass, in step order."""
     seen = []
@@ -393,7 +406,7 @@ def test_frame_flow_without_control_and_in_float64():
     stack = perturb(stack, scale=0.2).double()
     fast = FrameFlow(stack)
     y = torch.randn(2, 4, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
-    x, logdet, _ = fast.reverse(y, None, fast.begin(2))
+    x, logdet, _ = fast.reverse(y, None)  # no control, state None: a fresh start
     expected, expected_logdet, _ = stack.reverse(y[:, None])
     assert x.dtype == torch.float64
     torch.testing.assert_close(x, expected[:, 0], atol=1e-12, rtol=0)

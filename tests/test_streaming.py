@@ -107,6 +107,11 @@ def test_causal_model_streams():
     np.testing.assert_allclose(np.concatenate(pieces)[:, 0], offline[0, 1:], rtol=0, atol=1e-5)
 
 
+def test_stream_refuses_a_sample_rate_that_is_not_positive(synth):
+    with pytest.raises(ConfigError, match="sample_rate=0"):
+        synth.stream(sample_rate=0)
+
+
 def test_stream_of_too_little_audio(synth):
     stream = synth.stream()
     stream.push(np.zeros(100, np.float32))

@@ -91,6 +91,12 @@ def test_plan_frames_in_pieces_equal_the_whole(tmp_path):
         plan.frames(21, 23)
 
 
+@pytest.mark.parametrize("value", [float("nan"), "inf", np.array([1.0, np.nan, 2.0])])
+def test_non_finite_style_values_are_refused(value):
+    with pytest.raises(StyleError, match="height=.*NaN or infinite"):
+        resolve_style({"height": value}, ["height"], PERCENTILES, 3, FPS)
+
+
 def test_missing_curve_file(tmp_path):
     with pytest.raises(StyleError, match="not found"):
         resolve_style({"height": str(tmp_path / "none.csv")}, ["height"], PERCENTILES, 5, FPS)
@@ -185,12 +191,24 @@ def test_user_errors(checkpoint_path, synth, tmp_path):
         synth.synthesize(speech_clip(seconds=1.0), style={"wiggle": "50%"})
     with pytest.raises(AudioError, match="at least 0.050 s"):
         synth.synthesize((np.zeros(320, np.float32), 16000))
+    with pytest.raises(AudioError, match="NaN or infinite"):
+        synth.synthesize((np.full(16000, np.nan, np.float32), 16000))
+    with pytest.raises(AudioError, match="sample rate 0 Hz"):
+        synth.synthesize((np.zeros(16000, np.float32), 0))
     empty = tmp_path / "empty.wav"
     sf.write(empty, np.zeros(0, np.float32), 16000)
     with pytest.raises(AudioError, match="empty.wav"):
         synth.synthesize(empty)
-    with pytest.raises(ConfigError, match="upper-body"):
+    with pytest.raises(ConfigError, match=f"{checkpoint_path.name} is an upper-body"):
         synth.synthesize(speech_clip(seconds=1.0), root=tmp_path / "path.csv")
+    for bad in ({"samples": 0}, {"samples": 1.5}, {"temperature": -1.0}, {"temperature": float("nan")}):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            synth.synthesize(speech_clip(seconds=1.0), **bad)
+    taken = tmp_path / "taken"
+    taken.write_text("mine")
+    with pytest.raises(ConfigError, match="taken: is a file"):
+        synth.synthesize_to_dir(speech_clip(seconds=1.0), taken)
+    assert taken.read_text() == "mine"
     old = read_checkpoint_dict(checkpoint_path)
     old["format_version"] = 99
     torch.save(old, tmp_path / "old.pt")
@@ -228,6 +246,7 @@ def test_int8_sampling_stays_close_to_float(checkpoint_path):
     float32 = Synthesizer(checkpoint_path).generate(samples, seed=5)
     int8 = Synthesizer(checkpoint_path, quantize=True).generate(samples, seed=5)
     assert np.abs(int8.motion - float32.motion).max() < 0.05 * np.abs(float32.motion).max()
+    assert not np.array_equal(int8.motion, float32.motion), "quantize=True must change the arithmetic"
 
 
 # --- full body: given root path (FB-C) and generated root (FB-U) -----------------------------
@@ -238,11 +257,21 @@ def full_body():
 
 
 def test_full_body_root_is_generated_and_integrated(full_body):
-    generation = full_body.generate(speech_clip("full", seconds=2.0), seed=0)
-    motion = full_body.motions(generation)[0]
-    integrated = full_body.pipeline.inverse(generation.motion[0])  # root from the sampled deltas
-    np.testing.assert_array_equal(motion.positions, integrated.positions)
-    assert np.ptp(motion.positions[:, 0, [0, 2]], axis=0).max() > 1.0  # the root moves (cm)
+    from moglow.motion.root import integrate_root
+
+    generation = full_body.generate(speech_clip("full", seconds=2.0), samples=2, seed=0)
+    mean, std = full_body.pipeline.feature_mean[:6], full_body.pipeline.feature_std[:6]
+    paths = []
+    for features, motion in zip(generation.motion, full_body.motions(generation)):
+        raw = features[:, :6] * std + mean  # root dx, dz, dyaw, then the hips in the root frame
+        xz, _ = integrate_root(raw[:, :3])  # the floor path of the sampled root deltas
+        hips = motion.positions[:, 0, [0, 2]]
+        # the hips stand at their sampled offset (rotated by the heading) from that path
+        np.testing.assert_allclose(np.linalg.norm(hips - xz, axis=1), np.linalg.norm(raw[:, [3, 5]], axis=1),
+                                   rtol=1e-4, atol=1e-3)
+        assert np.ptp(xz, axis=0).max() > 1.0  # the root moves (cm)
+        paths.append(xz)
+    assert np.abs(paths[0] - paths[1]).max() > 1.0, "each sample generates its own root path"
 
 
 def test_given_root_csv_is_followed(full_body, tmp_path):
@@ -321,3 +350,4 @@ def test_fast_log_likelihood_equals_the_models_and_int8_stays_close():
     torch.testing.assert_close(FastSampler(model).log_likelihood(motion, speech, style), reference, rtol=0, atol=1e-4)
     int8 = FastSampler(model, quantize=True).log_likelihood(motion, speech, style)
     assert (int8 - reference).abs().mean() < 0.01 * reference.abs().mean()
+    assert not torch.equal(int8, reference)

@@ -9,17 +9,21 @@ from torch import nn
 
 
 @functools.cache
-def _scale_at_zero(dtype: torch.dtype, device_type: str, eps: float) -> float:
-    """sigmoid(2) + eps by torch's own kernel in `dtype` on the device type (a float exactly
-    representable in `dtype`), computed once."""
-    return (torch.sigmoid(torch.tensor(2.0, dtype=dtype, device=device_type)) + eps).item()
+def _scale_constants(dtype: torch.dtype, device: torch.device, eps: float) -> tuple[torch.Tensor, ...]:
+    """0-dim tensors 2, eps and sigmoid(2) + eps (by torch's own kernel) in `dtype` on
+    `device`, made once (tensor operands are cheaper than Python numbers on tiny tensors), as
+    ordinary tensors even when first asked for inside torch.inference_mode."""
+    with torch.inference_mode(False):
+        two, eps = torch.tensor(2.0, dtype=dtype, device=device), torch.tensor(eps, dtype=dtype, device=device)
+        return two, eps, torch.sigmoid(two) + eps
 
 
 def coupling_scale(raw: torch.Tensor, eps: float) -> torch.Tensor:
     """The coupling's scale (sigmoid(raw + 2) + eps) / (sigmoid(2) + eps), elementwise: exactly
     1 at raw = 0 (the divisor is the numerator there, by the same kernel in the same dtype), in
     (1.14 eps, 1.14) everywhere."""
-    return (torch.sigmoid(raw + 2.0) + eps) / _scale_at_zero(raw.dtype, raw.device.type, eps)
+    two, eps, at_zero = _scale_constants(raw.dtype, raw.device, eps)
+    return (torch.sigmoid(raw + two) + eps) / at_zero
 
 
 class AffineCoupling(nn.Module):

@@ -25,6 +25,7 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 from torch.ao.quantization import quantize_dynamic
+from torch.nn.utils import skip_init
 
 from moglow.flows.conditioners import (
     GRUConditioner,
@@ -44,8 +45,9 @@ class _Product(nn.Module):
     def __init__(self, weight: torch.Tensor, bias: torch.Tensor | None = None, quantizable: bool = False):
         super().__init__()
         weight, bias = weight.detach(), None if bias is None else bias.detach()
-        self.linear = nn.Linear(weight.shape[1], weight.shape[0], bias=bias is not None) if quantizable else None
+        self.linear = None
         if quantizable:
+            self.linear = skip_init(nn.Linear, weight.shape[1], weight.shape[0], bias=bias is not None)
             with torch.no_grad():
                 self.linear.weight.copy_(weight)
                 if bias is not None:
@@ -178,7 +180,6 @@ class _Step(nn.Module):
             # reverse: (y W^-T) / s - b = y (W^-T diag(1/s)) - b
             self.register_buffer("reverse_t", (step.linear.inverse_weight().t() / scale).contiguous())
             self.register_buffer("reverse_bias", -bias.detach().clone())
-            self.register_buffer("log_det", step.actnorm.log_scale.sum() + step.linear.log_abs_det())
 
     def shift_scale(self, xa, first, state):
         """The coupling's (shift, scale), each (B, D - split), and the conditioner's new state."""
@@ -221,7 +222,9 @@ class FrameFlow(nn.Module):
         split = stack.steps[0].coupling.split
         weight = torch.cat([w[:, split:] for w, _ in first]).detach()  # (K * G, C)
         self.register_buffer("first_bias", torch.stack([b for _, b in first]).detach().clone())  # (K, G)
-        self.register_buffer("log_det", sum(step.log_det for step in self.steps))
+        with torch.no_grad():  # the ActNorms' and linear maps' share of log|det|, the same every frame
+            log_det = sum(step.actnorm.log_scale.sum() + step.linear.log_abs_det() for step in stack.steps)
+        self.register_buffer("log_det", log_det)
         self.projections = nn.ModuleList(  # the first group's carries the first layers' biases
             _Product(weight[:, g], self.first_bias.flatten() if i == 0 else None, quantize)
             for i, g in enumerate(self.groups)
@@ -254,14 +257,16 @@ class FrameFlow(nn.Module):
         share includes that layer's biases, so the sum over the groups is the whole input."""
         return self.projections[group](values).unflatten(1, (len(self.steps), -1))
 
-    def _first(self, control: torch.Tensor | None) -> torch.Tensor:
-        return self.first_bias[None] if control is None else control
+    def _inputs(self, frame, control, state) -> tuple[torch.Tensor, list]:
+        first = self.first_bias[None] if control is None else control
+        return first, list(self.begin(frame.shape[0], frame.device) if state is None else state)
 
     @torch.inference_mode()
-    def reverse(self, y: torch.Tensor, control: torch.Tensor | None, state: tuple):
+    def reverse(self, y: torch.Tensor, control: torch.Tensor | None, state: tuple | None = None):
         """x (B, D) of one frame y (B, D) given its projected control (B or 1, K, G) (None: no
-        control channels); returns (x, logdet (B,) of the reverse map, new state)."""
-        first, states, scales = self._first(control), list(state), []
+        control channels) and the state (None: `begin`'s); returns (x, logdet (B,) of the
+        reverse map, new state)."""
+        (first, states), scales = self._inputs(y, control, state), []
         for k in reversed(range(len(self.steps))):
             step = self.steps[k]
             ya, yb = y[:, : step.split], y[:, step.split :]
@@ -271,10 +276,10 @@ class FrameFlow(nn.Module):
         return y, -(self.log_det + torch.log(torch.cat(scales, dim=1)).sum(1)), tuple(states)
 
     @torch.inference_mode()
-    def forward(self, x: torch.Tensor, control: torch.Tensor | None, state: tuple):
-        """y (B, D) of one frame x (B, D) (the density direction); returns (y, logdet (B,), new
-        state)."""
-        first, states, scales = self._first(control), list(state), []
+    def forward(self, x: torch.Tensor, control: torch.Tensor | None, state: tuple | None = None):
+        """y (B, D) of one frame x (B, D) (the density direction), as `reverse`; returns (y,
+        logdet (B,), new state)."""
+        (first, states), scales = self._inputs(x, control, state), []
         for k, step in enumerate(self.steps):
             x = torch.addmm(step.forward_bias, x, step.forward_t)
             xa, xb = x[:, : step.split], x[:, step.split :]

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from moglow.errors import ConfigError
 from moglow.motion.bvh import write_bvh
 from moglow.motion.skeleton import Motion
 
@@ -34,6 +35,8 @@ def write_outputs(out_dir: str | Path, motions: Sequence[Motion], arrays: Mappin
     """Write one BVH per motion, `arrays` as features.npz and `settings` as settings.json into
     `out_dir` (created if needed). Returns the written paths, settings.json last."""
     out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ConfigError(f"--out {out_dir}: is a file, not a folder; give a folder for the samples")
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     staging = out_dir.parent / f".{out_dir.name}.partial-{os.getpid()}-{uuid.uuid4().hex[:8]}"
     staging.mkdir()  # with the user's umask, as the folder it may become

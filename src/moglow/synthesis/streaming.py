@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from moglow.errors import AudioError
+from moglow.errors import AudioError, ConfigError
 from moglow.motion.skeleton import Motion
 from moglow.synthesis.root_path import RootPath
 from moglow.synthesis.speech_stream import StreamingSpeechFeatures
@@ -33,7 +33,9 @@ class StreamingSynthesizer:
                  style: Mapping[str, StyleValue] | None = None, root: str | Path | RootPath | None = None,
                  sample_rate: int | None = None):
         self.synthesizer = synthesizer
-        self.sample_rate = int(sample_rate or synthesizer.speech_config.sample_rate)
+        self.sample_rate = int(synthesizer.speech_config.sample_rate if sample_rate is None else sample_rate)
+        if self.sample_rate < 1:
+            raise ConfigError(f"streaming synthesis: sample_rate={sample_rate}; give the audio's rate in Hz (e.g. 16000)")
         self.features = StreamingSpeechFeatures(synthesizer.speech_config, self.sample_rate)
         self.root = synthesizer.root_path(root)
         self.rollout = synthesizer.rollout(samples, seed, temperature, synthesizer.style_plan(style), self.root)

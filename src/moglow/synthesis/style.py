@@ -57,7 +57,13 @@ class StylePlan:
                         for name in self.names]
 
     def _parse(self, name: str, value: StyleValue, saved: Mapping[str, float]):
-        """One channel's request -> (source, times (N,) seconds or None, values (N,))."""
+        """One channel's request -> (source, times (N,) seconds or None, values (N,) finite)."""
+        source, times, values = self._values(name, value, saved)
+        if not np.all(np.isfinite(values)):
+            raise StyleError(f"style {name}={_shown(value)}: holds NaN or infinite values; give finite values")
+        return source, times, values
+
+    def _values(self, name: str, value: StyleValue, saved: Mapping[str, float]):
         if isinstance(value, np.ndarray):
             if value.ndim != 1 or len(value) == 0:
                 raise StyleError(f"style {name!r}: array of shape {value.shape}; give one value per frame, shape (T,)")
@@ -95,6 +101,10 @@ class StylePlan:
         if not columns:
             return np.zeros((stop - start, 0), np.float32)
         return np.stack(columns, axis=1).astype(np.float32)
+
+
+def _shown(value: StyleValue) -> str:
+    return f"array of shape {value.shape}" if isinstance(value, np.ndarray) else str(value)
 
 
 def resolve_style(request: Mapping[str, StyleValue] | None, names: Sequence[str],

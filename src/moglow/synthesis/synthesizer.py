@@ -14,6 +14,7 @@ a batch is the motion that `samples=1, seed=seed + i` gives (up to float roundin
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -99,7 +100,11 @@ class Synthesizer:
         else:
             samples, rate = np.asarray(speech, np.float32), self.speech_config.sample_rate
             source = "audio samples"
+        if rate < 1:
+            raise AudioError(f"{source}: sample rate {rate} Hz; give the audio's rate in Hz (e.g. 16000)")
         self.check_duration(len(samples), rate, source)
+        if not np.isfinite(samples).all():
+            raise AudioError(f"{source}: holds NaN or infinite samples; give finite audio in [-1, 1]")
         return speech_features(samples, rate, self.speech_config), len(samples) / rate
 
     def check_duration(self, num_samples: int, sample_rate: int, source: str) -> None:
@@ -121,7 +126,7 @@ class Synthesizer:
             return None
         if not self.full_body:
             raise ConfigError(
-                f"--root {root}: this checkpoint is an upper-body (hip-centric) model without root motion; "
+                f"--root {root}: the checkpoint {self.source} is an upper-body (hip-centric) model without root motion; "
                 "a given root path needs a model trained on a full-body corpus (prepare --preset full-body)"
             )
         return root if isinstance(root, RootPath) else read_root_path(root, self.pipeline)
@@ -140,11 +145,11 @@ class Synthesizer:
                 root: RootPath | None) -> Rollout:
         """A frame loop for `samples` sequences, sample i with noise from a generator seeded
         with seed + i."""
-        if samples < 1:
-            raise ConfigError(f"samples={samples}: ask for at least 1 sample")
-        if temperature < 0:
-            raise ConfigError(f"temperature={temperature}: use a value >= 0 (1 samples the model as trained)")
-        generators = [torch.Generator().manual_seed(int(seed) + i) for i in range(samples)]
+        if not isinstance(samples, numbers.Integral) or samples < 1:
+            raise ConfigError(f"samples={samples!r}: ask for a whole number of samples, at least 1")
+        if not math.isfinite(temperature) or temperature < 0:
+            raise ConfigError(f"temperature={temperature}: use a finite value >= 0 (1 samples the model as trained)")
+        generators = [torch.Generator().manual_seed(int(seed) + i) for i in range(int(samples))]
         sampler = FrameSampler(self.sampler, self.initial_pose, generators, temperature,
                                root_columns=[0, 1, 2] if root is not None else None)
 
