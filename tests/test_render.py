@@ -2,17 +2,15 @@
 
 from __future__ import annotations
 
-import re
-import subprocess
 from pathlib import Path
 
-import imageio_ffmpeg
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
 import soundfile
 
 from conftest import ZEGGS_067, ZEGGS_9J
+from media import probe
 from moglow.errors import AudioError, ConfigError
 from moglow.motion.bvh import read_bvh, write_bvh
 from moglow.motion.kinematics import forward_kinematics
@@ -25,7 +23,6 @@ from moglow.render.encode import VideoEncoder
 from moglow.render.figures import control_figure, kinematics_figure, snapshot_figure
 from moglow.render.scene import make_stage, resample_points
 
-FFMPEG = imageio_ffmpeg.get_ffmpeg_exe()
 SIZE = (96, 128)  # small panels keep the tests fast
 
 
@@ -45,23 +42,6 @@ def write_wav(path: Path, seconds: float, rate: int = 16000) -> Path:
     t = np.arange(round(seconds * rate)) / rate
     soundfile.write(path, (0.3 * np.sin(2 * np.pi * 220 * t)).astype(np.float32), rate, subtype="PCM_16")
     return path
-
-
-def probe(path: Path) -> dict:
-    """Stream facts from `ffmpeg -i`, and exact frame and audio sample counts from decoding."""
-    info = subprocess.run([FFMPEG, "-hide_banner", "-i", str(path)], capture_output=True, text=True, check=False).stderr
-    video = re.search(r"Video: (\w+).*?, (\w+)\(.*?, (\d+)x(\d+)", info)
-    audio = re.search(r"Audio: (\w+)", info)
-    width, height = int(video.group(3)), int(video.group(4))
-    gray = subprocess.run([FFMPEG, "-v", "error", "-i", str(path), "-map", "0:v", "-f", "rawvideo",
-                           "-pix_fmt", "gray", "-"], capture_output=True, check=True).stdout
-    facts = {"video": video.group(1), "pix_fmt": video.group(2), "size": (width, height),
-             "frames": len(gray) // (width * height), "audio": audio.group(1) if audio else None}
-    if audio:
-        pcm = subprocess.run([FFMPEG, "-v", "error", "-i", str(path), "-map", "0:a", "-f", "s16le",
-                              "-ac", "1", "-ar", "48000", "-"], capture_output=True, check=True).stdout
-        facts["audio_seconds"] = len(pcm) / 2 / 48000
-    return facts
 
 
 @pytest.mark.parametrize("wav_seconds", [2.3, 1.2])  # audio longer (trimmed) and shorter (padded)

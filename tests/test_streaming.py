@@ -101,10 +101,11 @@ def test_causal_model_streams():
     samples, rate = speech_clip(seconds=1.7)
     offline = synth.generate((samples, rate), seed=4).motion
     stream = synth.stream(seed=4)
-    assert len(stream.push(samples[:1024])) == 1  # lookahead 0: a frame per complete window
-    pieces = [stream.push(samples[1024:])] + [stream.flush()]
-    assert len(pieces[0]) == len(offline[0]) - 1 - 1  # all but the last frame (needs end padding)
-    np.testing.assert_allclose(np.concatenate(pieces)[:, 0], offline[0, 1:], rtol=0, atol=1e-5)
+    pieces = [stream.push(samples[:1024])]
+    assert len(pieces[0]) == 1  # lookahead 0: a frame per complete analysis window
+    pieces += [stream.push(samples[1024:]), stream.flush()]
+    assert len(pieces[1]) == len(offline[0]) - 1 - 1  # all but the last frame (needs end padding)
+    np.testing.assert_allclose(np.concatenate(pieces)[:, 0], offline[0], rtol=0, atol=1e-5)
 
 
 def test_stream_refuses_a_sample_rate_that_is_not_positive(synth):
