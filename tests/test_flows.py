@@ -416,7 +416,7 @@ def test_frame_flow_without_control_and_in_float64():
 @pytest.mark.parametrize("kind", list(CONDITIONERS))
 def test_frame_flow_int8_stays_close(kind):
     stack = _frame_stack(kind, 2)
-    y, cond = torch.randn(4, 5, generator=torch.Generator().manual_seed(3)), torch.randn(4, FRAME_COND)
+    y, cond = (torch.randn(4, d, generator=torch.Generator().manual_seed(3)) for d in (5, FRAME_COND))
     exact, _, _ = stack.reverse(y[:, None], cond[:, None])
     int8 = FrameFlow(stack, quantize=True)
     x, _, _ = int8.reverse(y, int8.project(cond), int8.begin(4))

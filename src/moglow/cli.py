@@ -159,7 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--root", default=None, help="full body: given root path (CSV of time,x,z,heading or a BVH)")
     p.add_argument("--fps", type=float, default=None, help="output frame rate (default: the model's)")
     p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
-    p.add_argument("--quantize", action="store_true", help="int8 dynamic quantisation of the LSTMs (CPU)")
+    p.add_argument("--quantize", action="store_true", help="int8 dynamic quantisation of the conditioners (CPU)")
     p.set_defaults(run=_synthesize)
 
     p = sub.add_parser("render", help="render BVH motion to an MP4 with sound")
