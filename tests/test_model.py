@@ -11,6 +11,15 @@ B, W, DM, DA, S, TAU, R = 2, 30, 4, 3, 2, 5, 4
 N = W - TAU - R
 
 
+@pytest.fixture(autouse=True)
+def one_thread():
+    """Tiny tensors: one thread is faster, and immune to other processes on the cores."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 def _windows(seed=0, style_dim=S):
     g = torch.Generator().manual_seed(seed)
     motion = torch.randn(B, W, DM, generator=g)
