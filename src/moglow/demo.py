@@ -12,6 +12,9 @@ from moglow.errors import MoglowError
 
 SAMPLE_DATA = Path("..") / "shared" / "data"
 SPLIT = "val=003_Neutral_2_x_1_0:70-90,test=003_Neutral_2_x_1_0:90-130"
+# --quick: the cpu-small model stopped early (its validation NLL is best near step 75-125 on
+# this 4-minute corpus anyway); about 2 minutes on 2 cores.
+QUICK_OVERRIDES = ["max_steps=120", "val_every=20", "checkpoint_every=40"]
 
 
 def run_demo(out: Path, quick: bool = False, data: Path = SAMPLE_DATA) -> Path:
@@ -29,8 +32,9 @@ def run_demo(out: Path, quick: bool = False, data: Path = SAMPLE_DATA) -> Path:
     corpus = out / "corpus"
     if not (corpus / "manifest.json").exists():
         prepare_corpus(takes, corpus, preset="upper-body", split=SPLIT)
-    run = out / ("run-tiny" if quick else "run-cpu-small")
-    checkpoint = train(corpus, run, preset="tiny" if quick else "cpu-small", style=["height"], overrides=[], resume=False)
+    run = out / ("run-quick" if quick else "run-cpu-small")
+    overrides = QUICK_OVERRIDES if quick else []
+    checkpoint = train(corpus, run, preset="cpu-small", style=["height"], overrides=overrides, resume=False)
 
     clips = []
     for level in ("15%", "85%"):

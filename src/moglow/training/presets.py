@@ -124,8 +124,8 @@ PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(preset="paper"),
     "preferred": TrainConfig(preset="preferred", hidden=512, batch_size=80, max_steps=80_000),
     "cpu-small": TrainConfig(
-        preset="cpu-small", num_steps=8, hidden=256, lstm_layers=1, batch_size=40, max_steps=3000,
-        lr=2e-3, lr_floor=2e-4, warmup_steps=300, val_every=250, val_windows=64, checkpoint_every=500,
+        preset="cpu-small", num_steps=8, hidden=256, lstm_layers=1, batch_size=40, max_steps=600,
+        lr=2e-3, lr_floor=2e-4, warmup_steps=50, val_every=50, val_windows=64, checkpoint_every=100,
         dev_samples=1, dev_sample_seconds=8.0, log_every=10,
     ),
     "tiny": TrainConfig(

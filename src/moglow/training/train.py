@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import logging
 import os
+import warnings
 from dataclasses import replace
 from pathlib import Path
 
@@ -181,8 +183,17 @@ def _dev_inputs(corpus: Corpus, config: TrainConfig) -> list:
     return picked
 
 
+def _quiet_lightning() -> None:
+    """Keep Lightning's banners (accelerator lines, tips) and its own deprecation notices off
+    the console: our progress bar and CSV log say what matters."""
+    for name in ("lightning.pytorch", "lightning.fabric"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+    warnings.filterwarnings("ignore", message=r".*LeafSpec.*is deprecated")
+
+
 def _trainer(out: Path, config: TrainConfig, monitor: RunMonitor, start_step: int, gpu: bool,
              accumulate: int) -> pl.Trainer:
+    _quiet_lightning()
     precision = config.precision
     if precision == "auto":
         precision = "bf16-mixed" if gpu and torch.cuda.is_bf16_supported() else "32-true"
