@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 from pathlib import Path
 
 import matplotlib.image as mpimg
@@ -209,3 +211,14 @@ def test_the_floor_is_under_the_feet(take_067):
     stage = make_stage(model, body_keypoints(model, take_067), facing(model, take_067))
     toes = forward_kinematics(take_067)[:, take_067.skeleton.names.index("RightToeBase"), 1]
     assert 0 < toes.min() - stage.floor_y < 0.2 * model.scale
+
+
+def test_outputs_get_ordinary_file_permissions(take_9j, tmp_path):
+    """Atomic writes go through a private temp file; the result must not stay private (0600)."""
+    umask = os.umask(0o022)
+    try:
+        clip = render_video([take_9j], tmp_path / "clip.mp4", size=SIZE, fps=20, progress=False)
+        figure = snapshot_figure([take_9j], tmp_path / "fig.png", labels=["a"])
+    finally:
+        os.umask(umask)
+    assert (clip.stat().st_mode & 0o777) == 0o644 and (figure.stat().st_mode & 0o777) == 0o644

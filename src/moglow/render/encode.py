@@ -16,6 +16,8 @@ from pathlib import Path
 
 import imageio_ffmpeg
 
+from moglow.render.output import temporary_sibling
+
 AUDIO_RATE = 48000  # AAC frames of 1024 samples are then ~21 ms, well under a video frame
 
 
@@ -57,10 +59,7 @@ class VideoEncoder:
         return cmd
 
     def __enter__(self) -> VideoEncoder:
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.out_path.stem}.", suffix=".mp4.tmp",
-                                   dir=self.out_path.parent)
-        os.close(fd)
-        self._tmp = Path(tmp)
+        self._tmp = temporary_sibling(self.out_path, ".mp4.tmp")
         self._log = tempfile.TemporaryFile()
         self._process = subprocess.Popen(self._command(self._tmp), stdin=subprocess.PIPE,
                                          stdout=subprocess.DEVNULL, stderr=self._log)

@@ -13,7 +13,6 @@ Sizes are in pixels; each figure is written under a temporary name and renamed.
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -24,7 +23,7 @@ from matplotlib.figure import Figure
 from moglow.errors import ConfigError
 from moglow.motion.skeleton import Motion
 from moglow.render.body import COLOURS, body_keypoints, body_model, facing
-from moglow.render.output import check_output
+from moglow.render.output import check_output, temporary_sibling
 from moglow.render.panel import DPI, LABEL_BAND, Panel
 from moglow.render.scene import BACKGROUND, frame_cameras, make_stage, panel_layers
 
@@ -157,8 +156,7 @@ def _pooled(series: Sequence[np.ndarray], fps: float) -> tuple[np.ndarray, np.nd
 def _save(fig: Figure, out_path: Path) -> Path:
     """Write `fig` as PNG at its own pixel size, atomically."""
     FigureCanvasAgg(fig)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out_path.stem}.", suffix=".png.tmp", dir=out_path.parent)
-    os.close(fd)
+    tmp = temporary_sibling(out_path, ".png.tmp")
     try:
         fig.savefig(tmp, format="png", dpi=DPI, facecolor=fig.get_facecolor())
         os.replace(tmp, out_path)
