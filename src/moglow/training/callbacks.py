@@ -45,7 +45,8 @@ class RunMonitor(pl.Callback):
         self.saved_step: int | None = None  # the step resume.pt holds
 
     def on_train_start(self, trainer, pl_module) -> None:
-        self.saved_step = trainer.global_step
+        if (self.run_dir / RESUME).exists():  # a resumed run
+            self.saved_step = trainer.global_step
 
     def on_exception(self, trainer, pl_module, exception: BaseException) -> None:
         if trainer.is_global_zero and self.saved_step is not None:
