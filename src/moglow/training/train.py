@@ -119,8 +119,9 @@ def _run_config(out: Path, preset: str | None, style, overrides: list[str], resu
     if preset is not None and preset != saved.preset:
         raise ConfigError(f"--preset {preset}: the run in {out} was trained with preset {saved.preset!r}; "
                           "omit --preset when resuming")
-    if style is not None and parse_style(style) != saved.style:
-        raise ConfigError(f"--style {style}: the run in {out} was trained with style "
+    asked = parse_style(style)
+    if asked and asked != saved.style:  # empty: not given
+        raise ConfigError(f"--style {','.join(asked)}: the run in {out} was trained with style "
                           f"{','.join(saved.style) or '(none)'}; omit --style when resuming")
     return apply_overrides(saved, overrides)
 
