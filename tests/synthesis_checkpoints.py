@@ -43,13 +43,15 @@ def fitted_pipeline(kind: str) -> MotionPipeline:
     return pipeline.fit(pipeline.to_target_rate(motion))
 
 
-def tiny_checkpoint(kind: str = "upper", lookahead: int = 3, style: bool = True, seed: int = 0) -> Checkpoint:
-    """A Checkpoint (not saved) of a tiny random model on a fitted pipeline."""
+def tiny_checkpoint(kind: str = "upper", lookahead: int = 3, style: bool = True, seed: int = 0,
+                    root_control: bool = False) -> Checkpoint:
+    """A Checkpoint (not saved) of a tiny random model on a fitted pipeline; root_control: a
+    full-body model given its root motion (FB-C)."""
     pipeline = fitted_pipeline(kind)
     speech = SpeechFeatureConfig()
     config = MoGlowConfig(motion_dim=pipeline.num_features, speech_dim=speech.num_features,
-                          style_dim=1 if style else 0, tau=2, lookahead=lookahead, num_steps=2, hidden=16,
-                          lstm_layers=1)
+                          style_dim=1 if style else 0, given_dim=pipeline.num_root_features if root_control else 0,
+                          tau=2, lookahead=lookahead, num_steps=2, hidden=16, lstm_layers=1)
     model = MoGlow(config, generator=seed)
     generator = torch.Generator().manual_seed(seed)
     with torch.no_grad():

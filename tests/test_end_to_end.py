@@ -4,9 +4,10 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
-from conftest import SPEECH, ZEGGS_9J
+from conftest import SPEECH, ZEGGS_067, ZEGGS_9J
 from media import probe
 from moglow.motion.bvh import read_bvh
 
@@ -39,3 +40,23 @@ def test_takes_to_video_through_the_cli(tmp_path):
     facts = probe(clip)
     assert facts["video"] == "h264" and facts["audio"] == "aac"
     assert abs(facts["frames"] - 400) <= 1 and abs(facts["audio_seconds"] - 20.0) <= 1 / 20
+
+
+@pytest.mark.slow
+def test_full_body_with_a_given_root_through_the_cli(tmp_path):
+    """FB-C: train with --root-control, resume (keeping the run's preset), follow a BVH's root."""
+    corpus, run, takes = tmp_path / "corpus", tmp_path / "run", tmp_path / "takes"
+    take = ZEGGS_067 / "067_Speech_2_x_1_0"
+    moglow("prepare", ZEGGS_067, "--out", corpus, "--preset", "full-body", "--split", "val=067_Speech_2_x_1_0:50-69")
+    moglow("train", corpus, "--out", run, "--preset", "tiny", "--root-control", "--set", "max_steps=10")
+    moglow("train", corpus, "--out", run, "--resume", "--set", "max_steps=20")
+    assert "FB-C" in moglow("inspect", run / "last.pt") and "step 20" in moglow("inspect", run / "last.pt")
+    moglow("synthesize", run / "last.pt", take.with_suffix(".wav"), "--out", takes, "--root", take.with_suffix(".bvh"))
+    sample, reference = read_bvh(takes / "sample_000.bvh"), read_bvh(take.with_suffix(".bvh"))
+    assert sample.skeleton.names == reference.skeleton.names
+    assert abs(sample.duration - reference.duration) <= 1 / 20
+    at = np.minimum(np.round(np.arange(sample.num_frames) * reference.fps / sample.fps).astype(int),
+                    reference.num_frames - 1)
+    hips, path = sample.positions[:, 0, [0, 2]], reference.positions[at, 0][:, [0, 2]]
+    assert np.ptp(path, axis=0).max() > 10 and np.abs(hips - path).max() < 60  # cm: it walks the reference's path
+    assert json.loads((takes / "settings.json").read_text())["root"] == str(take.with_suffix(".bvh"))

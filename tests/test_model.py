@@ -20,9 +20,9 @@ def one_thread():
     torch.set_num_threads(threads)
 
 
-def _windows(seed=0, style_dim=S):
+def _windows(seed=0, style_dim=S, given_dim=0):
     g = torch.Generator().manual_seed(seed)
-    motion = torch.randn(B, W, DM, generator=g)
+    motion = torch.randn(B, W, given_dim + DM, generator=g)
     speech = torch.randn(B, W, DA, generator=g)
     style = torch.randn(B, W, style_dim, generator=g)
     return motion, speech, style
@@ -99,11 +99,12 @@ def test_short_windows_are_rejected():
 from moglow.model.moglow import MoGlow  # noqa: E402
 
 
-def _model(style_dim=S, conditioner="lstm", prior="gaussian", seed=0):
-    cfg = MoGlowConfig(motion_dim=DM, speech_dim=DA, style_dim=style_dim, tau=TAU, lookahead=R,
-                       num_steps=3, hidden=8, lstm_layers=2, conditioner=conditioner, prior=prior)
+def _model(style_dim=S, conditioner="lstm", prior="gaussian", seed=0, given_dim=0):
+    """A small MoGlow sampling DM channels (after `given_dim` given ones)."""
+    cfg = MoGlowConfig(motion_dim=given_dim + DM, speech_dim=DA, style_dim=style_dim, given_dim=given_dim, tau=TAU,
+                       lookahead=R, num_steps=3, hidden=8, lstm_layers=2, conditioner=conditioner, prior=prior)
     model = MoGlow(cfg, generator=seed)
-    motion, speech, style = _windows(seed=1, style_dim=style_dim)
+    motion, speech, style = _windows(seed=1, style_dim=style_dim, given_dim=given_dim)
     model.set_normalisation(speech.mean((0, 1)), speech.std((0, 1)) + 0.5,
                             style.mean((0, 1)), style.abs().mean((0, 1)) + 0.5)
     model.data_init(motion, speech, style)
@@ -157,31 +158,68 @@ def test_step_inverts_the_teacher_forced_path():
         torch.testing.assert_close(c, c2)
 
 
-@pytest.mark.parametrize("style_dim,prior", [(S, "gaussian"), (0, "student-t")])
-def test_sample_matches_step_loop_and_seed(style_dim, prior):
-    model = _model(style_dim=style_dim, prior=prior)
-    _, speech, style = _windows(seed=4, style_dim=style_dim)
+def _padded(x):
+    """Frames (B, T, D) with the first repeated TAU times before and the last R times after."""
+    return torch.cat([x[:, :1].expand(-1, TAU, -1), x, x[:, -1:].expand(-1, R, -1)], 1)
+
+
+@pytest.mark.parametrize("style_dim,prior,given_dim", [(S, "gaussian", 0), (0, "student-t", 0), (S, "gaussian", 3)])
+def test_sample_matches_step_loop_and_seed(style_dim, prior, given_dim):
+    model = _model(style_dim=style_dim, prior=prior, given_dim=given_dim)
+    motion, speech, style = _windows(seed=4, style_dim=style_dim, given_dim=given_dim)
     style = style if style_dim else None
-    start = torch.linspace(-1, 1, DM)
-    out = model.sample(speech, style, start, generator=torch.Generator().manual_seed(5))
-    assert out.shape == (B, W, DM) and torch.isfinite(out).all()
-    again = model.sample(speech, style, start, generator=torch.Generator().manual_seed(5))
+    given = motion[..., :given_dim] if given_dim else None
+    start = torch.linspace(-1, 1, given_dim + DM)
+    out = model.sample(speech, style, start, generator=torch.Generator().manual_seed(5), given=given)
+    assert out.shape == (B, W, given_dim + DM) and torch.isfinite(out).all()
+    torch.testing.assert_close(out[..., :given_dim], motion[..., :given_dim], rtol=0, atol=0)
+    again = model.sample(speech, style, start, generator=torch.Generator().manual_seed(5), given=given)
     torch.testing.assert_close(again, out, rtol=0, atol=0)
-    other = model.sample(speech, style, start, generator=torch.Generator().manual_seed(6))
+    other = model.sample(speech, style, start, generator=torch.Generator().manual_seed(6), given=given)
     assert not torch.allclose(other, out)
 
-    # The same frames by hand with `step`, padding the speech with its first and last frames.
+    # The same frames by hand with `step`, padding speech and given with their first and last frames.
     g = torch.Generator().manual_seed(5)
-    padded = torch.cat([speech[:, :1].expand(-1, TAU, -1), speech, speech[:, -1:].expand(-1, R, -1)], 1)
-    past = start.expand(B, TAU, DM)
+    padded_speech = _padded(speech)
+    padded_given = _padded(given) if given_dim else None
+    past = start[given_dim:].expand(B, TAU, DM)
     state = model.begin(B, "cpu")
     frames = []
     with torch.no_grad(), model.sampling():
         for t in range(W):
-            x, state = model.step(past, padded[:, t : t + TAU + R + 1], None if style is None else style[:, t], state, g)
+            window = slice(t, t + TAU + R + 1)
+            x, state = model.step(past, padded_speech[:, window], None if style is None else style[:, t], state, g,
+                                  given_window=None if given is None else padded_given[:, window])
             frames.append(x)
             past = torch.cat([past[:, 1:], x[:, None]], 1)
-    torch.testing.assert_close(torch.stack(frames, 1), out, rtol=0, atol=1e-5)
+    torch.testing.assert_close(torch.stack(frames, 1), out[..., given_dim:], rtol=0, atol=1e-5)
+
+
+def test_given_channels_are_controls_not_samples():
+    """FB-C: the first channels enter the control next to the speech, r frames ahead, and
+    only the others are modelled."""
+    model = _model(given_dim=3)
+    assert model.config.pose_dim == DM and model.config.control_dim == TAU * DM + (TAU + R + 1) * (DA + 3) + S
+    motion, speech, style = _windows(seed=9, given_dim=3)
+    with torch.no_grad():
+        cond = model.conditioning(motion, speech, style)
+        t = TAU + 2
+        external = torch.cat([(speech - model.speech_mean) / model.speech_std, motion[..., :3]], -1)
+        expected = torch.cat([motion[:, t - TAU : t, 3:].flatten(1), external[:, t - TAU : t + R + 1].flatten(1),
+                              (style[:, t] - model.style_mean) / model.style_std], 1)
+        torch.testing.assert_close(cond[:, 2], expected)
+        ll = model.log_likelihood(motion, speech, style)
+        k = TAU + 12  # move the given channels of frame k only
+        moved = motion.clone()
+        moved[:, k, :3] += 1.0
+        ll_moved = model.log_likelihood(moved, speech, style)
+    first_seen = k - R - TAU  # the first target frame (index from TAU) whose window reaches k
+    torch.testing.assert_close(ll_moved[:, :first_seen], ll[:, :first_seen], rtol=0, atol=0)
+    assert (ll_moved[:, first_seen] - ll[:, first_seen]).abs().min() > 1e-4
+    with pytest.raises(ValueError, match="given"):
+        model.sample(speech, style, torch.zeros(3 + DM))
+    with pytest.raises(ConfigError, match="given_dim"):
+        MoGlowConfig(motion_dim=4, speech_dim=3, given_dim=3)
 
 
 def test_data_dropout_in_log_likelihood():

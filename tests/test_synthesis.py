@@ -256,6 +256,11 @@ def full_body():
     return Synthesizer(tiny_checkpoint("full"))
 
 
+@pytest.fixture(scope="module")
+def root_control():
+    return Synthesizer(tiny_checkpoint("full", root_control=True))
+
+
 def test_full_body_root_is_generated_and_integrated(full_body):
     from moglow.motion.root import integrate_root
 
@@ -274,7 +279,8 @@ def test_full_body_root_is_generated_and_integrated(full_body):
     assert np.abs(paths[0] - paths[1]).max() > 1.0, "each sample generates its own root path"
 
 
-def test_given_root_csv_is_followed(full_body, tmp_path):
+def test_given_root_csv_is_followed(root_control, tmp_path):
+    full_body = root_control
     path = write(tmp_path / "walk.csv", "time,x,z,heading\n0,0,0,0\n1,50,20,45\n2.5,100,20,90\n")
     generation = full_body.generate(speech_clip("full", seconds=2.0), seed=0, root=str(path))
     motion = full_body.motions(generation)[0]
@@ -296,7 +302,8 @@ def test_given_root_csv_is_followed(full_body, tmp_path):
         full_body.generate(speech_clip("full", seconds=2.0), root=str(too_short))
 
 
-def test_given_root_from_a_reference_bvh(full_body):
+def test_given_root_from_a_reference_bvh(root_control):
+    full_body = root_control
     generation = full_body.generate(speech_clip("full", seconds=2.0), seed=0, root=TAKE_067.with_suffix(".bvh"))
     reference = read_bvh(TAKE_067.with_suffix(".bvh"))
     xz, heading = full_body.pipeline.root_trajectory(full_body.pipeline.to_target_rate(reference)[0])
@@ -305,15 +312,53 @@ def test_given_root_from_a_reference_bvh(full_body):
     np.testing.assert_allclose(got_heading, heading[:40], atol=1e-6)
 
 
+def test_the_body_is_sampled_given_the_root_ahead(root_control, tmp_path):
+    """FB-C: the body of frame t sees the root up to t + r; the two paths part at 1 s."""
+    straight = write(tmp_path / "straight.csv", "0,0,0,0\n1,50,0,0\n2.5,125,0,0\n")
+    turn = write(tmp_path / "turn.csv", "0,0,0,0\n1,50,0,0\n2.5,125,0,90\n")
+    clip = speech_clip("full", seconds=2.0)
+    a, b = (root_control.generate(clip, seed=3, root=str(p)) for p in (straight, turn))
+    first = int(np.flatnonzero(np.abs(a.root.deltas() - b.root.deltas()).max(1) > 1e-9)[0])  # first root delta apart
+    seen = first - root_control.model.config.lookahead  # the first frame whose window holds it
+    body_a, body_b = a.motion[0, :, 3:], b.motion[0, :, 3:]
+    np.testing.assert_array_equal(body_a[:seen], body_b[:seen])
+    assert np.abs(body_a[seen] - body_b[seen]).max() > 1e-4
+
+
+def test_root_paths_go_with_root_control_models_only(full_body, root_control, tmp_path):
+    path = write(tmp_path / "walk.csv", "0,0,0,0\n3,10,0,0\n")
+    with pytest.raises(ConfigError, match="FB-U.*--root-control"):
+        full_body.generate(speech_clip("full", seconds=1.0), root=str(path))
+    with pytest.raises(ConfigError, match="FB-C.*--root"):
+        root_control.generate(speech_clip("full", seconds=1.0))
+    with pytest.raises(ConfigError, match="short.csv"):  # a stream longer than the path
+        stream = root_control.stream(root=str(write(tmp_path / "short.csv", "0,0,0,0\n1,10,0,0\n")),
+                                     sample_rate=16000)
+        stream.push(np.zeros(16000 * 2, np.float32))
+
+
+def test_root_control_streams_like_offline(root_control, tmp_path):
+    from test_streaming import feed
+
+    path = write(tmp_path / "walk.csv", "0,0,0,0\n1,50,20,45\n3,100,20,90\n")
+    samples, rate = speech_clip("full", seconds=2.0)
+    offline = root_control.generate((samples, rate), samples=2, seed=4, root=str(path)).motion
+    stream = root_control.stream(samples=2, seed=4, root=str(path), sample_rate=rate)
+    feed(stream, samples, 1500)
+    stream.flush()
+    np.testing.assert_allclose(stream.poses(), offline, rtol=0, atol=1e-5)
+
+
 # --- the fast sampler against the model's own step ------------------------------------------
 
-def _random_model(conditioner: str = "lstm", layers: int = 2, scale: float = 0.2):
-    """A small MoGlow with every parameter moved by `scale` * N(0, 1) (larger makes MLPs diverge)."""
+def _random_model(conditioner: str = "lstm", layers: int = 2, scale: float = 0.2, given_dim: int = 0):
+    """A small MoGlow of 7 motion channels (the first `given_dim` given) with every parameter
+    moved by `scale` * N(0, 1) (larger makes MLPs diverge)."""
     from moglow.model.config import MoGlowConfig
     from moglow.model.moglow import MoGlow
 
-    config = MoGlowConfig(motion_dim=7, speech_dim=4, style_dim=2, tau=3, lookahead=2, num_steps=3, hidden=12,
-                          lstm_layers=layers, conditioner=conditioner)
+    config = MoGlowConfig(motion_dim=7, speech_dim=4, style_dim=2, given_dim=given_dim, tau=3, lookahead=2,
+                          num_steps=3, hidden=12, lstm_layers=layers, conditioner=conditioner)
     model = MoGlow(config, generator=1).eval()
     generator = torch.Generator().manual_seed(2)
     with torch.no_grad():
@@ -324,26 +369,31 @@ def _random_model(conditioner: str = "lstm", layers: int = 2, scale: float = 0.2
     return model
 
 
-@pytest.mark.parametrize("conditioner, scale", [("lstm", 0.2), ("gru", 0.2), ("mlp", 0.1)])
-def test_frame_loop_equals_moglow_sample_per_sample(conditioner, scale):
+@pytest.mark.parametrize("conditioner, scale, given_dim", [("lstm", 0.2, 0), ("gru", 0.2, 0), ("mlp", 0.1, 0),
+                                                           ("lstm", 0.2, 3)])
+def test_frame_loop_equals_moglow_sample_per_sample(conditioner, scale, given_dim):
     from moglow.synthesis.fast import FastSampler
     from moglow.synthesis.sampler import FrameSampler, Rollout
 
-    model = _random_model(conditioner, scale=scale)
+    model = _random_model(conditioner, scale=scale, given_dim=given_dim)
     generator = torch.Generator().manual_seed(5)
-    speech, style, start = (torch.randn(*shape, generator=generator) for shape in ((25, 4), (25, 2), (7,)))
+    speech, style, start, given = (torch.randn(*shape, generator=generator)
+                                   for shape in ((25, 4), (25, 2), (7,), (25, given_dim)))
     generators = [torch.Generator().manual_seed(9 + i) for i in range(3)]
-    loop = Rollout(FrameSampler(FastSampler(model), start, generators), lambda a, b: style[a:b])
+    loop = Rollout(FrameSampler(FastSampler(model), start, generators), lambda a, b: style[a:b],
+                   (lambda a, b: given[a:b]) if given_dim else None)
     got = torch.cat([loop.push(speech[:4]), loop.push(speech[4:]), loop.flush()]).transpose(0, 1)
     for i in range(3):  # sample i of the batch is MoGlow.sample alone with its own generator
-        expected = model.sample(speech[None], style[None], start, torch.Generator().manual_seed(9 + i))
+        expected = model.sample(speech[None], style[None], start, torch.Generator().manual_seed(9 + i),
+                                given=given[None] if given_dim else None)
         torch.testing.assert_close(got[i : i + 1], expected, rtol=0, atol=1e-5)
 
 
-def test_fast_log_likelihood_equals_the_models_and_int8_stays_close():
+@pytest.mark.parametrize("given_dim", [0, 3])
+def test_fast_log_likelihood_equals_the_models_and_int8_stays_close(given_dim):
     from moglow.synthesis.fast import FastSampler
 
-    model = _random_model()
+    model = _random_model(given_dim=given_dim)
     generator = torch.Generator().manual_seed(3)
     motion, speech, style = (torch.randn(2, 30, d, generator=generator) for d in (7, 4, 2))
     reference = model.log_likelihood(motion, speech, style)

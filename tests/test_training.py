@@ -4,6 +4,7 @@ import csv
 import json
 import math
 
+import numpy as np
 import pytest
 import torch
 
@@ -198,3 +199,38 @@ def test_nan_loss_stops_and_keeps_the_last_checkpoint(corpus, tmp_path, monkeypa
     ckpt = load_checkpoint(tmp_path / "nan" / "last.pt")
     assert ckpt.step == 10
     assert all(torch.isfinite(p).all() for p in ckpt.model.parameters())
+
+
+# --- full body with the root as an input (FB-C) ------------------------------------------------
+
+
+@pytest.fixture(scope="session")
+def full_body_corpus(data_dir, tmp_path_factory):
+    from moglow.data.prepare import prepare_corpus
+
+    return prepare_corpus(data_dir / "zeggs-067", tmp_path_factory.mktemp("corpus") / "zeggs-067",
+                          preset="full-body", split="val=067_Speech_2_x_1_0:50-69", progress=False)
+
+
+def test_root_control_run_follows_a_given_root(full_body_corpus, corpus, data_dir, tmp_path):
+    from moglow.synthesis import Synthesizer
+
+    run = tmp_path / "fbc"
+    best = train(full_body_corpus, run, preset="tiny", overrides=QUIET + ["max_steps=10"], root_control=True)
+    ckpt = load_checkpoint(best)
+    assert ckpt.train_config.root_control and ckpt.model_config.given_dim == 3
+    assert ckpt.model_config.pose_dim == ckpt.pipeline.num_features - 3
+    assert "FB-C" in describe_checkpoint(best)
+    assert len(list((run / "samples").glob("*.bvh"))) == 1  # a dev sample along the true root
+    take = data_dir / "zeggs-067" / "067_Speech_2_x_1_0"
+    synth = Synthesizer(best)
+    generation = synth.generate(str(take.with_suffix(".wav")), seed=0, root=take.with_suffix(".bvh"))
+    motion = synth.motions(generation)[0]
+    xz, _ = generation.root.trajectory(motion.num_frames)
+    hips = motion.positions[:, 0, [0, 2]]
+    assert np.ptp(xz, axis=0).max() > 10.0 and np.abs(hips - xz).max() < 60.0  # cm: the hips follow the path
+    with pytest.raises(ConfigError, match="hip-centric"):
+        train(corpus, tmp_path / "upper", preset="tiny", root_control=True)
+    train(full_body_corpus, tmp_path / "fbu", preset="tiny", overrides=QUIET + ["max_steps=10"])
+    with pytest.raises(ConfigError, match="FB-U"):
+        train(full_body_corpus, tmp_path / "fbu", resume=True, root_control=True)

@@ -58,6 +58,7 @@ def _train(args: argparse.Namespace) -> None:
         style=style,
         overrides=args.set,
         resume=args.resume,
+        root_control=args.root_control,
     )
     print(f"best checkpoint: {best}")
 
@@ -142,9 +143,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train a MoGlow model on a corpus")
     p.add_argument("corpus", help="corpus folder from `moglow prepare`")
     p.add_argument("--out", required=True, help="run folder (checkpoints, logs, config)")
-    p.add_argument("--preset", default="cpu-small", choices=["tiny", "cpu-small", "preferred", "paper"])
+    p.add_argument("--preset", default=None, choices=["tiny", "cpu-small", "preferred", "paper"],
+                   help="model and schedule sizes (default: cpu-small; a resumed run keeps its own)")
     p.add_argument("--style", default="", help="style channels, e.g. height or height,speed,radius,symmetry")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config field")
+    p.add_argument("--root-control", action="store_true",
+                   help="full body: the root motion is an input and synthesis follows a given path (FB-C)")
     p.add_argument("--resume", action="store_true", help="carry on from the run's last checkpoint")
     p.set_defaults(run=_train)
 
@@ -156,7 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--temperature", type=float, default=1.0, help="scales the prior's standard deviation")
     p.add_argument("--style", action="append", default=[], metavar="NAME=VALUE|NAME=PCT%|NAME=curve.csv")
-    p.add_argument("--root", default=None, help="full body: given root path (CSV of time,x,z,heading or a BVH)")
+    p.add_argument("--root", default=None,
+                   help="FB-C models: the root path to follow (CSV of time,x,z,heading, or a reference BVH)")
     p.add_argument("--fps", type=float, default=None, help="output frame rate (default: the model's)")
     p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
     p.add_argument("--quantize", action="store_true", help="int8 dynamic quantisation of the conditioners (CPU)")

@@ -16,7 +16,9 @@ class MoGlowConfig:
     """MoGlow hyper-parameters.
 
     motion_dim, speech_dim, style_dim: feature channels per frame (style_dim 0: speech only,
-    the system MG). tau: past poses in the control (frames); lookahead: future speech frames r;
+    the system MG). given_dim: how many leading motion channels are given, not sampled: they
+    join the speech as a control (3 for the paper's FB-C, whose root dx, dz, dyaw come first
+    in full-body features; 0: every channel is sampled). tau: past poses in the control (frames); lookahead: future speech frames r;
     data_dropout: probability p that a past pose frame is zeroed in training. num_steps: flow
     steps K; hidden: conditioner width H; lstm_layers: recurrent layers per conditioner.
     student_t_dof: degrees of freedom of the Student-t prior (used when prior="student-t").
@@ -25,6 +27,7 @@ class MoGlowConfig:
     motion_dim: int
     speech_dim: int
     style_dim: int = 0
+    given_dim: int = 0
     tau: int = 5
     lookahead: int = 20
     data_dropout: float = 0.4
@@ -40,11 +43,12 @@ class MoGlowConfig:
         for name in ("motion_dim", "speech_dim", "tau", "num_steps", "hidden", "lstm_layers"):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"model config field {name!r} = {getattr(self, name)}: must be >= 1")
-        for name in ("style_dim", "lookahead"):
+        for name in ("style_dim", "given_dim", "lookahead"):
             if int(getattr(self, name)) < 0:
                 raise ConfigError(f"model config field {name!r} = {getattr(self, name)}: must be >= 0")
-        if self.motion_dim < 2:
-            raise ConfigError(f"model config field 'motion_dim' = {self.motion_dim}: the coupling needs >= 2")
+        if self.pose_dim < 2:
+            raise ConfigError(f"model config fields motion_dim = {self.motion_dim}, given_dim = {self.given_dim}: "
+                              "the coupling needs >= 2 sampled channels")
         if not 0.0 <= self.data_dropout <= 1.0:
             raise ConfigError(f"model config field 'data_dropout' = {self.data_dropout}: use a value in [0, 1]")
         if self.student_t_dof <= 0:
@@ -56,14 +60,24 @@ class MoGlowConfig:
                 )
 
     @property
+    def pose_dim(self) -> int:
+        """Sampled channels per frame: motion_dim - given_dim."""
+        return self.motion_dim - self.given_dim
+
+    @property
+    def external_dim(self) -> int:
+        """Channels per frame of the inputs that do not depend on the samples: speech, given."""
+        return self.speech_dim + self.given_dim
+
+    @property
     def speech_window(self) -> int:
         """Speech frames in one frame's control: t - tau .. t + lookahead."""
         return self.tau + self.lookahead + 1
 
     @property
     def control_dim(self) -> int:
-        """Channels of the control c_t: tau past poses, the speech window and the style at t."""
-        return self.tau * self.motion_dim + self.speech_window * self.speech_dim + self.style_dim
+        """Channels of the control c_t: tau past poses, the speech (and given) window, the style at t."""
+        return self.tau * self.pose_dim + self.speech_window * self.external_dim + self.style_dim
 
     def to_dict(self) -> dict:
         """JSON-able form."""

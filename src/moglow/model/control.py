@@ -2,6 +2,8 @@
 
 Layout of c_t (C = tau*Dm + (tau+r+1)*Da + S channels), oldest frame first within each block:
     [x_{t-tau}, ..., x_{t-1} | a_{t-tau}, ..., a_{t+r} | s_t]
+(For a model with given channels g, e.g. FB-C's root motion, each speech frame a_k carries
+them too, a_k = [speech_k, g_k]: they are external inputs like the speech.)
 Training windows and the step-by-step sampler build it with the same `assemble` function.
 """
 

@@ -4,6 +4,10 @@ Poses x are standardised motion features (B, T, Dm). Speech a (B, T, Da) and sty
 come in their own units (log-mel, style units) and are standardised inside the model by the
 buffers set with `set_normalisation` (the training split's mean and std, saved in the state
 dict), so callers pass raw features. The recurrent state h is passed in and returned.
+
+With config.given_dim = g > 0 (the paper's FB-C), the first g motion channels are not
+modelled: they are given, enter the control next to the speech, and only the other
+Dm - g channels (the pose) are sampled. Methods still take and return whole motion features.
 """
 
 from __future__ import annotations
@@ -26,10 +30,10 @@ class MoGlow(nn.Module):
         self.config = config
         c = config
         self.flow = FlowStack(
-            c.motion_dim, c.control_dim, c.num_steps, conditioner=c.conditioner, hidden=c.hidden,
+            c.pose_dim, c.control_dim, c.num_steps, conditioner=c.conditioner, hidden=c.hidden,
             layers=c.lstm_layers, linear=c.linear, generator=generator,
         )
-        self.prior = GaussianPrior(c.motion_dim) if c.prior == "gaussian" else StudentTPrior(c.motion_dim, c.student_t_dof)
+        self.prior = GaussianPrior(c.pose_dim) if c.prior == "gaussian" else StudentTPrior(c.pose_dim, c.student_t_dof)
         self.register_buffer("speech_mean", torch.zeros(c.speech_dim))
         self.register_buffer("speech_std", torch.ones(c.speech_dim))
         self.register_buffer("style_mean", torch.zeros(c.style_dim))
@@ -49,6 +53,20 @@ class MoGlow(nn.Module):
     def _speech(self, speech: torch.Tensor) -> torch.Tensor:
         return (speech - self.speech_mean) / self.speech_std
 
+    def split(self, motion: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(given (..., g), pose (..., Dm - g)) channels of motion features (..., Dm)."""
+        g = self.config.given_dim
+        return motion[..., :g], motion[..., g:]
+
+    def _external(self, speech: torch.Tensor, given: torch.Tensor | None) -> torch.Tensor:
+        """Standardised speech (..., Da) with the given channels (..., g) appended."""
+        speech = self._speech(speech)
+        if not self.config.given_dim:
+            return speech
+        if given is None:
+            raise ValueError(f"this model takes its first {self.config.given_dim} motion channels as inputs: pass them as `given`")
+        return torch.cat([speech, given.to(speech).expand(*speech.shape[:-1], -1)], dim=-1)
+
     def _style(self, style: torch.Tensor | None) -> torch.Tensor | None:
         if self.config.style_dim == 0:
             return None
@@ -60,7 +78,8 @@ class MoGlow(nn.Module):
         speech (B, W, Da), style (B, W, S) (None or S = 0 for speech only); `dropout` applies
         data dropout (probability config.data_dropout per past pose frame) drawn with `generator`."""
         c = self.config
-        blocks = window_blocks(motion, self._speech(speech), self._style(style), c.tau, c.lookahead)
+        given, pose = self.split(motion)
+        blocks = window_blocks(pose, self._external(speech, given), self._style(style), c.tau, c.lookahead)
         return assemble(*blocks, dropout=c.data_dropout if dropout else 0.0, generator=generator)
 
     def log_likelihood(self, motion, speech, style, dropout: bool = False,
@@ -69,7 +88,7 @@ class MoGlow(nn.Module):
         recurrent state starts from zeros at frame tau of each window)."""
         c = self.config
         cond = self.conditioning(motion, speech, style, dropout, generator)
-        x = motion[:, c.tau : c.tau + cond.shape[1]]
+        x = self.split(motion)[1][:, c.tau : c.tau + cond.shape[1]]
         z, logdet, _ = self.flow(x, cond)
         return self.prior.log_prob(z.float()) + logdet.float()
 
@@ -79,7 +98,7 @@ class MoGlow(nn.Module):
         returns the number of ActNorms initialised (0 if all already were)."""
         c = self.config
         cond = self.conditioning(motion, speech, style)
-        return data_init(self.flow, motion[:, c.tau : c.tau + cond.shape[1]], cond)
+        return data_init(self.flow, self.split(motion)[1][:, c.tau : c.tau + cond.shape[1]], cond)
 
     def begin(self, batch_size: int, device: torch.device | str = "cpu") -> tuple:
         """The recurrent state before the first frame: zeros, one entry per flow step."""
@@ -95,18 +114,19 @@ class MoGlow(nn.Module):
             return tuple((zeros(),) for _ in range(c.num_steps))
         return (None,) * c.num_steps
 
-    def frame_control(self, past, speech_window, style_t) -> torch.Tensor:
-        """The control (B, 1, C) of one frame t: past (B, tau, Dm) poses t-tau .. t-1, raw speech
-        speech_window (B, tau+r+1, Da) of frames t-tau .. t+r, raw style_t (B, S) (or None)."""
+    def frame_control(self, past, speech_window, style_t, given_window=None) -> torch.Tensor:
+        """The control (B, 1, C) of one frame t: past (B, tau, Dm - g) poses t-tau .. t-1, raw
+        speech_window (B, tau+r+1, Da) and given_window (B, tau+r+1, g) (None when g = 0) of
+        frames t-tau .. t+r, raw style_t (B, S) (or None)."""
         style = self._style(None if style_t is None else style_t[:, None])
-        return assemble(past[:, None], self._speech(speech_window)[:, None], style)
+        return assemble(past[:, None], self._external(speech_window, given_window)[:, None], style)
 
     def step(self, past, speech_window, style_t, state, generator: torch.Generator | None = None,
-             temperature: float = 1.0) -> tuple[torch.Tensor, tuple]:
-        """Sample pose x_t (B, Dm) given `frame_control`'s inputs and the state from `begin` or
-        the previous step; returns (x_t, new state). Draws one (B, Dm) noise tensor from
+             temperature: float = 1.0, given_window=None) -> tuple[torch.Tensor, tuple]:
+        """Sample pose x_t (B, Dm - g) given `frame_control`'s inputs and the state from `begin`
+        or the previous step; returns (x_t, new state). Draws one (B, Dm - g) noise tensor from
         `generator`. For loops over frames, run inside `sampling()`."""
-        cond = self.frame_control(past, speech_window, style_t)
+        cond = self.frame_control(past, speech_window, style_t, given_window)
         return self._step(cond, state, generator, temperature)
 
     def _step(self, cond, state, generator, temperature):
@@ -123,24 +143,26 @@ class MoGlow(nn.Module):
 
     @torch.no_grad()
     def sample(self, speech, style, initial_pose, generator: torch.Generator | None = None,
-               temperature: float = 1.0) -> torch.Tensor:
-        """Motion (B, T, Dm) for raw speech (B, T, Da) and style (B, T, S) (None when S = 0),
+               temperature: float = 1.0, given: torch.Tensor | None = None) -> torch.Tensor:
+        """Motion (B, T, Dm) for raw speech (B, T, Da), style (B, T, S) (None when S = 0) and,
+        when g > 0, the given standardised channels (B, T, g) (copied into the output),
         starting from `initial_pose` (Dm,) standardised (the tau poses before frame 0). Speech
-        is padded with its first frame tau times before and its last frame r times after."""
+        and given are padded with their first frame tau times before, their last r times after."""
         c = self.config
         batch, frames = speech.shape[:2]
-        speech = self._speech(speech)
+        external = self._external(speech, given)
         padded = torch.cat(
-            [speech[:, :1].expand(-1, c.tau, -1), speech, speech[:, -1:].expand(-1, c.lookahead, -1)], dim=1
+            [external[:, :1].expand(-1, c.tau, -1), external, external[:, -1:].expand(-1, c.lookahead, -1)], dim=1
         )
-        windows = padded.unfold(1, c.speech_window, 1).transpose(-1, -2)  # (B, T, tau+r+1, Da)
+        windows = padded.unfold(1, c.speech_window, 1).transpose(-1, -2)  # (B, T, tau+r+1, Da + g)
         style = self._style(style)
-        past = initial_pose.to(speech).reshape(1, 1, -1).expand(batch, c.tau, -1)
-        out = torch.empty(batch, frames, c.motion_dim, dtype=speech.dtype, device=speech.device)
-        state = self.begin(batch, speech.device)
+        start = self.split(initial_pose.to(external))[1]
+        past = start.reshape(1, 1, -1).expand(batch, c.tau, -1)
+        out = torch.empty(batch, frames, c.pose_dim, dtype=external.dtype, device=external.device)
+        state = self.begin(batch, external.device)
         with self.sampling():
             for t in range(frames):
                 cond = assemble(past[:, None], windows[:, t : t + 1], None if style is None else style[:, t : t + 1])
                 out[:, t], state = self._step(cond, state, generator, temperature)
                 past = torch.cat([past[:, 1:], out[:, t : t + 1]], dim=1)
-        return out
+        return torch.cat([given.to(out).expand(batch, -1, -1), out], dim=-1) if c.given_dim else out

@@ -132,6 +132,11 @@ class MotionPipeline:
         return len(self.feature_names)
 
     @property
+    def num_root_features(self) -> int:
+        """The leading root-motion features (dx, dz, dyaw): 3 for full body, 0 hip-centric."""
+        return 3 if self._full_body else 0
+
+    @property
     def feature_mean(self) -> np.ndarray:
         """(D,) float64 mean of the raw features over the fitted corpus."""
         self._check_fitted()

@@ -3,8 +3,9 @@
 The control c_t = [past poses | speech window | style] (`moglow.model.control`) enters every
 flow step's first conditioner layer; FrameFlow projects it in two groups:
 - past poses and style, which depend on the frame loop, once per frame;
-- the speech window (most of C: (tau+r+1)*Da channels), which does not depend on the sampled
-  poses, for many frames in one product (`prepare`, per block of ready frames).
+- the external window (most of C: (tau+r+1)*(Da+g) channels of speech and, for FB-C, the given
+  root), which does not depend on the sampled poses, for many frames in one product
+  (`prepare`, per block of ready frames).
 `step` then equals `MoGlow.step` for the same noise, up to float rounding; `log_likelihood`
 evaluates the same weights in the density direction, so an int8 model's likelihood of held-out
 data can be compared with the float model's.
@@ -23,9 +24,9 @@ class FastSampler(nn.Module):
     """A MoGlow rearranged for frame-by-frame sampling (any of its conditioners); quantize:
     int8 dynamic quantisation of the conditioners' products (CPU only).
 
-    Interface used by `FrameSampler`: `config`, `prior`, `begin`, `prepare(speech_windows (n,
-    tau+r+1, Da)) -> (n, K, G)` and `step(past (B, tau, Dm), prepared_t (K, G), style_t (B, S),
-    z (B, Dm), state) -> (x_t (B, Dm), state)`."""
+    Interface used by `FrameSampler`: `config`, `prior`, `begin`, `prepare(external_windows
+    (n, tau+r+1, Da+g)) -> (n, K, G)` and `step(past (B, tau, P), prepared_t (K, G), style_t
+    (B, S), z (B, P), state) -> (x_t (B, P), state)`, P = Dm - g sampled channels."""
 
     def __init__(self, model: MoGlow, quantize: bool = False):
         super().__init__()
@@ -33,29 +34,33 @@ class FastSampler(nn.Module):
         self.prior = model.prior
         for name in ("speech_mean", "speech_std", "style_mean", "style_std"):
             self.register_buffer(name, getattr(model, name).detach().clone())
-        past, speech = c.tau * c.motion_dim, c.speech_window * c.speech_dim
-        context = [*range(past), *range(past + speech, c.control_dim)]  # past poses, style
-        self.flow = FrameFlow(model.flow, [context, range(past, past + speech)], quantize=quantize)
+        past, external = c.tau * c.pose_dim, c.speech_window * c.external_dim
+        context = [*range(past), *range(past + external, c.control_dim)]  # past poses, style
+        self.flow = FrameFlow(model.flow, [context, range(past, past + external)], quantize=quantize)
 
     def begin(self, batch_size: int, device="cpu") -> tuple:
         """The recurrent state before the first frame."""
         return self.flow.begin(batch_size, device)
 
     def _context(self, past, style_t):
-        """Projected control (B, K, G) of the past poses (B, tau, Dm) and raw style (B, S)."""
+        """Projected control (B, K, G) of the past poses (B, tau, P) and raw style (B, S)."""
         parts = [past.flatten(1)]
         if self.config.style_dim:
             parts.append((style_t - self.style_mean) / self.style_std)
         return self.flow.project(torch.cat(parts, dim=1), 0)
 
     @torch.inference_mode()
-    def prepare(self, speech_windows: torch.Tensor) -> torch.Tensor:
-        """Projected control (n, K, G) of n frames' raw speech windows (n, tau+r+1, Da)."""
-        return self.flow.project(((speech_windows - self.speech_mean) / self.speech_std).flatten(1), 1)
+    def prepare(self, external_windows: torch.Tensor) -> torch.Tensor:
+        """Projected control (n, K, G) of n frames' windows (n, tau+r+1, Da + g) of raw speech
+        followed by the given standardised channels."""
+        da = self.config.speech_dim
+        speech = (external_windows[..., :da] - self.speech_mean) / self.speech_std
+        windows = torch.cat([speech, external_windows[..., da:]], dim=-1) if self.config.given_dim else speech
+        return self.flow.project(windows.flatten(1), 1)
 
     @torch.inference_mode()
     def step(self, past, prepared_t, style_t, z, state):
-        """The pose x_t (B, Dm) for prior noise z (B, Dm), given the frame's `prepare` row."""
+        """The pose x_t (B, P) for prior noise z (B, P), given the frame's `prepare` row."""
         x, _, state = self.flow.reverse(z, self._context(past, style_t) + prepared_t, state)
         return x, state
 
@@ -68,12 +73,14 @@ class FastSampler(nn.Module):
         batch, window = motion.shape[:2]
         frames = window - c.tau - c.lookahead
         state = self.begin(batch, motion.device)
-        windows = speech.unfold(1, c.speech_window, 1).transpose(-1, -2)[:, :frames]  # (B, N, W, Da)
+        given, pose = motion[..., : c.given_dim], motion[..., c.given_dim :]
+        external = torch.cat([speech, given], dim=-1)
+        windows = external.unfold(1, c.speech_window, 1).transpose(-1, -2)[:, :frames]  # (B, N, W, Da + g)
         prepared = self.prepare(windows.flatten(0, 1)).unflatten(0, (batch, frames))
         out = []
         for i in range(frames):
             t = c.tau + i
-            control = self._context(motion[:, t - c.tau : t], style[:, t] if c.style_dim else None)
-            z, logdet, state = self.flow(motion[:, t], control + prepared[:, i], state)
+            control = self._context(pose[:, t - c.tau : t], style[:, t] if c.style_dim else None)
+            z, logdet, state = self.flow(pose[:, t], control + prepared[:, i], state)
             out.append(self.prior.log_prob(z) + logdet)
         return torch.stack(out, dim=1)

@@ -7,10 +7,9 @@ of a batch draws its noise from its own torch.Generator, one (1, Dm) draw per fr
 `MoGlow.sample` does at batch 1: so sample i does not depend on the batch size nor on the
 other samples, and feeding the same features in any pieces gives the same poses.
 
-Full body with a given root (FB-C): after each step the root feature columns of the sampled
-pose are overwritten with the given root features of that frame, so the following frames are
-conditioned on the given root motion and the output carries it exactly; the body of frame t
-itself is drawn jointly with a root that is then discarded.
+Full body with a given root (FB-C, a model with config.given_dim = g > 0): the given channels
+of each frame travel with its speech features, through the same window and padding, and only
+the pose is sampled; the output frames carry the given channels first, as the features do.
 """
 
 from __future__ import annotations
@@ -26,46 +25,41 @@ class FrameSampler:
     """Samples a batch of pose sequences frame by frame, carrying the recurrent state.
 
     sampler: a `fast.FastSampler` of the model; initial_pose: (Dm,) standardised features of
-    the start pose; generators: one per sample (the batch size); root_columns: indices of the
-    root features in the pose vector (FB-C), or None."""
+    the start pose; generators: one per sample (the batch size)."""
 
     def __init__(self, sampler, initial_pose: torch.Tensor, generators: Sequence[torch.Generator],
-                 temperature: float = 1.0, root_columns: list[int] | None = None):
+                 temperature: float = 1.0):
         self.sampler = sampler
         self.config = sampler.config
         self.generators = list(generators)
         self.temperature = float(temperature)
-        self.root_columns = root_columns
         batch = len(self.generators)
-        self.past = initial_pose.reshape(1, 1, -1).expand(batch, self.config.tau, -1).clone()
+        start = initial_pose[self.config.given_dim :]
+        self.past = start.reshape(1, 1, -1).expand(batch, self.config.tau, -1).clone()
         self.state = sampler.begin(batch, initial_pose.device)
 
-    def prepare(self, speech_windows: torch.Tensor) -> torch.Tensor:
-        """Per-frame speech inputs of n frames' speech windows (n, tau + r + 1, Da)."""
-        return self.sampler.prepare(speech_windows)
+    def prepare(self, external_windows: torch.Tensor) -> torch.Tensor:
+        """Per-frame inputs of n frames' windows (n, tau + r + 1, Da + g) of speech and given."""
+        return self.sampler.prepare(external_windows)
 
     def noise(self) -> torch.Tensor:
-        """One frame's prior noise (B, Dm): a (1, Dm) draw from each sample's generator."""
+        """One frame's prior noise (B, P): a (1, P) draw from each sample's generator."""
         prior, past = self.sampler.prior, self.past
         draws = [prior.sample((1,), g, self.temperature, device=past.device, dtype=past.dtype)
                  for g in self.generators]
         return draws[0] if len(draws) == 1 else torch.cat(draws)
 
     @torch.inference_mode()
-    def step(self, prepared_t: torch.Tensor, style_t: torch.Tensor,
-             root_t: torch.Tensor | None = None) -> torch.Tensor:
-        """One frame t. prepared_t: its row of `prepare` (speech frames t-tau .. t+r);
-        style_t: (S,) raw style; root_t: (3,) standardised root features of frame t (FB-C)
-        or None. Returns the poses x_t, (B, Dm)."""
+    def step(self, prepared_t: torch.Tensor, style_t: torch.Tensor, given_t: torch.Tensor) -> torch.Tensor:
+        """One frame t. prepared_t: its row of `prepare` (frames t-tau .. t+r); style_t: (S,)
+        raw style; given_t: (g,) the given channels of frame t. Returns the motion features
+        x_t = [given_t, sampled pose], (B, Dm)."""
         batch = self.past.shape[0]
-        x_t, self.state = self.sampler.step(
+        pose, self.state = self.sampler.step(
             self.past, prepared_t, style_t.unsqueeze(0).expand(batch, -1), self.noise(), self.state
         )
-        if root_t is not None:
-            x_t = x_t.clone()
-            x_t[:, self.root_columns] = root_t
-        self.past = torch.cat([self.past[:, 1:], x_t.unsqueeze(1)], dim=1)
-        return x_t
+        self.past = torch.cat([self.past[:, 1:], pose.unsqueeze(1)], dim=1)
+        return torch.cat([given_t.expand(batch, -1), pose], dim=1)
 
 
 class Rollout:
@@ -73,23 +67,29 @@ class Rollout:
     lookahead has arrived: frame t once speech frame t + r is known, the rest at `flush()`.
 
     style(start, stop) -> (stop - start, S) tensor gives the model's style input of frames
-    [start, stop); root(start, stop) -> (stop - start, 3) tensor their given standardised root
-    features (FB-C), or root is None. Both raise a MoglowError for frames they do not cover."""
+    [start, stop); given(start, stop) -> (stop - start, g) tensor their given standardised
+    channels (the FB-C root), or given is None (g = 0). Both raise a MoglowError for frames
+    they do not cover."""
 
-    def __init__(self, sampler: FrameSampler, style, root=None):
+    def __init__(self, sampler: FrameSampler, style, given=None):
         config = sampler.config
         self.sampler = sampler
         self.style = style
-        self.root = root
-        self.tau, self.lookahead = config.tau, config.lookahead
+        self.given = given
+        self.tau, self.lookahead, self.speech_dim = config.tau, config.lookahead, config.speech_dim
         self.frames_done = 0
-        self._window = None  # padded speech frames t - tau onwards, (n, Da)
+        self.frames_received = 0
+        self._window = None  # padded external frames t - tau onwards, (n, Da + g)
         self._last = None
 
     def push(self, speech: torch.Tensor) -> torch.Tensor:
         """Add speech feature frames (k, Da); returns the poses sampled now, (n, B, Dm)."""
         if len(speech) == 0:
             return self._empty()
+        start = self.frames_received
+        self.frames_received += len(speech)
+        if self.given is not None:
+            speech = torch.cat([speech, self.given(start, self.frames_received).to(speech)], dim=1)
         if self._window is None:
             self._window = speech[:1].expand(self.tau, -1)
         self._window = torch.cat([self._window, speech])
@@ -110,19 +110,16 @@ class Rollout:
             return self._empty()
         start = self.frames_done
         style = self.style(start, start + ready)
-        root = None if self.root is None else self.root(start, start + ready)
-        windows = self._window.unfold(0, width, 1).transpose(1, 2)  # (ready, width, Da) views
+        windows = self._window.unfold(0, width, 1).transpose(1, 2)  # (ready, width, Da + g) views
+        given = windows[:, self.tau, self.speech_dim :]  # each frame's own given channels, (ready, g)
         poses = []
         for block in range(0, ready, BLOCK_FRAMES):
             prepared = self.sampler.prepare(windows[block : block + BLOCK_FRAMES])
-            poses += [
-                self.sampler.step(row, style[i], None if root is None else root[i])
-                for i, row in enumerate(prepared, start=block)
-            ]
+            poses += [self.sampler.step(row, style[i], given[i]) for i, row in enumerate(prepared, start=block)]
         self._window = self._window[ready:]
         self.frames_done += ready
         return torch.stack(poses)
 
     def _empty(self) -> torch.Tensor:
         past = self.sampler.past
-        return past.new_zeros((0,) + past.shape[::2])
+        return past.new_zeros(0, past.shape[0], self.sampler.config.motion_dim)

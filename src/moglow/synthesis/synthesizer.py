@@ -78,8 +78,10 @@ class Synthesizer:
         mean_pose = self.pipeline.transform(self.pipeline.mean_pose())[0]
         self.initial_pose = torch.from_numpy(mean_pose).to(self.device)
         self.full_body = self.pipeline.config.root == "full-body"
-        self._root_mean = self.pipeline.feature_mean[:3].astype(np.float32)
-        self._root_std = self.pipeline.feature_std[:3].astype(np.float32)
+        self.given_root = self.model.config.given_dim > 0  # FB-C: the root is an input
+        roots = self.pipeline.num_root_features
+        self._root_mean = self.pipeline.feature_mean[:roots].astype(np.float32)
+        self._root_std = self.pipeline.feature_std[:roots].astype(np.float32)
 
     @property
     def lookahead_seconds(self) -> float:
@@ -123,11 +125,22 @@ class Synthesizer:
     def root_path(self, root: str | Path | RootPath | None) -> RootPath | None:
         """The given root path (FB-C) from a CSV or BVH file, or None (FB-U, upper body)."""
         if root is None:
+            if self.given_root:
+                raise ConfigError(
+                    f"the checkpoint {self.source} follows a given root path (FB-C): give one with "
+                    "--root path.csv (time,x,z,heading rows) or --root reference.bvh"
+                )
             return None
         if not self.full_body:
             raise ConfigError(
                 f"--root {root}: the checkpoint {self.source} is an upper-body (hip-centric) model without root motion; "
                 "a given root path needs a model trained on a full-body corpus (prepare --preset full-body)"
+            )
+        if not self.given_root:
+            raise ConfigError(
+                f"--root {root}: the checkpoint {self.source} generates its own root motion (FB-U) and cannot follow "
+                "a path; train a model that takes the root as an input (moglow train CORPUS --root-control), "
+                "or omit --root"
             )
         return root if isinstance(root, RootPath) else read_root_path(root, self.pipeline)
 
@@ -150,8 +163,7 @@ class Synthesizer:
         if not math.isfinite(temperature) or temperature < 0:
             raise ConfigError(f"temperature={temperature}: use a finite value >= 0 (1 samples the model as trained)")
         generators = [torch.Generator().manual_seed(int(seed) + i) for i in range(int(samples))]
-        sampler = FrameSampler(self.sampler, self.initial_pose, generators, temperature,
-                               root_columns=[0, 1, 2] if root is not None else None)
+        sampler = FrameSampler(self.sampler, self.initial_pose, generators, temperature)
 
         def style(start: int, stop: int) -> torch.Tensor:
             return torch.from_numpy(plan.frames(start, stop)).to(self.device)
@@ -197,11 +209,11 @@ class Synthesizer:
                    fps: float | None = None) -> list[Motion]:
         """`samples` motions for the speech. speech: a WAV path, samples at the checkpoint's
         rate or (samples, sample_rate); style: {channel: "85%" | value | "curve.csv" | (T,)
-        array}, unlisted channels at their 50th percentile; root: full-body models only, a CSV
-        (time,x,z,heading) or BVH path the root follows (FB-C: each sampled frame's root
-        features are replaced by the path's before they enter the next frames' control, and
-        the output root is the path), None: the model moves it (FB-U, its sampled root
-        deltas integrated from the origin); fps: output frame rate (default: the model's)."""
+        array}, unlisted channels at their 50th percentile; root: for FB-C models (trained with
+        the root as an input) a CSV (time,x,z,heading) or BVH path the root follows: the model
+        sees it, r frames ahead, and samples the body; None for the others (FB-U models move
+        the root themselves, their sampled deltas integrated from the origin); fps: output
+        frame rate (default: the model's)."""
         return self.motions(self.generate(speech, samples, seed, temperature, style, root), fps)
 
     def synthesize_to_dir(self, speech: str | Path, out: str | Path, samples: int = 1, seed: int = 0,

@@ -101,7 +101,7 @@ class RunMonitor(pl.Callback):
         model.train(was_training)
         totals = trainer.strategy.reduce(totals, reduce_op="sum")
         nll = float(totals[0] / totals[1])
-        return {"nll_frame": nll, "nll_dim": nll / model.config.motion_dim}
+        return {"nll_frame": nll, "nll_dim": nll / model.config.pose_dim}
 
     @torch.no_grad()
     def write_samples(self, pl_module: MoGlowModule, step: int) -> None:
@@ -112,11 +112,12 @@ class RunMonitor(pl.Callback):
         start = torch.zeros(model.config.motion_dim, device=device)  # the feature mean pose
         was_training = model.training
         model.eval()
-        for k, (name, speech, style) in enumerate(self.dev_inputs):
+        for k, (name, speech, style, truth) in enumerate(self.dev_inputs):
             speech_t = torch.from_numpy(speech)[None].to(device)
             style_t = pl_module.select_style(torch.from_numpy(style)[None].to(device))
+            given = model.split(torch.from_numpy(truth)[None].to(device))[0]  # FB-C: the true root
             generator = torch.Generator(device=device).manual_seed(step_seed(pl_module.config.seed, k, stream=1))
-            features = model.sample(speech_t, style_t, start, generator=generator)[0]
+            features = model.sample(speech_t, style_t, start, generator=generator, given=given)[0]
             motion = self.pipeline.inverse(features.float().cpu().numpy())
             write_bvh(motion, folder / f"step{step:07d}_{name}.bvh")
         model.train(was_training)

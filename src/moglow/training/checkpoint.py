@@ -125,10 +125,17 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
         model_config = MoGlowConfig.from_dict(d["model_config"], source=f"{path}: model_config")
         model = MoGlow(model_config)
         model.load_state_dict(d["state_dict"])
+        pipeline = MotionPipeline.from_dict(d["pipeline"])
+        if model_config.motion_dim != pipeline.num_features or model_config.given_dim not in (0, pipeline.num_root_features):
+            raise CheckpointError(
+                f"{path}: inconsistent checkpoint (the model takes {model_config.motion_dim} motion features, "
+                f"{model_config.given_dim} of them given; the pipeline makes {pipeline.num_features}, "
+                f"{pipeline.num_root_features} of root motion); retrain or use another"
+            )
         return Checkpoint(
             model=model.eval(),
             model_config=model_config,
-            pipeline=MotionPipeline.from_dict(d["pipeline"]),
+            pipeline=pipeline,
             speech_config=SpeechFeatureConfig.from_dict(d["speech_config"]),
             style=d["style"],
             train_config=TrainConfig.from_dict(d["train_config"], source=f"{path}: train_config"),
@@ -148,6 +155,12 @@ def describe_checkpoint(path: str | os.PathLike) -> str:
     parameters = sum(p.numel() for p in ckpt.model.parameters())
     pipe, speech, style = ckpt.pipeline, ckpt.speech_config, ckpt.style
     metrics = ", ".join(f"{k} {v:.4f}" for k, v in sorted(ckpt.metrics.items())) or "none"
+    given = f", root motion t-{m.tau}..t+{m.lookahead} given" if m.given_dim else ""
+    root = ""
+    if m.given_dim:
+        root = " (FB-C: it follows a given path, synthesize --root)"
+    elif pipe.num_root_features:
+        root = " (FB-U: the model moves it)"
     lines = [
         f"{path}: moglow checkpoint (format {FORMAT_VERSION})",
         f"  training: preset {t.preset}, step {ckpt.step} of {t.max_steps}, batch {t.batch_size} x "
@@ -156,10 +169,10 @@ def describe_checkpoint(path: str | os.PathLike) -> str:
         f"  model: MoGlow, K={m.num_steps} flow steps, {m.conditioner.upper()} {m.lstm_layers} x {m.hidden}, "
         f"{m.linear} linear, {m.prior} prior, {parameters:,} parameters",
         f"  control: tau={m.tau} past poses (data dropout {m.data_dropout:g}), speech t-{m.tau}..t+{m.lookahead}, "
-        f"{m.style_dim} style channel(s); {m.control_dim} channels",
+        f"{m.style_dim} style channel(s){given}; {m.control_dim} channels",
         f"  motion: {m.motion_dim} features at {pipe.config.fps:g} fps: {len(pipe.selected)} of the skeleton's "
         f"{pipe.skeleton.num_joints} joints ({pipe.config.joints if isinstance(pipe.config.joints, str) else 'listed'}), "
-        f"root {pipe.config.root}",
+        f"root {pipe.config.root}{root}",
         f"  speech: {speech.num_features} features ({speech.num_mels} log-mel bands, {speech.fmin:g}-{speech.fmax:g} Hz, "
         f"mfcc {speech.mfcc}, prosody {'on' if speech.prosody else 'off'}) at {speech.fps:g} fps",
     ]

@@ -102,7 +102,7 @@ class MoGlowModule(pl.LightningModule):
         generator = torch.Generator(device=self.device).manual_seed(seed)
         ll = self.model.log_likelihood(*self.inputs(batch), dropout=True, generator=generator)
         nll_frame = -ll.mean()
-        loss = nll_frame / self.model.config.motion_dim
+        loss = nll_frame / self.model.config.pose_dim
         if self.trainer.strategy.reduce_boolean_decision(not bool(torch.isfinite(loss)), all=False):
             raise TrainingDiverged(
                 f"training diverged at step {self.global_step}: the loss is {loss.item()} (NaN or infinite). "

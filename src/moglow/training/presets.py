@@ -17,7 +17,8 @@ class TrainConfig:
     """A training run's settings. Steps count optimiser steps; times are in frames of the corpus.
 
     Model: num_steps (K), hidden (H), lstm_layers, conditioner, linear, prior, tau, lookahead
-    (r), data_dropout (p). Optimisation: batch_size windows of window_frames frames, max_steps,
+    (r), data_dropout (p); root_control: on a full-body corpus, take the root motion as an
+    input instead of sampling it (the paper's FB-C; synthesis then follows a given path). Optimisation: batch_size windows of window_frames frames, max_steps,
     micro_batch windows per forward/backward pass, accumulated into one batch (0: auto, the whole
     batch on GPU and at most CPU_MICRO_BATCH on CPU, which bounds memory at no cost in speed),
     Adam at peak lr after warmup_steps (Noam decay, never below lr_floor) with decoupled
@@ -32,6 +33,7 @@ class TrainConfig:
 
     preset: str = "custom"
     style: tuple[str, ...] = ()
+    root_control: bool = False
     num_steps: int = 16
     hidden: int = 800
     lstm_layers: int = 2
@@ -98,10 +100,12 @@ class TrainConfig:
             return self.batch_size
         return max(d for d in range(1, min(self.batch_size, CPU_MICRO_BATCH) + 1) if self.batch_size % d == 0)
 
-    def model_config(self, motion_dim: int, speech_dim: int, style_dim: int) -> MoGlowConfig:
-        """The MoGlowConfig of this run for a corpus with the given feature sizes."""
+    def model_config(self, motion_dim: int, speech_dim: int, style_dim: int, root_dim: int = 0) -> MoGlowConfig:
+        """The MoGlowConfig of this run for a corpus with the given feature sizes (root_dim:
+        its leading root-motion features, given to the model when root_control is set)."""
         return MoGlowConfig(
-            motion_dim=motion_dim, speech_dim=speech_dim, style_dim=style_dim, tau=self.tau,
+            motion_dim=motion_dim, speech_dim=speech_dim, style_dim=style_dim,
+            given_dim=root_dim if self.root_control else 0, tau=self.tau,
             lookahead=self.lookahead, data_dropout=self.data_dropout, num_steps=self.num_steps,
             hidden=self.hidden, lstm_layers=self.lstm_layers, conditioner=self.conditioner,
             linear=self.linear, prior=self.prior,

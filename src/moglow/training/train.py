@@ -37,16 +37,23 @@ RUN_FILES = (CONFIG, BEST, "last.pt", RESUME)
 
 
 def train(corpus_dir: str | os.PathLike, out_dir: str | os.PathLike, preset: str | None = None,
-          style: str | list[str] | None = None, overrides: list[str] = (), resume: bool = False) -> Path:
+          style: str | list[str] | None = None, overrides: list[str] = (), resume: bool = False,
+          root_control: bool = False) -> Path:
     """Train on the corpus at `corpus_dir` into the run folder `out_dir`; returns best.pt.
 
     preset: tiny, cpu-small (default), preferred or paper; style: style channel names of the
     corpus ('height,speed' or a list; None: speech only); overrides: 'key=value' TrainConfig
     changes; resume: continue the run in `out_dir` from its resume.pt, exactly (its saved
-    config, then `overrides`, e.g. a larger max_steps).
+    config, then `overrides`, e.g. a larger max_steps); root_control: on a full-body corpus,
+    the root motion is a model input (FB-C) rather than sampled (FB-U).
     """
     out = Path(out_dir)
     config = _run_config(out, preset, style, list(overrides), resume)
+    if root_control:
+        if resume and not config.root_control:
+            raise ConfigError(f"--root-control: the run in {out} samples its root (FB-U); omit --root-control "
+                              "when resuming, or start a new run")
+        config = replace(config, root_control=True)
     corpus = Corpus.load(corpus_dir)
     style_columns = _style_columns(config.style, corpus)
     threads = torch.get_num_threads()
@@ -64,7 +71,13 @@ def _fit(corpus: Corpus, corpus_dir: Path, out: Path, config: TrainConfig, style
          resume: bool) -> Path:
     """Build the model, data and trainer of a run and fit; returns best.pt."""
     dims = corpus.dims()
-    model_config = config.model_config(dims["motion"], dims["speech"], len(style_columns))
+    roots = corpus.pipeline.num_root_features
+    if config.root_control and not roots:
+        raise ConfigError(
+            f"--root-control: the corpus {corpus_dir} is upper-body (hip-centric) and has no root motion to "
+            "give the model; prepare a full-body corpus (moglow prepare --preset full-body)"
+        )
+    model_config = config.model_config(dims["motion"], dims["speech"], len(style_columns), roots)
     model = MoGlow(model_config, generator=config.seed)
     norm = corpus.manifest["normalisation"]
     model.set_normalisation(norm["speech"]["mean"], norm["speech"]["std"],
@@ -171,7 +184,8 @@ def _validation_windows(corpus: Corpus, config: TrainConfig):
 
 
 def _dev_inputs(corpus: Corpus, config: TrainConfig) -> list:
-    """(name, speech, style) of up to dev_samples validation excerpts from distinct places."""
+    """(name, speech, style, motion) of up to dev_samples validation excerpts from distinct
+    places (the motion gives an FB-C model its root)."""
     frames = max(1, round(config.dev_sample_seconds * corpus.fps))
     picked, seen = [], set()
     for segment in corpus.segments("val"):
@@ -180,7 +194,8 @@ def _dev_inputs(corpus: Corpus, config: TrainConfig) -> list:
             continue
         seen.add(key)
         window = corpus.window(segment, 0, min(frames, segment.length))
-        picked.append((f"{segment.take}_{segment.start_seconds:.0f}s", window["speech"], window["style"]))
+        picked.append((f"{segment.take}_{segment.start_seconds:.0f}s", window["speech"], window["style"],
+                       window["motion"]))
     return picked
 
 
