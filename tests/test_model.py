@@ -142,16 +142,19 @@ def test_teacher_forcing_equals_stepwise_densities(conditioner):
     torch.testing.assert_close(torch.cat(stepwise, 1), ll, rtol=0, atol=1e-4)
 
 
-def test_step_inverts_the_teacher_forced_path():
+@pytest.mark.parametrize("given_dim", [0, 3])
+def test_step_inverts_the_teacher_forced_path(given_dim):
     """step at temperature 0 gives the pose whose latent is 0, with the same next state."""
-    model = _model()
-    motion, speech, style = _windows(seed=3)
+    model = _model(given_dim=given_dim)
+    motion, speech, style = _windows(seed=3, given_dim=given_dim)
+    given, pose = model.split(motion)
     t = TAU + 4
-    past, window, style_t = motion[:, t - TAU : t], speech[:, t - TAU : t + R + 1], style[:, t]
+    past, window, style_t = pose[:, t - TAU : t], speech[:, t - TAU : t + R + 1], style[:, t]
+    given_window = given[:, t - TAU : t + R + 1] if given_dim else None
     with torch.no_grad():
         state0 = model.begin(B, "cpu")
-        x_t, state = model.step(past, window, style_t, state0, temperature=0.0)
-        z, _, state_fwd = model.flow(x_t[:, None], model.frame_control(past, window, style_t), state0)
+        x_t, state = model.step(past, window, style_t, state0, temperature=0.0, given_window=given_window)
+        z, _, state_fwd = model.flow(x_t[:, None], model.frame_control(past, window, style_t, given_window), state0)
     torch.testing.assert_close(z, torch.zeros_like(z), rtol=0, atol=1e-4)
     for (h, c), (h2, c2) in zip(state, state_fwd):
         torch.testing.assert_close(h, h2)
@@ -218,6 +221,10 @@ def test_given_channels_are_controls_not_samples():
     assert (ll_moved[:, first_seen] - ll[:, first_seen]).abs().min() > 1e-4
     with pytest.raises(ValueError, match="given"):
         model.sample(speech, style, torch.zeros(3 + DM))
+    with pytest.raises(ValueError, match="2 channels; this model takes 3"):
+        model.sample(speech, style, torch.zeros(3 + DM), given=motion[..., :2])
+    with pytest.raises(ValueError, match="this model takes 0"):
+        _model().sample(speech, style, torch.zeros(DM), given=motion[..., :3])
     with pytest.raises(ConfigError, match="given_dim"):
         MoGlowConfig(motion_dim=4, speech_dim=3, given_dim=3)
 

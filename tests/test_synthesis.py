@@ -11,7 +11,8 @@ import soundfile as sf
 import torch
 
 from moglow.errors import AudioError, CheckpointError, ConfigError, StyleError
-from moglow.motion.bvh import read_bvh
+from moglow.model.config import MoGlowConfig
+from moglow.motion.bvh import read_bvh, write_bvh
 from moglow.synthesis import Synthesizer, synthesize_to_dir
 from moglow.synthesis import output as output_module
 from moglow.synthesis.style import StylePlan, percentile_value, resolve_style
@@ -280,17 +281,16 @@ def test_full_body_root_is_generated_and_integrated(full_body):
 
 
 def test_given_root_csv_is_followed(root_control, tmp_path):
-    full_body = root_control
     path = write(tmp_path / "walk.csv", "time,x,z,heading\n0,0,0,0\n1,50,20,45\n2.5,100,20,90\n")
-    generation = full_body.generate(speech_clip("full", seconds=2.0), seed=0, root=str(path))
-    motion = full_body.motions(generation)[0]
+    generation = root_control.generate(speech_clip("full", seconds=2.0), seed=0, root=str(path))
+    motion = root_control.motions(generation)[0]
     frames = np.arange(40) / 20
     expected = np.stack([np.interp(frames, [0, 1, 2.5], [0, 50, 100]), np.interp(frames, [0, 1, 2.5], [0, 20, 20])], 1)
     xz, heading = generation.root.trajectory(40)
     np.testing.assert_allclose(xz, expected, atol=1e-9)
     np.testing.assert_allclose(np.degrees(heading), np.interp(frames, [0, 1, 2.5], [0, 45, 90]), atol=1e-9)
     # the root features the model saw are the path's, and the hips stay over the path
-    stats = full_body.pipeline.to_dict()
+    stats = root_control.pipeline.to_dict()
     deltas = generation.root.deltas()
     standard = (deltas - np.array(stats["feature_mean"][:3])) / np.array(stats["feature_std"][:3])
     np.testing.assert_allclose(generation.motion[0, :, :3], standard[:40], atol=1e-5)
@@ -299,17 +299,27 @@ def test_given_root_csv_is_followed(root_control, tmp_path):
     assert np.corrcoef(hips[:, 0], expected[:, 0])[0, 1] > 0.9
     too_short = write(tmp_path / "short.csv", "0,0,0,0\n1,1,1,0\n")
     with pytest.raises(ConfigError, match="short.csv"):
-        full_body.generate(speech_clip("full", seconds=2.0), root=str(too_short))
+        root_control.generate(speech_clip("full", seconds=2.0), root=str(too_short))
 
 
-def test_given_root_from_a_reference_bvh(root_control):
-    full_body = root_control
-    generation = full_body.generate(speech_clip("full", seconds=2.0), seed=0, root=TAKE_067.with_suffix(".bvh"))
+def test_given_root_from_a_reference_bvh(root_control, tmp_path):
+    generation = root_control.generate(speech_clip("full", seconds=2.0), seed=0, root=TAKE_067.with_suffix(".bvh"))
     reference = read_bvh(TAKE_067.with_suffix(".bvh"))
-    xz, heading = full_body.pipeline.root_trajectory(full_body.pipeline.to_target_rate(reference)[0])
+    pipeline = root_control.pipeline
+    at_model_rate = pipeline.to_target_rate(reference)[0]
+    xz, heading = pipeline.root_trajectory(at_model_rate)
     got_xz, got_heading = generation.root.trajectory(40)
     np.testing.assert_allclose(got_xz, xz[:40], atol=1e-6)
     np.testing.assert_allclose(got_heading, heading[:40], atol=1e-6)
+    # the model is given the very root features training computes from the take
+    np.testing.assert_allclose(generation.motion[0, :, :3], pipeline.transform(at_model_rate)[:40, :3], atol=1e-5)
+    short = tmp_path / "short.bvh"
+    write_bvh(reference.slice(0, 45), short)  # 1.5 s at 30 fps
+    with pytest.raises(ConfigError, match="short.bvh.*31 frames.*reference take at least as long"):
+        root_control.generate(speech_clip("full", seconds=2.0), root=short)
+    exact = tmp_path / "exact.bvh"
+    write_bvh(reference.slice(0, 59), exact)  # 1.97 s: 40 speech frames, 40 path frames after the held one
+    assert root_control.generate(speech_clip("full", seconds=2.0), root=exact).motion.shape[1] == 40
 
 
 def test_the_body_is_sampled_given_the_root_ahead(root_control, tmp_path):
@@ -354,7 +364,6 @@ def test_root_control_streams_like_offline(root_control, tmp_path):
 def _random_model(conditioner: str = "lstm", layers: int = 2, scale: float = 0.2, given_dim: int = 0):
     """A small MoGlow of 7 motion channels (the first `given_dim` given) with every parameter
     moved by `scale` * N(0, 1) (larger makes MLPs diverge)."""
-    from moglow.model.config import MoGlowConfig
     from moglow.model.moglow import MoGlow
 
     config = MoGlowConfig(motion_dim=7, speech_dim=4, style_dim=2, given_dim=given_dim, tau=3, lookahead=2,
@@ -401,3 +410,44 @@ def test_fast_log_likelihood_equals_the_models_and_int8_stays_close(given_dim):
     int8 = FastSampler(model, quantize=True).log_likelihood(motion, speech, style)
     assert (int8 - reference).abs().mean() < 0.01 * reference.abs().mean()
     assert not torch.equal(int8, reference)
+
+
+def test_rollout_checks_its_given_source_and_survives_a_failed_push():
+    from moglow.errors import ConfigError as Uncovered
+    from moglow.synthesis.fast import FastSampler
+    from moglow.synthesis.sampler import FrameSampler, Rollout
+
+    model = _random_model(given_dim=3)
+    generator = torch.Generator().manual_seed(8)
+    speech, style, given = (torch.randn(12, d, generator=generator) for d in (4, 2, 3))
+
+    def covered(start, stop):
+        if stop > 10:
+            raise Uncovered(f"path covers 10 frames, not {stop}")
+        return given[start:stop]
+
+    def rollout(source):
+        return Rollout(FrameSampler(FastSampler(model), torch.zeros(7), [torch.Generator().manual_seed(1)]),
+                       lambda a, b: style[a:b], source)
+
+    with pytest.raises(ValueError, match="3 given channels"):
+        rollout(None)
+    loop = rollout(covered)
+    first = loop.push(speech[:8])
+    with pytest.raises(Uncovered):
+        loop.push(speech[8:12])
+    assert loop.frames_received == 8
+    got = torch.cat([first, loop.push(speech[8:10]), loop.flush()])
+    fresh = rollout(covered)
+    torch.testing.assert_close(got, torch.cat([fresh.push(speech[:10]), fresh.flush()]), rtol=0, atol=0)
+
+
+def test_a_checkpoint_whose_given_channels_are_not_root_motion_is_refused(tmp_path):
+    from moglow.model.moglow import MoGlow
+
+    ckpt = tiny_checkpoint("upper")  # hip-centric: no root features to give
+    config = MoGlowConfig(**{**ckpt.model_config.to_dict(), "given_dim": 3})
+    path = save_checkpoint(tmp_path / "odd.pt", MoGlow(config), ckpt.pipeline.to_dict(), ckpt.speech_config.to_dict(),
+                           ckpt.style, ckpt.train_config.to_dict(), step=0)
+    with pytest.raises(CheckpointError, match="odd.pt.*3 of them given.*0 of root motion"):
+        Synthesizer(path)

@@ -172,6 +172,20 @@ def test_resume_continues_exactly(corpus, tmp_path):
     assert load_checkpoint(split / "best.pt").step == load_checkpoint(straight / "best.pt").step
 
 
+def test_resume_a_run_saved_before_root_control(tiny_run, corpus, tmp_path):
+    """A config.json written before given_dim existed still resumes (the field defaults to 0)."""
+    import shutil
+
+    run = shutil.copytree(tiny_run[0], tmp_path / "old")
+    saved = json.loads((run / "config.json").read_text())
+    del saved["model"]["given_dim"], saved["train"]["root_control"]
+    (run / "config.json").write_text(json.dumps(saved))
+    train(corpus, run, overrides=["max_steps=42"], resume=True)
+    assert load_checkpoint(run / "last.pt").step == 42
+    with pytest.raises(ConfigError, match="differs from the saved one in hidden;"):
+        train(corpus, run, overrides=["hidden=32", "max_steps=44"], resume=True)
+
+
 def test_step_batches_split_into_micro_batches_and_ranks():
     def batches(micro, rank=0, world=2, start=0, count=6):
         it = iter(StepBatchSampler(6, micro, start, rank, world))
@@ -213,15 +227,23 @@ def full_body_corpus(data_dir, tmp_path_factory):
 
 
 def test_root_control_run_follows_a_given_root(full_body_corpus, corpus, data_dir, tmp_path):
+    from moglow.data.corpus import Corpus
+    from moglow.motion.root import integrate_root
     from moglow.synthesis import Synthesizer
 
     run = tmp_path / "fbc"
-    best = train(full_body_corpus, run, preset="tiny", overrides=QUIET + ["max_steps=10"], root_control=True)
+    best = train(full_body_corpus, run, preset="tiny", overrides=QUIET + ["max_steps=10", "dev_sample_seconds=19"],
+                 root_control=True)
     ckpt = load_checkpoint(best)
     assert ckpt.train_config.root_control and ckpt.model_config.given_dim == 3
     assert ckpt.model_config.pose_dim == ckpt.pipeline.num_features - 3
     assert "FB-C" in describe_checkpoint(best)
-    assert len(list((run / "samples").glob("*.bvh"))) == 1  # a dev sample along the true root
+    dev = read_bvh(next((run / "samples").glob("*.bvh")))  # a dev sample along the true root
+    fb = Corpus.load(full_body_corpus)
+    true_root = fb.window(fb.segments("val")[0], 0, dev.num_frames)["motion"][:, :3]
+    true_xz, _ = integrate_root(true_root * ckpt.pipeline.feature_std[:3] + ckpt.pipeline.feature_mean[:3])
+    hips = dev.positions[:, 0, [0, 2]]
+    assert np.ptp(true_xz, axis=0).max() > 5.0 and np.abs(hips - true_xz).max() < 40.0
     take = data_dir / "zeggs-067" / "067_Speech_2_x_1_0"
     synth = Synthesizer(best)
     generation = synth.generate(str(take.with_suffix(".wav")), seed=0, root=take.with_suffix(".bvh"))
@@ -234,3 +256,5 @@ def test_root_control_run_follows_a_given_root(full_body_corpus, corpus, data_di
     train(full_body_corpus, tmp_path / "fbu", preset="tiny", overrides=QUIET + ["max_steps=10"])
     with pytest.raises(ConfigError, match="FB-U"):
         train(full_body_corpus, tmp_path / "fbu", resume=True, root_control=True)
+    with pytest.raises(ConfigError, match=r"differs from the saved one in given_dim \(--root-control\)"):
+        train(full_body_corpus, tmp_path / "fbu", resume=True, overrides=["root_control=true", "max_steps=20"])

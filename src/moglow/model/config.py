@@ -15,13 +15,14 @@ PRIORS = ("gaussian", "student-t")
 class MoGlowConfig:
     """MoGlow hyper-parameters.
 
-    motion_dim, speech_dim, style_dim: feature channels per frame (style_dim 0: speech only,
-    the system MG). given_dim: how many leading motion channels are given, not sampled: they
-    join the speech as a control (3 for the paper's FB-C, whose root dx, dz, dyaw come first
-    in full-body features; 0: every channel is sampled). tau: past poses in the control (frames); lookahead: future speech frames r;
-    data_dropout: probability p that a past pose frame is zeroed in training. num_steps: flow
-    steps K; hidden: conditioner width H; lstm_layers: recurrent layers per conditioner.
-    student_t_dof: degrees of freedom of the Student-t prior (used when prior="student-t").
+    motion_dim, speech_dim, style_dim: feature channels per frame (style_dim 0: speech only, the
+    system MG). given_dim: how many leading motion channels are given, not sampled: they join the
+    speech as a control (3 for the paper's FB-C, whose root dx, dz, dyaw come first in full-body
+    features; 0: every channel is sampled). tau: past poses in the control (frames); lookahead:
+    future speech frames r; data_dropout: probability p that a past pose frame is zeroed in
+    training. num_steps: flow steps K; hidden: conditioner width H; lstm_layers: recurrent layers
+    per conditioner. student_t_dof: degrees of freedom of the Student-t prior (used when
+    prior="student-t").
     """
 
     motion_dim: int
@@ -48,7 +49,7 @@ class MoGlowConfig:
                 raise ConfigError(f"model config field {name!r} = {getattr(self, name)}: must be >= 0")
         if self.pose_dim < 2:
             raise ConfigError(f"model config fields motion_dim = {self.motion_dim}, given_dim = {self.given_dim}: "
-                              "the coupling needs >= 2 sampled channels")
+                              "the coupling needs >= 2 sampled channels: give fewer channels or more features")
         if not 0.0 <= self.data_dropout <= 1.0:
             raise ConfigError(f"model config field 'data_dropout' = {self.data_dropout}: use a value in [0, 1]")
         if self.student_t_dof <= 0:

@@ -1,9 +1,10 @@
 """The control c_t of MoGlow: tau past poses, a speech window and the style at t.
 
-Layout of c_t (C = tau*Dm + (tau+r+1)*Da + S channels), oldest frame first within each block:
+Layout of c_t (C = tau*P + (tau+r+1)*A + S channels), oldest frame first within each block:
     [x_{t-tau}, ..., x_{t-1} | a_{t-tau}, ..., a_{t+r} | s_t]
-(For a model with given channels g, e.g. FB-C's root motion, each speech frame a_k carries
-them too, a_k = [speech_k, g_k]: they are external inputs like the speech.)
+x are the P sampled pose channels and a the A external channels of a frame: its speech
+features, followed, for a model with g given channels (FB-C's root motion), by those
+(a_k = [speech_k, given_k], A = Da + g). These functions see only P and A.
 Training windows and the step-by-step sampler build it with the same `assemble` function.
 """
 
@@ -15,7 +16,7 @@ import torch
 def drop_frames(past: torch.Tensor, p: float, generator: torch.Generator | None = None) -> torch.Tensor:
     """Data dropout: zero each past pose frame with probability p.
 
-    past: (B, N, tau, Dm). One Bernoulli draw per (batch, frame, lag); no rescaling (features
+    past: (B, N, tau, P). One Bernoulli draw per (batch, frame, lag); no rescaling (features
     are standardised, so zero is the mean pose). The mask is drawn on the generator's device.
     """
     if p <= 0.0:
@@ -34,7 +35,7 @@ def assemble(
 ) -> torch.Tensor:
     """Concatenate the control blocks of N frames.
 
-    past (B, N, tau, Dm), speech (B, N, tau+r+1, Da), style (B, N, S) or None -> (B, N, C).
+    past (B, N, tau, P), speech (B, N, tau+r+1, A), style (B, N, S) or None -> (B, N, C).
     `dropout` is the data-dropout probability applied to `past`.
     """
     past = drop_frames(past, dropout, generator)
@@ -49,9 +50,9 @@ def window_blocks(
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
     """Per-frame control blocks of windows, as strided views (no copies).
 
-    motion (B, W, Dm), speech (B, W, Da), style (B, W, S) or None, for target frames
-    t = tau .. W-r-1 (N = W - tau - r of them) -> past (B, N, tau, Dm), speech windows
-    (B, N, tau+r+1, Da), style at t (B, N, S) or None.
+    motion (B, W, P), speech (B, W, A), style (B, W, S) or None, for target frames
+    t = tau .. W-r-1 (N = W - tau - r of them) -> past (B, N, tau, P), speech windows
+    (B, N, tau+r+1, A), style at t (B, N, S) or None.
     """
     window = motion.shape[1]
     n = window - tau - lookahead

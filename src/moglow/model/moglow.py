@@ -59,13 +59,14 @@ class MoGlow(nn.Module):
         return motion[..., :g], motion[..., g:]
 
     def _external(self, speech: torch.Tensor, given: torch.Tensor | None) -> torch.Tensor:
-        """Standardised speech (..., Da) with the given channels (..., g) appended."""
+        """Standardised speech (..., Da) with the given standardised channels (..., g) appended."""
+        g = self.config.given_dim
         speech = self._speech(speech)
-        if not self.config.given_dim:
-            return speech
-        if given is None:
-            raise ValueError(f"this model takes its first {self.config.given_dim} motion channels as inputs: pass them as `given`")
-        return torch.cat([speech, given.to(speech).expand(*speech.shape[:-1], -1)], dim=-1)
+        if given is None and g:
+            raise ValueError(f"this model takes its first {g} motion channels as inputs: pass them as `given`")
+        if given is not None and given.shape[-1] != g:
+            raise ValueError(f"`given` has {given.shape[-1]} channels; this model takes {g} (config.given_dim)")
+        return torch.cat([speech, given.to(speech).expand(*speech.shape[:-1], -1)], dim=-1) if g else speech
 
     def _style(self, style: torch.Tensor | None) -> torch.Tensor | None:
         if self.config.style_dim == 0:
@@ -116,8 +117,8 @@ class MoGlow(nn.Module):
 
     def frame_control(self, past, speech_window, style_t, given_window=None) -> torch.Tensor:
         """The control (B, 1, C) of one frame t: past (B, tau, Dm - g) poses t-tau .. t-1, raw
-        speech_window (B, tau+r+1, Da) and given_window (B, tau+r+1, g) (None when g = 0) of
-        frames t-tau .. t+r, raw style_t (B, S) (or None)."""
+        speech_window (B, tau+r+1, Da) and the standardised given_window (B, tau+r+1, g) (None
+        when g = 0) of frames t-tau .. t+r, raw style_t (B, S) (or None)."""
         style = self._style(None if style_t is None else style_t[:, None])
         return assemble(past[:, None], self._external(speech_window, given_window)[:, None], style)
 

@@ -5,7 +5,9 @@ Sources:
   degrees about +Y measured from +Z, as in `moglow.motion.root`; header optional), linearly
   interpolated to the frame times (heading unwrapped first);
 - a BVH, whose hips' smoothed floor trajectory is taken exactly as in training, after
-  resampling the take to the model rate. It must be on the model's skeleton.
+  resampling the take to the model rate, and held one frame past its end (so the reference
+  take of a WAV covers its speech, whose frame count may round up). It must be on the
+  model's skeleton.
 The path's per-frame deltas (dx, dz, dyaw) are the root features the model is given.
 """
 
@@ -46,6 +48,14 @@ class RootPath:
 
     def check_covers(self, num_frames: int) -> None:
         """ConfigError unless the path lasts at least `num_frames` frames."""
+        if Path(self.source).suffix.lower() == ".bvh":
+            if num_frames > self.num_frames:
+                raise ConfigError(
+                    f"{self.source}: its root path lasts {self.num_frames} frames ({self.num_frames / self.fps:.2f} s "
+                    f"at {self.fps:g} fps) but the speech needs {num_frames} ({num_frames / self.fps:.2f} s); "
+                    "give a reference take at least as long as the speech"
+                )
+            return
         times = np.arange(self.num_frames) / self.fps
         check_coverage(self.source, times, 0, num_frames, self.fps, ConfigError)
 
@@ -79,7 +89,7 @@ def read_root_bvh(path: str | Path, pipeline: MotionPipeline) -> RootPath:
     if abs(motion.fps - fps) > 1e-9 * fps:
         motion = resample(motion, fps)
     xz, heading = pipeline.root_trajectory(motion)
-    return RootPath(str(path), fps, xz, heading)
+    return RootPath(str(path), fps, np.concatenate([xz, xz[-1:]]), np.concatenate([heading, heading[-1:]]))
 
 
 def read_root_path(path: str | Path, pipeline: MotionPipeline) -> RootPath:

@@ -3,7 +3,7 @@
 Frame t is sampled from the model given the tau previous poses (the mean pose before the
 start), the speech features of frames t-tau .. t+r (the first frame repeated before the
 start, the last one after the end, as `MoGlow.sample` pads) and the style of frame t. Sample i
-of a batch draws its noise from its own torch.Generator, one (1, Dm) draw per frame, as
+of a batch draws its noise from its own torch.Generator, one (1, P) draw per frame (P sampled channels), as
 `MoGlow.sample` does at batch 1: so sample i does not depend on the batch size nor on the
 other samples, and feeding the same features in any pieces gives the same poses.
 
@@ -43,7 +43,7 @@ class FrameSampler:
         return self.sampler.prepare(external_windows)
 
     def noise(self) -> torch.Tensor:
-        """One frame's prior noise (B, P): a (1, P) draw from each sample's generator."""
+        """One frame's prior noise (B, P), P = Dm - g: a (1, P) draw from each sample's generator."""
         prior, past = self.sampler.prior, self.past
         draws = [prior.sample((1,), g, self.temperature, device=past.device, dtype=past.dtype)
                  for g in self.generators]
@@ -73,6 +73,8 @@ class Rollout:
 
     def __init__(self, sampler: FrameSampler, style, given=None):
         config = sampler.config
+        if (given is None) != (config.given_dim == 0):
+            raise ValueError(f"the model takes {config.given_dim} given channels: pass `given` exactly when that is > 0")
         self.sampler = sampler
         self.style = style
         self.given = given
@@ -86,10 +88,10 @@ class Rollout:
         """Add speech feature frames (k, Da); returns the poses sampled now, (n, B, Dm)."""
         if len(speech) == 0:
             return self._empty()
-        start = self.frames_received
-        self.frames_received += len(speech)
-        if self.given is not None:
-            speech = torch.cat([speech, self.given(start, self.frames_received).to(speech)], dim=1)
+        start, stop = self.frames_received, self.frames_received + len(speech)
+        if self.given is not None:  # may raise for frames it does not cover: before any change
+            speech = torch.cat([speech, self.given(start, stop).to(speech)], dim=1)
+        self.frames_received = stop
         if self._window is None:
             self._window = speech[:1].expand(self.tau, -1)
         self._window = torch.cat([self._window, speech])
@@ -111,11 +113,11 @@ class Rollout:
         start = self.frames_done
         style = self.style(start, start + ready)
         windows = self._window.unfold(0, width, 1).transpose(1, 2)  # (ready, width, Da + g) views
-        given = windows[:, self.tau, self.speech_dim :]  # each frame's own given channels, (ready, g)
+        given_t = windows[:, self.tau, self.speech_dim :]  # each frame's own given channels, (ready, g)
         poses = []
         for block in range(0, ready, BLOCK_FRAMES):
             prepared = self.sampler.prepare(windows[block : block + BLOCK_FRAMES])
-            poses += [self.sampler.step(row, style[i], given[i]) for i, row in enumerate(prepared, start=block)]
+            poses += [self.sampler.step(row, style[i], given_t[i]) for i, row in enumerate(prepared, start=block)]
         self._window = self._window[ready:]
         self.frames_done += ready
         return torch.stack(poses)

@@ -127,8 +127,8 @@ class Synthesizer:
         if root is None:
             if self.given_root:
                 raise ConfigError(
-                    f"the checkpoint {self.source} follows a given root path (FB-C): give one with "
-                    "--root path.csv (time,x,z,heading rows) or --root reference.bvh"
+                    f"the checkpoint {self.source} follows a given root path (FB-C): give one, a CSV of "
+                    "time,x,z,heading rows or a reference BVH (moglow synthesize --root, Python root=)"
                 )
             return None
         if not self.full_body:
@@ -145,7 +145,7 @@ class Synthesizer:
         return root if isinstance(root, RootPath) else read_root_path(root, self.pipeline)
 
     def root_features(self, path: RootPath):
-        """A `Rollout` root source: standardised root features of frames [start, stop)."""
+        """A `Rollout` given source: the path's standardised root features of frames [start, stop)."""
         features = torch.from_numpy((path.deltas() - self._root_mean) / self._root_std).float().to(self.device)
 
         def frames(start: int, stop: int) -> torch.Tensor:

@@ -16,19 +16,19 @@ CPU_MICRO_BATCH = 40  # on 2 CPU cores, passes of 40 windows run as fast per win
 class TrainConfig:
     """A training run's settings. Steps count optimiser steps; times are in frames of the corpus.
 
-    Model: num_steps (K), hidden (H), lstm_layers, conditioner, linear, prior, tau, lookahead
-    (r), data_dropout (p); root_control: on a full-body corpus, take the root motion as an
-    input instead of sampling it (the paper's FB-C; synthesis then follows a given path). Optimisation: batch_size windows of window_frames frames, max_steps,
-    micro_batch windows per forward/backward pass, accumulated into one batch (0: auto, the whole
-    batch on GPU and at most CPU_MICRO_BATCH on CPU, which bounds memory at no cost in speed),
-    Adam at peak lr after warmup_steps (Noam decay, never below lr_floor) with decoupled
-    weight_decay (AdamW; 0: plain Adam, as the paper), gradients clipped to
-    +-grad_clip_value and then to norm grad_clip_norm (0 disables either). Monitoring: validation
-    NLL every val_every steps on val_windows fixed windows; checkpoints every checkpoint_every
-    steps and on the best validation NLL; dev_samples BVH samples of dev_sample_seconds at each
-    validation (0 disables). System: seed; num_workers data-loader processes; threads torch CPU
-    threads (0: torch's default); accelerator, devices, num_nodes, precision ("auto":
-    bf16-mixed on GPU, 32-true on CPU) as Lightning takes them.
+    Model: num_steps (K), hidden (H), lstm_layers, conditioner, linear, prior, tau, lookahead (r),
+    data_dropout (p); root_control: on a full-body corpus, take the root motion as an input instead
+    of sampling it (the paper's FB-C; synthesis then follows a given path). Optimisation:
+    batch_size windows of window_frames frames, max_steps, micro_batch windows per forward/backward
+    pass, accumulated into one batch (0: auto, the whole batch on GPU and at most CPU_MICRO_BATCH
+    on CPU, which bounds memory at no cost in speed), Adam at peak lr after warmup_steps (Noam
+    decay, never below lr_floor) with decoupled weight_decay (AdamW; 0: plain Adam, as the paper),
+    gradients clipped to +-grad_clip_value and then to norm grad_clip_norm (0 disables either).
+    Monitoring: validation NLL every val_every steps on val_windows fixed windows; checkpoints
+    every checkpoint_every steps and on the best validation NLL; dev_samples BVH samples of
+    dev_sample_seconds at each validation (0 disables). System: seed; num_workers data-loader
+    processes; threads torch CPU threads (0: torch's default); accelerator, devices, num_nodes,
+    precision ("auto": bf16-mixed on GPU, 32-true on CPU) as Lightning takes them.
     """
 
     preset: str = "custom"

@@ -24,6 +24,7 @@ from torch.utils.data import Subset, default_collate
 from moglow.data.corpus import Corpus
 from moglow.data.windows import OrderedWindowDataset, WindowDataset
 from moglow.errors import CheckpointError, ConfigError
+from moglow.model.config import MoGlowConfig
 from moglow.model.moglow import MoGlow
 from moglow.training.callbacks import BEST, RESUME, RunMonitor, StepProgressBar
 from moglow.training.csvlog import RunCSVLogger
@@ -34,6 +35,8 @@ from moglow.training.resume import SafeCheckpointIO, load_resume_state
 DEFAULT_PRESET = "cpu-small"
 CONFIG = "config.json"
 RUN_FILES = (CONFIG, BEST, "last.pt", RESUME)
+FIELD_SOURCES = {"given_dim": "given_dim (--root-control)", "style_dim": "style_dim (--style)",
+                 "motion_dim": "motion_dim (the corpus)", "speech_dim": "speech_dim (the corpus)"}
 
 
 def train(corpus_dir: str | os.PathLike, out_dir: str | os.PathLike, preset: str | None = None,
@@ -144,9 +147,10 @@ def _check_resumable(out: Path, model_config) -> int:
     path = out / RESUME
     if not path.is_file():
         raise CheckpointError(f"{path} is missing: the run saved no resume state yet; start it again without --resume")
-    saved = json.loads((out / CONFIG).read_text())["model"]
-    if saved != model_config.to_dict():
-        changed = sorted(k for k in saved if saved[k] != model_config.to_dict().get(k))
+    saved = MoGlowConfig.from_dict(json.loads((out / CONFIG).read_text())["model"], source=str(out / CONFIG))
+    if saved != model_config:
+        new, old = model_config.to_dict(), saved.to_dict()
+        changed = [FIELD_SOURCES.get(k, k) for k in sorted(old) if old[k] != new[k]]
         raise ConfigError(
             f"{out / CONFIG}: the resumed model differs from the saved one in {', '.join(changed)}; "
             "resume on the same corpus and without --set changes to the model"
