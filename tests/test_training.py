@@ -258,3 +258,18 @@ def test_root_control_run_follows_a_given_root(full_body_corpus, corpus, data_di
         train(full_body_corpus, tmp_path / "fbu", resume=True, root_control=True)
     with pytest.raises(ConfigError, match=r"differs from the saved one in given_dim \(--root-control\)"):
         train(full_body_corpus, tmp_path / "fbu", resume=True, overrides=["root_control=true", "max_steps=20"])
+
+
+def test_training_stops_early_when_validation_stops_improving(corpus, tmp_path, monkeypatch, capsys):
+    from moglow.training.callbacks import RunMonitor
+
+    def worsening(self, trainer, pl_module):  # the best is the first validation, at step 10
+        return {"nll_frame": float(trainer.global_step), "nll_dim": 0.0}
+
+    monkeypatch.setattr(RunMonitor, "validate", worsening)
+    run = tmp_path / "early"
+    train(corpus, run, preset="tiny", overrides=QUIET + ["max_steps=100", "patience=2", "checkpoint_every=50"])
+    assert load_checkpoint(run / "best.pt").step == 10
+    assert load_checkpoint(run / "last.pt").step == 30  # two validations (20, 30) without improvement
+    assert "stopping early at step 30" in capsys.readouterr().err
+    assert max(step for step, _ in _losses(run)) == 29

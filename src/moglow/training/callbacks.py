@@ -26,11 +26,13 @@ BEST, LAST, RESUME = "best.pt", "last.pt", "resume.pt"
 class RunMonitor(pl.Callback):
     """Validates every `val_every` steps and at the end, keeps best.pt (lowest validation NLL),
     writes last.pt and resume.pt every `checkpoint_every` steps and at the end, and BVH
-    development samples after each validation.
+    development samples after each validation. Stops early once `patience` validations in a
+    row (config.patience, 0: never) have not improved on the best.
 
     payload: the JSON-able checkpoint companions (pipeline, speech_config, style, train_config);
     val_windows: dataset of fixed validation windows; dev_inputs: [(name, speech (T, Da),
-    style (T, S_corpus))] numpy arrays for the development samples; pipeline: the MotionPipeline.
+    style (T, S_corpus), motion (T, Dm))] numpy arrays for the development samples (the motion
+    gives an FB-C model its root); pipeline: the MotionPipeline.
     """
 
     def __init__(self, run_dir: Path, payload: dict, val_windows, dev_inputs: list, pipeline):
@@ -75,6 +77,11 @@ class RunMonitor(pl.Callback):
                 self._save(trainer, pl_module, BEST)
             if config.dev_samples and trainer.is_global_zero:
                 self.write_samples(pl_module, step)
+            if config.patience and step - self.best_step >= config.patience * config.val_every and not final:
+                final = trainer.should_stop = True  # every rank decides alike: the NLL is reduced
+                if trainer.is_global_zero:
+                    print(f"\nstopping early at step {step}: the validation NLL has not improved on step "
+                          f"{self.best_step}'s for {config.patience} validations", file=sys.stderr)
         if step % config.checkpoint_every == 0 or final:
             self._save(trainer, pl_module, LAST)
             trainer.save_checkpoint(self.run_dir / RESUME, weights_only=False)

@@ -25,7 +25,8 @@ class TrainConfig:
     decay, never below lr_floor) with decoupled weight_decay (AdamW; 0: plain Adam, as the paper),
     gradients clipped to +-grad_clip_value and then to norm grad_clip_norm (0 disables either).
     Monitoring: validation NLL every val_every steps on val_windows fixed windows; checkpoints
-    every checkpoint_every steps and on the best validation NLL; dev_samples BVH samples of
+    every checkpoint_every steps and on the best validation NLL; early stop after patience
+    validations without a better NLL (0: run all max_steps); dev_samples BVH samples of
     dev_sample_seconds at each validation (0 disables). System: seed; num_workers data-loader
     processes; threads torch CPU threads (0: torch's default); accelerator, devices, num_nodes,
     precision ("auto": bf16-mixed on GPU, 32-true on CPU) as Lightning takes them.
@@ -56,6 +57,7 @@ class TrainConfig:
     val_every: int = 1000
     val_windows: int = 200
     checkpoint_every: int = 5000
+    patience: int = 0
     dev_samples: int = 2
     dev_sample_seconds: float = 10.0
     log_every: int = 50
@@ -74,8 +76,8 @@ class TrainConfig:
         for name in positive:
             if getattr(self, name) < 1:
                 raise ConfigError(f"train config field {name!r} = {getattr(self, name)}: must be >= 1")
-        for name in ("lookahead", "warmup_steps", "weight_decay", "grad_clip_value", "grad_clip_norm", "dev_samples",
-                     "dev_sample_seconds", "num_workers", "threads"):
+        for name in ("lookahead", "warmup_steps", "weight_decay", "grad_clip_value", "grad_clip_norm", "patience",
+                     "dev_samples", "dev_sample_seconds", "num_workers", "threads"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"train config field {name!r} = {getattr(self, name)}: must be >= 0")
         if self.micro_batch < 0 or (self.micro_batch and self.batch_size % self.micro_batch):
@@ -129,7 +131,7 @@ PRESETS: dict[str, TrainConfig] = {
     "preferred": TrainConfig(preset="preferred", hidden=512, batch_size=80, max_steps=80_000),
     "cpu-small": TrainConfig(
         preset="cpu-small", num_steps=8, hidden=256, lstm_layers=1, batch_size=40, max_steps=600,
-        lr=2e-3, lr_floor=2e-4, warmup_steps=50, val_every=50, val_windows=64, checkpoint_every=100,
+        lr=2e-3, lr_floor=2e-4, warmup_steps=50, val_every=50, val_windows=64, checkpoint_every=100, patience=4,
         dev_samples=1, dev_sample_seconds=8.0, log_every=10,
     ),
     "tiny": TrainConfig(
