@@ -42,6 +42,7 @@ from moglow.data.splits import check_takes, default_split, parse_split, take_tim
 from moglow.data.takes import Take, find_takes
 from moglow.errors import ConfigError, CorpusError
 from moglow.motion.bvh import read_bvh
+from moglow.motion.describe import check_y_up
 from moglow.motion.pipeline import MotionPipeline, PipelineConfig
 from moglow.motion.skeleton import Motion
 from moglow.style.channels import (
@@ -152,6 +153,7 @@ def _read_takes(
     for take in takes:
         bar.set_postfix_str(f"reading {take.name}")
         motion = read_bvh(take.bvh)
+        check_y_up(motion, str(take.bvh), CorpusError)
         if pipeline is None:
             try:
                 pipeline = MotionPipeline(config, motion.skeleton)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from moglow.motion.joints import top_joint
 from moglow.motion.kinematics import forward_kinematics_arrays
 from moglow.motion.skeleton import Motion, Skeleton
 
@@ -33,6 +34,31 @@ def guess_units(skeleton: Skeleton, positions: np.ndarray) -> str:
     return f"{unit} (measured height {height:.1f} units)"
 
 
+def up_direction(motion: Motion, max_frames: int = 200) -> str | None:
+    """The axis the body's up points along, "+Y" for the BVH this package reads: the sign and
+    axis of the largest component of the median vector from the root to the head (or chest,
+    see `joints.top_joint`) over up to `max_frames` evenly spaced frames. None when the
+    skeleton has no such joint."""
+    head = top_joint(motion.skeleton)
+    if head is None or motion.num_frames == 0:
+        return None
+    frames = np.linspace(0, motion.num_frames - 1, min(motion.num_frames, max_frames)).astype(np.int64)
+    world = forward_kinematics_arrays(motion.skeleton, motion.rotations[frames], motion.positions[frames])[1]
+    up = np.median(world[:, head] - world[:, 0], axis=0)
+    axis = int(np.argmax(np.abs(up)))
+    return f"{'+' if up[axis] >= 0 else '-'}{'XYZ'[axis]}"
+
+
+def check_y_up(motion: Motion, source: str, error: type[Exception]) -> None:
+    """Raise `error` naming `source` when the body's up is measurably not +Y."""
+    up = up_direction(motion)
+    if up not in (None, "+Y"):
+        raise error(
+            f"{source}: the head is along {up} from the root, but moglow reads Y-up BVH (as Blender, three.js "
+            "and MotionBuilder write it by default); export the take again with Y up"
+        )
+
+
 def describe_motion(motion: Motion, source: str) -> str:
     """Multi-line summary: frames, fps, duration, joint and channel counts, units guess, and
     the joint tree (indented by depth) with each joint's channels in file order."""
@@ -47,6 +73,7 @@ def describe_motion(motion: Motion, source: str) -> str:
         f"  joints:   {skeleton.num_joints}, {num_channels} channels, {len(skeleton.end_sites)} End Sites, "
         f"rotation order {', '.join(orders) or 'none'}",
         f"  units:    {guess_units(skeleton, world)}",
+        f"  up:       {_describe_up(up_direction(motion))}",
         "  joint tree [channels]:",
     ]
     depth = np.zeros(skeleton.num_joints, dtype=np.int64)
@@ -55,3 +82,11 @@ def describe_motion(motion: Motion, source: str) -> str:
         end_site = " + End Site" if j in skeleton.end_sites else ""
         lines.append(f"    {'  ' * depth[j]}{skeleton.names[j]} [{' '.join(skeleton.channels[j])}]{end_site}")
     return "\n".join(lines)
+
+
+def _describe_up(up: str | None) -> str:
+    if up is None:
+        return "unknown (no head or chest joint to measure it)"
+    if up == "+Y":
+        return "+Y (root to head)"
+    return f"{up} (root to head): moglow reads Y-up BVH; export it again with Y up"

@@ -104,6 +104,22 @@ def hand_joints(skeleton: Skeleton, source: str = "skeleton") -> tuple[int, int]
     return found["right"], found["left"]
 
 
+def top_joint(skeleton: Skeleton) -> int | None:
+    """A joint above the hips when the body stands: the first whose name ends in "head" (any
+    case), else the nearest common ancestor of the two hands (the chest) if it is not the
+    root; None when there is neither."""
+    head = next((j for j, n in enumerate(skeleton.names) if _HEAD.search(n)), None)
+    if head is not None:
+        return head
+    try:
+        right, left = hand_joints(skeleton)
+    except ConfigError:
+        return None
+    ancestors = set(_with_ancestors(skeleton, [right]))
+    chest = next(j for j in reversed(_with_ancestors(skeleton, [left])) if j in ancestors)
+    return chest if skeleton.parents[chest] >= 0 else None
+
+
 def _upper_body(skeleton: Skeleton, source: str = "skeleton") -> list[int]:
     heads = [j for j, n in enumerate(skeleton.names) if _HEAD.search(n)]
     return _with_ancestors(skeleton, [*hand_joints(skeleton, source), *heads])
