@@ -273,3 +273,10 @@ def test_training_stops_early_when_validation_stops_improving(corpus, tmp_path, 
     assert load_checkpoint(run / "last.pt").step == 30  # two validations (20, 30) without improvement
     assert "stopping early at step 30" in capsys.readouterr().err
     assert max(step for step, _ in _losses(run)) == 29
+
+
+def test_the_progress_bar_counts_steps_of_the_run(corpus, tmp_path, capsys):
+    train(corpus, tmp_path / "bar", preset="tiny", overrides=["max_steps=12"])
+    out = capsys.readouterr().out.replace("\r", "\n")
+    assert "train: 100%" in out and "12/12" in out
+    assert "Epoch" not in out and "Training" not in out  # no per-epoch bars of Lightning's own

@@ -139,11 +139,13 @@ class StepProgressBar(TQDMProgressBar):
         metrics.pop("v_num", None)
         return metrics
 
-    def on_train_epoch_start(self, trainer, *_):
-        super().on_train_epoch_start(trainer)
+    @property
+    def train_description(self) -> str:
+        return "train"
+
+    def on_train_epoch_start(self, trainer, *_):  # one bar for the whole run, not one per epoch
         self.train_progress_bar.reset(total=trainer.max_steps)
         self.train_progress_bar.n = trainer.global_step
-        self.train_progress_bar.set_description("train")
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
         if (batch_idx + 1) % pl_module.accumulate:
