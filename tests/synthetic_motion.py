@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from moglow.motion.rotations import expmap_to_quat, quat_multiply
+from moglow.motion.rotations import euler_to_quat, expmap_to_quat, quat_multiply, quat_rotate
 from moglow.motion.skeleton import Motion, Skeleton
 
 ROT = ("Zrotation", "Yrotation", "Xrotation")
@@ -88,3 +88,12 @@ def random_motion(skeleton: Skeleton, frames: int, fps: float, seed: int, degree
     positions = np.broadcast_to(skeleton.offsets, (frames, J, 3)).copy()
     positions[:, 0] = np.stack([40 * np.sin(0.3 * t) + 10 * t, 90 + 2 * np.sin(3 * t), 25 * np.cos(0.2 * t) - 5 * t], axis=-1)
     return Motion(skeleton, fps, rotations, positions)
+
+
+def turned_z_up(motion: Motion) -> Motion:
+    """The take turned +90 degrees about X at the root, so that its up (+Y) points along +Z."""
+    turn = euler_to_quat(np.array([90.0, 0.0, 0.0]), "XYZ")
+    rotations, positions = motion.rotations.copy(), motion.positions.copy()
+    rotations[:, 0] = quat_multiply(turn, rotations[:, 0])
+    positions[:, 0] = quat_rotate(turn, positions[:, 0])
+    return Motion(motion.skeleton, motion.fps, rotations, positions)

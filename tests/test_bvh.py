@@ -5,6 +5,7 @@ import re
 import numpy as np
 import pytest
 from conftest import FIXTURES, ZEGGS_067, ZEGGS_9J, all_bvh_files
+from synthetic_motion import turned_z_up
 from scipy.spatial.transform import Rotation
 
 from moglow.errors import BVHError
@@ -348,17 +349,6 @@ def test_guess_units_without_frames_uses_the_rest_pose():
     assert guess_units(skeleton, np.zeros((0, 3, 3))) == "m (measured height 1.6 units)"
 
 
-def _turned_z_up(motion: Motion) -> Motion:
-    """The take turned +90 degrees about X at the root, so that its up (+Y) points along +Z."""
-    from moglow.motion.rotations import quat_multiply, quat_rotate
-
-    turn = euler_to_quat(np.array([90.0, 0.0, 0.0]), "XYZ")
-    rotations, positions = motion.rotations.copy(), motion.positions.copy()
-    rotations[:, 0] = quat_multiply(turn, rotations[:, 0])
-    positions[:, 0] = quat_rotate(turn, positions[:, 0])
-    return Motion(motion.skeleton, motion.fps, rotations, positions)
-
-
 def test_up_direction_of_every_sample_take_is_y_and_z_up_is_refused(data_dir, tmp_path):
     from moglow.data.prepare import prepare_corpus
     from moglow.errors import CorpusError
@@ -368,7 +358,7 @@ def test_up_direction_of_every_sample_take_is_y_and_z_up_is_refused(data_dir, tm
         assert up_direction(read_bvh(path)) == "+Y", path
     take = read_bvh(ZEGGS_9J / "001_Neutral_0_x_1_0.bvh").slice(0, 600)
     assert "up:       +Y (root to head)" in describe_motion(take, "take.bvh")
-    z_up = _turned_z_up(take)
+    z_up = turned_z_up(take)
     assert up_direction(z_up) == "+Z"
     assert "+Z (root to head): moglow reads Y-up BVH" in describe_motion(z_up, "z.bvh")
     folder = tmp_path / "takes"

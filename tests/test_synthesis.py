@@ -18,6 +18,7 @@ from moglow.synthesis import output as output_module
 from moglow.synthesis.style import StylePlan, percentile_value, resolve_style
 from moglow.training.checkpoint import read_checkpoint_dict, save_checkpoint
 from synthesis_checkpoints import TAKE_067, speech_clip, tiny_checkpoint
+from synthetic_motion import turned_z_up
 
 FPS = 20.0
 PERCENTILES = {"height": {"5": 1.0, "15": 2.0, "50": 5.0, "85": 8.0, "95": 9.0},
@@ -317,6 +318,9 @@ def test_given_root_from_a_reference_bvh(root_control, tmp_path):
     write_bvh(reference.slice(0, 45), short)  # 1.5 s at 30 fps
     with pytest.raises(ConfigError, match="short.bvh.*31 frames.*reference take at least as long"):
         root_control.generate(speech_clip("full", seconds=2.0), root=short)
+    write_bvh(turned_z_up(reference.slice(0, 90)), tmp_path / "zup.bvh")
+    with pytest.raises(ConfigError, match=r"zup.bvh: the head is along \+Z"):
+        root_control.generate(speech_clip("full", seconds=2.0), root=tmp_path / "zup.bvh")
     exact = tmp_path / "exact.bvh"
     write_bvh(reference.slice(0, 59), exact)  # 1.97 s: 40 speech frames, 40 path frames after the held one
     assert root_control.generate(speech_clip("full", seconds=2.0), root=exact).motion.shape[1] == 40

@@ -20,6 +20,7 @@ import numpy as np
 
 from moglow.errors import ConfigError
 from moglow.motion.bvh import read_bvh
+from moglow.motion.describe import check_y_up
 from moglow.motion.pipeline import MotionPipeline
 from moglow.motion.resample import resample
 from moglow.motion.root import root_deltas
@@ -79,6 +80,7 @@ def read_root_csv(path: str | Path, fps: float) -> RootPath:
 def read_root_bvh(path: str | Path, pipeline: MotionPipeline) -> RootPath:
     """The smoothed hip trajectory of a BVH on the pipeline's skeleton, at the model rate."""
     motion = read_bvh(path)
+    check_y_up(motion, str(path), ConfigError)
     if motion.skeleton.names != pipeline.skeleton.names:
         raise ConfigError(
             f"{path}: its skeleton ({motion.skeleton.num_joints} joints, root {motion.skeleton.names[0]!r}) "
