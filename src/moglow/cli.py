@@ -11,6 +11,7 @@ import sys
 import warnings
 from pathlib import Path
 
+import moglow
 from moglow.errors import ConfigError, MoglowError
 
 
@@ -69,6 +70,8 @@ def _parse_style(items: list[str]) -> dict[str, str]:
         name, sep, value = item.partition("=")
         if not sep or not name.strip() or not value.strip():
             raise ConfigError(f"--style {item!r}: expected NAME=VALUE, NAME=PCT% or NAME=curve.csv")
+        if name.strip() in style:
+            raise ConfigError(f"--style {item!r}: {name.strip()} is given twice; give each style channel once")
         style[name.strip()] = value.strip()
     return style
 
@@ -113,6 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="moglow", description="Speech-driven, style-controllable gesture synthesis (MoGlow)."
     )
+    parser.add_argument("--version", action="version", version=f"moglow {moglow.__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("inspect", help="what is in a BVH, WAV, corpus or checkpoint")

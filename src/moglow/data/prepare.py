@@ -341,6 +341,8 @@ def prepare_corpus(
     """
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     _check_options(max_mismatch_seconds, style_window_seconds, percentiles)
+    if not 0 < fps <= 1000:
+        raise ConfigError(f"--fps {fps:g}: give the corpus frame rate in frames per second, e.g. 20 (the paper's)")
     speech = speech or SpeechFeatureConfig(fps=fps)
     if abs(speech.fps - fps) > 1e-9 * fps:
         raise ConfigError(f"speech feature config: fps={speech.fps:g} must equal the corpus fps {fps:g}")

@@ -13,7 +13,7 @@ def check_output(path: Path, suffix: str) -> Path:
     """`path`, its folder created; ConfigError naming the file if it has another suffix than
     `suffix` (e.g. '.mp4'), is a folder, or cannot be written."""
     if path.suffix.lower() != suffix:
-        raise ConfigError(f"{path}: this output is a {suffix[1:].upper()} file; give a path ending in {suffix}")
+        raise ConfigError(f"{path}: the output is written as {suffix[1:].upper()}; give a path ending in {suffix}")
     if path.is_dir():
         raise ConfigError(f"{path}: is a folder; give a file path ending in {suffix}")
     try:

@@ -41,7 +41,7 @@ def render_video(motions: Sequence[Motion], out_path: str | os.PathLike,
     if not motions:
         raise ConfigError("render_video: no motions given; pass at least one Motion")
     if labels is not None and len(labels) != len(motions):
-        raise ConfigError(f"render_video: {len(labels)} labels for {len(motions)} motions; give one label per motion")
+        raise ConfigError(f"{len(labels)} labels for {len(motions)} motions (--labels): give one label per motion, in order")
     if not views:
         raise ConfigError("render_video: no views given; use e.g. views=('front',)")
     for i, m in enumerate(motions):

@@ -1,9 +1,8 @@
 """Writing a synthesis result: sample_000.bvh ..., features.npz, settings.json, all or nothing.
 
-Everything is written into a temporary folder beside the output folder first. A new output
-folder is then renamed into place in one step; into an existing folder the files are moved
-one by one with `os.replace` (each file complete), settings.json last, and samples left over
-from an earlier, larger run into the same folder (it holds a settings.json) are removed.
+Everything is written into a temporary folder beside the output folder, which is then renamed
+into place in one step. The output folder must be new or empty: earlier takes and other files
+are never overwritten or removed.
 """
 
 from __future__ import annotations
@@ -30,13 +29,27 @@ def sample_name(i: int) -> str:
     return f"sample_{i:03d}.bvh"
 
 
-def write_outputs(out_dir: str | Path, motions: Sequence[Motion], arrays: Mapping[str, np.ndarray],
-                  settings: Mapping) -> list[Path]:
-    """Write one BVH per motion, `arrays` as features.npz and `settings` as settings.json into
-    `out_dir` (created if needed). Returns the written paths, settings.json last."""
+def check_output_dir(out_dir: str | Path) -> Path:
+    """The output folder, after checking it is new or empty (ConfigError otherwise)."""
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise ConfigError(f"--out {out_dir}: is a file, not a folder; give a folder for the samples")
+    if out_dir.is_dir():
+        held = sorted(p.name for p in out_dir.iterdir())
+        if held:
+            listed = ", ".join(held[:3]) + (f" and {len(held) - 3} more" if len(held) > 3 else "")
+            raise ConfigError(
+                f"--out {out_dir}: the folder already holds {listed}; give a new or empty folder "
+                "(moglow never overwrites earlier takes)"
+            )
+    return out_dir
+
+
+def write_outputs(out_dir: str | Path, motions: Sequence[Motion], arrays: Mapping[str, np.ndarray],
+                  settings: Mapping) -> list[Path]:
+    """Write one BVH per motion, `arrays` as features.npz and `settings` as settings.json into
+    the new or empty folder `out_dir`. Returns the written paths, settings.json last."""
+    out_dir = check_output_dir(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     staging = out_dir.parent / f".{out_dir.name}.partial-{os.getpid()}-{uuid.uuid4().hex[:8]}"
     staging.mkdir()  # with the user's umask, as the folder it may become
@@ -47,15 +60,9 @@ def write_outputs(out_dir: str | Path, motions: Sequence[Motion], arrays: Mappin
         np.savez(staging / FEATURES_NAME, **{k: np.asarray(v) for k, v in arrays.items()})
         (staging / SETTINGS_NAME).write_text(json.dumps(settings, indent=2) + "\n")
         names += [FEATURES_NAME, SETTINGS_NAME]
-        if not out_dir.exists():
-            os.replace(staging, out_dir)
-        else:
-            previous_run = (out_dir / SETTINGS_NAME).is_file()
-            for name in names:
-                os.replace(staging / name, out_dir / name)
-            if previous_run:
-                for stale in set(p.name for p in out_dir.glob("sample_[0-9][0-9][0-9].bvh")) - set(names):
-                    (out_dir / stale).unlink()
+        if out_dir.is_dir():
+            out_dir.rmdir()  # empty (checked above): the complete folder takes its place
+        os.replace(staging, out_dir)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return [out_dir / name for name in names]

@@ -12,6 +12,7 @@ Channels not requested are held at their 50th percentile.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -61,6 +62,7 @@ class StylePlan:
         source, times, values = self._values(name, value, saved)
         if not np.all(np.isfinite(values)):
             raise StyleError(f"style {name}={_shown(value)}: holds NaN or infinite values; give finite values")
+        _warn_if_far_outside(name, value, values, saved)
         return source, times, values
 
     def _values(self, name: str, value: StyleValue, saved: Mapping[str, float]):
@@ -101,6 +103,23 @@ class StylePlan:
         if not columns:
             return np.zeros((stop - start, 0), np.float32)
         return np.stack(columns, axis=1).astype(np.float32)
+
+
+def _warn_if_far_outside(name: str, value: StyleValue, values: np.ndarray, saved: Mapping[str, float]) -> None:
+    """Warn when requested values lie beyond the saved percentile range by more than half its
+    width: the model never saw such a style and extrapolates."""
+    if not saved:
+        return
+    qs = sorted(saved, key=float)
+    low, high = float(saved[qs[0]]), float(saved[qs[-1]])
+    margin = 0.5 * (high - low)
+    if values.min() < low - margin or values.max() > high + margin:
+        reach = f"{values.min():.4g}" if values.min() == values.max() else f"{values.min():.4g}..{values.max():.4g}"
+        warnings.warn(
+            f"style {name}={_shown(value)}: {reach} is far outside the training range {low:.4g} ({qs[0]}%) "
+            f"to {high:.4g} ({qs[-1]}%); the model extrapolates there",
+            stacklevel=4,
+        )
 
 
 def _shown(value: StyleValue) -> str:

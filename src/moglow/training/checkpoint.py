@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import os
 import pickle
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -59,6 +58,10 @@ def atomic_save(obj, path: str | os.PathLike) -> None:
         raise
 
 
+NOT_READABLE = ("not a readable checkpoint: the file is not a moglow checkpoint, or it is truncated or corrupt; "
+                "give a run's best.pt or last.pt")
+
+
 def checkpoint_dict(model: MoGlow, pipeline: dict, speech_config: dict, style: dict, train_config: dict,
                     step: int, metrics: dict | None = None) -> dict:
     """The checkpoint of `model` (weights copied to CPU) with its JSON-able companions."""
@@ -90,15 +93,14 @@ def read_checkpoint_dict(path: str | os.PathLike) -> dict:
     try:
         d = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
+        if "Unsupported global" not in str(e):  # not a pickle of plain data at all
+            raise CheckpointError(f"{path}: {NOT_READABLE}") from None
         raise CheckpointError(
-            f"{path}: holds objects other than tensors and plain values, which moglow checkpoints never do "
-            f"({str(e).splitlines()[0]}); it was not written by moglow and is not loaded for safety"
+            f"{path}: holds objects other than tensors and plain values, which moglow checkpoints never do; "
+            "it was not written by moglow and is not loaded for safety"
         ) from None
-    except (RuntimeError, EOFError, OSError, zipfile.BadZipFile, ValueError) as e:
-        raise CheckpointError(
-            f"{path}: not a readable checkpoint ({str(e).splitlines()[0] if str(e) else type(e).__name__}); "
-            "the file is truncated or corrupt: use another checkpoint of the run (last.pt or best.pt)"
-        ) from None
+    except Exception:  # torch's loader fails in many ways on files that are not checkpoints
+        raise CheckpointError(f"{path}: {NOT_READABLE}") from None
     if isinstance(d, dict) and "pytorch-lightning_version" in d:
         raise CheckpointError(
             f"{path}: a run's resume state (for `moglow train --resume`), not a model checkpoint; "
