@@ -144,3 +144,11 @@ def test_hand_joints(real):
         assert (skeleton.names[right], skeleton.names[left]) == ("RightHand", "LeftHand"), key
     with pytest.raises(ConfigError, match="no left hand joint"):
         hand_joints(chain(["Hips", "RightHand", "LeftPaw"]))
+
+
+def test_a_misspelt_joint_gets_a_suggestion():
+    skeleton = chain(["Hips", "Spine", "RightHand", "LeftHand"])
+    with pytest.raises(ConfigError, match=r"no joint named 'RigthHand'. Did you mean RightHand\?"):
+        select_joints(skeleton, ["RigthHand"])
+    with pytest.raises(ConfigError, match=r"no joint named 'Tail'. Available joints"):
+        select_joints(skeleton, ["Tail"])

@@ -222,3 +222,26 @@ def test_outputs_get_ordinary_file_permissions(take_9j, tmp_path):
     finally:
         os.umask(umask)
     assert (clip.stat().st_mode & 0o777) == 0o644 and (figure.stat().st_mode & 0o777) == 0o644
+
+
+def test_mismatched_lengths_warn_and_same_named_takes_get_their_folders(take_9j, tmp_path, monkeypatch):
+    import warnings
+
+    import moglow.render.video as video
+
+    with pytest.warns(UserWarning, match=r"speech.wav: the speech lasts 4.0 s but the video 2.0 s"):
+        render_video([take_9j], tmp_path / "a.mp4", wav=write_wav(tmp_path / "speech.wav", 4.0), size=SIZE,
+                     fps=20, progress=False)
+    with pytest.warns(UserWarning, match=r"the motions last 0.5 to 2.0 s"):
+        render_video([take_9j, take_9j.slice(0, 30)], tmp_path / "b.mp4", size=SIZE, fps=20, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        render_video([take_9j], tmp_path / "c.mp4", wav=write_wav(tmp_path / "near.wav", 2.3), size=SIZE,
+                     fps=20, progress=False)
+    for folder in ("low", "high"):
+        (tmp_path / folder).mkdir()
+        write_bvh(take_9j, tmp_path / folder / "sample_000.bvh")
+    seen = {}
+    monkeypatch.setattr(video, "render_video", lambda motions, out, **kw: seen.update(kw))
+    render_files([tmp_path / "low" / "sample_000.bvh", tmp_path / "high" / "sample_000.bvh"], tmp_path / "d.mp4")
+    assert seen["labels"] == ["low/sample_000", "high/sample_000"]

@@ -16,6 +16,7 @@ the root (joint 0). Names match case-insensitively.
 
 from __future__ import annotations
 
+import difflib
 import re
 from collections.abc import Callable, Iterable
 
@@ -70,8 +71,11 @@ def _resolve(skeleton: Skeleton, name: str, source: str, field: str) -> int:
     matches = [j for j, n in enumerate(skeleton.names) if n.lower() == name.strip().lower()]
     if len(matches) == 1:
         return matches[0]
+    lowered = {n.lower(): n for n in skeleton.names}
+    close = [lowered[n] for n in difflib.get_close_matches(name.strip().lower(), list(lowered), n=3, cutoff=0.6)]
+    hint = f" Did you mean {' or '.join(close)}?" if close else ""
     raise ConfigError(
-        f"{source}: {field}: no joint named {name!r}. Available joints: "
+        f"{source}: {field}: no joint named {name!r}.{hint} Available joints: "
         f"{', '.join(skeleton.names)}. Use one of these names (case-insensitive) or a preset: "
         f"{', '.join(JOINT_PRESETS)}."
     )

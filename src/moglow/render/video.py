@@ -8,6 +8,7 @@ frame's precomputed segments (see `moglow.render.scene`).
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -51,8 +52,15 @@ def render_video(motions: Sequence[Motion], out_path: str | os.PathLike,
     if width < 16 or height < 16:
         raise ConfigError(f"render_video: panel size {size} is too small; use at least (16, 16) pixels")
     out_path = check_output(Path(out_path), ".mp4")
+    seconds = [m.num_frames / m.fps for m in motions]
+    if max(seconds) - min(seconds) > 1.0:
+        warnings.warn(f"the motions last {min(seconds):.1f} to {max(seconds):.1f} s: the shorter ones hold "
+                      "their last pose to the end of the video")
     if wav is not None:
-        check_wav(Path(wav))
+        speech_seconds = check_wav(Path(wav))
+        if abs(speech_seconds - max(seconds)) > 1.0:
+            warnings.warn(f"{wav}: the speech lasts {speech_seconds:.1f} s but the video {max(seconds):.1f} s: the "
+                          "audio is trimmed or padded with silence to match; is it the motion's speech?")
 
     out_fps = float(fps if fps is not None else motions[0].fps)
     num_frames = max(round(m.num_frames * out_fps / m.fps) for m in motions)
@@ -89,13 +97,15 @@ def render_files(bvh_paths: Sequence[str | os.PathLike], out_path: str | os.Path
     there are several (or with `labels`)."""
     paths = [Path(p) for p in bvh_paths]
     if labels is None and len(paths) > 1:
-        labels = [p.stem for p in paths]
+        stems = [p.stem for p in paths]
+        labels = stems if len(set(stems)) == len(stems) else [f"{p.parent.name}/{p.stem}" for p in paths]
     return render_video([read_bvh(p) for p in paths], out_path, wav=wav, labels=labels,
                         views=views, size=size, fps=fps)
 
 
-def check_wav(wav: Path) -> None:
-    """AudioError unless `wav` is a readable audio file with at least one sample."""
+def check_wav(wav: Path) -> float:
+    """The duration in seconds of `wav`; AudioError unless it is a readable audio file with at
+    least one sample."""
     if not wav.is_file():
         raise AudioError(f"{wav}: no such audio file; check the --wav path")
     try:
@@ -105,6 +115,7 @@ def check_wav(wav: Path) -> None:
                          f"e.g. ffmpeg -i {wav} speech.wav") from None
     if info.frames == 0:
         raise AudioError(f"{wav}: the file holds no audio samples; give a WAV with speech")
+    return info.frames / info.samplerate
 
 
 def _stage(motion: Motion, out_fps: float, num_frames: int) -> Stage:
