@@ -3,6 +3,7 @@
 import json
 import math
 import re
+import warnings
 
 import librosa
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 import soundfile as sf
 
 from conftest import SPEECH, ZEGGS_9J
-from moglow.audio import SpeechFeatureConfig, load_wav, speech_features, wav_features
+from moglow.audio import SpeechFeatureConfig, as_mono_float, load_wav, speech_features, wav_features
 from moglow.audio.features import _hz_to_mel, _mel_to_hz
 from moglow.audio.pitch import F0_MAX_HZ, F0_MIN_HZ, log_f0_track, yin, yin_frame_length
 from moglow.errors import AudioError, ConfigError
@@ -171,7 +172,9 @@ def test_every_format_gives_the_features_of_the_16khz_signal(tmp_path, rate, cha
     s, d = comb_signal(rate, top_hz)
     path = tmp_path / "take.wav"
     sf.write(path, s if channels == 1 else np.stack([s + d, s - d], axis=1), rate, subtype=subtype)
-    features = wav_features(path, config)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", ".*take.wav: audio at 8000 Hz", UserWarning)  # see the band-limit test
+        features = wav_features(path, config)
     reference = speech_features(comb_signal(16000, top_hz)[0].astype(np.float32), 16000, config)
     assert features.shape == reference.shape == (31, config.num_features)
     band_tops = _mel_to_hz(np.linspace(0.0, _hz_to_mel(config.fmax), config.num_mels + 2))[2:]
@@ -208,6 +211,52 @@ def test_float_samples_beyond_full_scale_are_clipped(tmp_path):
     sf.write(path, np.array([0.5, 1.5, -2.0, 0.0]), 16000, subtype="FLOAT")
     samples, _ = load_wav(path)
     np.testing.assert_array_equal(samples, [0.5, 1.0, -1.0, 0.0])
+
+
+def test_arrays_are_mixed_down_like_wav_files(tmp_path):
+    stereo = np.random.default_rng(0).uniform(-0.9, 0.9, (1000, 3)).astype(np.float32)
+    path = tmp_path / "three.wav"
+    sf.write(path, stereo, 16000, subtype="FLOAT")
+    mono = as_mono_float(stereo, "array")
+    assert mono.shape == (1000,) and mono.dtype == np.float32
+    np.testing.assert_array_equal(mono, load_wav(path)[0])
+    np.testing.assert_array_equal(as_mono_float(stereo[:, :1].astype(np.float64), "array"), stereo[:, 0])
+    assert as_mono_float(stereo[:, 0].astype(np.float64), "array").dtype == np.float32
+
+
+@pytest.mark.parametrize("samples, match", [
+    (np.zeros(100, np.int16), r"samples are int16; pass float samples in [-1, 1]: divide int16 samples by 32768"),
+    (np.zeros(100, np.int32), r"divide int32 samples by 2147483648"),
+    (np.zeros(100, np.uint8), r"convert uint8 samples with `(audio - 128) / 128`"),
+    (np.zeros(100, bool), r"samples are bool; pass float samples in [-1, 1]"),
+    (np.zeros((2, 100), np.float32), r"more channels (100) than samples (2); pass (samples, channels)"),
+    (np.zeros((10, 2, 2), np.float32), r"shape (10, 2, 2); pass a 1-D array (samples,) or a 2-D array"),
+    (np.float32(0.5), r"shape (); pass a 1-D array"),
+], ids=["int16", "int32", "uint8", "bool", "channels-first", "3-D", "scalar"])
+def test_integer_and_misshaped_arrays_are_refused_with_the_fix(samples, match):
+    with pytest.raises(AudioError, match=re.escape(match)) as error:
+        as_mono_float(samples, "my speech")
+    assert str(error.value).startswith("my speech: ")
+
+
+def test_band_limited_audio_warns_once_naming_source_and_rate(tmp_path):
+    config = SpeechFeatureConfig()  # fmax 8000 Hz
+    tone = (0.1 * np.sin(2 * np.pi * 300 * np.arange(8000) / 8000)).astype(np.float32)
+    with pytest.warns(UserWarning) as record:
+        speech_features(tone, 8000, config)
+    assert len(record) == 1
+    message = str(record[0].message)
+    assert message.startswith("audio samples: audio at 8000 Hz")
+    assert "bands above 4000 Hz (of 0-8000 Hz) are empty" in message and ">= 16000 Hz" in message
+    path = tmp_path / "phone.wav"
+    sf.write(path, tone, 8000, subtype="PCM_16")
+    with pytest.warns(UserWarning, match=re.escape(f"{path}: audio at 8000 Hz")) as record:
+        wav_features(path, config)
+    assert len(record) == 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        speech_features(np.zeros(16000, np.float32), 16000, config)
+        speech_features(np.zeros(12000, np.float32), 12000, SpeechFeatureConfig(fmax=6000.0))
 
 
 def write_bytes(tmp_path, name, data):

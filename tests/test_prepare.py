@@ -222,7 +222,7 @@ def test_phase_speech_is_centred_on_the_phase_frames_also_with_fewer_frames_than
     samples = np.random.default_rng(0).normal(0, 0.1, 1600).astype(np.float32)
     config = SpeechFeatureConfig()
     at_60 = speech_features(samples, 16000, SpeechFeatureConfig(fps=60.0, n_fft=config.resolved_n_fft), num_frames=2)
-    phases = _speech_per_phase(samples, 16000, config, sequences, motion.fps)
+    phases = _speech_per_phase(samples, 16000, config, sequences, motion.fps, "take.wav")
     np.testing.assert_allclose(np.concatenate(phases), at_60, rtol=1e-6)
 
 
@@ -426,3 +426,19 @@ def test_zeggs_9j_with_the_suggested_split(tmp_path, data_dir):
     assert sum(s.length for s in corpus.segments("val")) == 400
     assert sum(s.length for s in corpus.segments("test")) == 800
     assert len({s.variant for s in corpus.segments("train")}) == 6
+
+
+def test_band_limited_takes_warn_once_each_naming_the_file(tmp_path, data_dir):
+    import soundfile
+    from scipy.signal import resample_poly
+
+    from moglow.audio import load_wav
+
+    for name in ("001_Neutral_0_x_1_0", "003_Neutral_2_x_1_0"):
+        (tmp_path / f"{name}.bvh").symlink_to(data_dir / "zeggs-9j" / f"{name}.bvh")
+        samples, rate = load_wav(data_dir / "zeggs-9j" / f"{name}.wav")
+        soundfile.write(tmp_path / f"{name}.wav", resample_poly(samples, 8000, rate).astype(np.float32), 8000)
+    with pytest.warns(UserWarning, match="at 8000 Hz") as caught:
+        prepare_corpus(tmp_path, tmp_path / "corpus", progress=False)
+    named = sorted(str(w.message).split(":")[0] for w in caught if "8000 Hz" in str(w.message))
+    assert named == [str(tmp_path / f"{n}.wav") for n in ("001_Neutral_0_x_1_0", "003_Neutral_2_x_1_0")]

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
+import soundfile as sf
 
 from moglow.audio import SpeechFeatureConfig, load_wav, speech_features
 from moglow.errors import AudioError, ConfigError
@@ -13,12 +16,12 @@ from synthesis_checkpoints import speech_clip, tiny_checkpoint
 from conftest import SPEECH
 
 
-def feed(stream, samples: np.ndarray, chunk: int, seed: int = 0) -> list[np.ndarray]:
-    """Push `samples` in chunks of random sizes 1 .. 2 * chunk; returns every push's output."""
+def feed(stream, samples: np.ndarray, chunk: int, seed: int = 0, smallest: int = 1) -> list[np.ndarray]:
+    """Push `samples` in chunks of random sizes smallest .. 2 * chunk; returns every push's output."""
     rng = np.random.default_rng(seed)
     out, i = [], 0
     while i < len(samples):
-        n = int(rng.integers(1, 2 * chunk + 1))
+        n = int(rng.integers(smallest, 2 * chunk + 1))
         out.append(stream.push(samples[i : i + n]))
         i += n
     return out
@@ -72,7 +75,8 @@ def test_stream_equals_offline(synth, chunk):
     offline = synth.generate((samples, rate), samples=2, seed=11, style={"height": "85%"}).motion
     stream = synth.stream(samples=2, seed=11, style={"height": "85%"}, sample_rate=rate)
     pieces = feed(stream, samples, chunk) + [stream.flush()]
-    streamed = np.concatenate(pieces).transpose(1, 0, 2)
+    assert all(p.shape[0] == 2 and p.shape[2] == offline.shape[2] for p in pieces)  # (N, k, Dm)
+    streamed = np.concatenate(pieces, axis=1)
     assert streamed.shape == offline.shape
     np.testing.assert_allclose(streamed, offline, rtol=0, atol=1e-5)
     np.testing.assert_allclose(stream.poses(), offline, rtol=0, atol=1e-5)
@@ -86,12 +90,13 @@ def test_frames_come_out_after_the_lookahead(synth):
     assert stream.latency_seconds == pytest.approx(r / 20 + reach / 16000)
     samples, _ = speech_clip(seconds=2.0)
     # frame t needs feature frame t + r, final once 800 (t + r) + 1024 samples are in
-    assert len(stream.push(samples[: hop * r + reach - 1])) == 0
-    assert len(stream.push(samples[hop * r + reach - 1 : hop * r + reach])) == 1
-    assert len(stream.push(samples[hop * r + reach : hop * (r + 5) + reach])) == 5
+    dim = synth.pipeline.num_features
+    assert stream.push(samples[: hop * r + reach - 1]).shape == (1, 0, dim)
+    assert stream.push(samples[hop * r + reach - 1 : hop * r + reach]).shape == (1, 1, dim)
+    assert stream.push(samples[hop * r + reach : hop * (r + 5) + reach]).shape == (1, 5, dim)
     stream.push(samples[hop * (r + 5) + reach :])
     assert stream.frames_done == 36  # feature frames 0 .. 38 are final: poses up to 38 - r
-    assert len(stream.flush()) == 4 and stream.frames_done == 40
+    assert stream.flush().shape == (1, 4, dim) and stream.frames_done == 40
     with pytest.raises(AudioError, match="after flush"):
         stream.push(samples[:10])
 
@@ -102,10 +107,10 @@ def test_causal_model_streams():
     offline = synth.generate((samples, rate), seed=4).motion
     stream = synth.stream(seed=4)
     pieces = [stream.push(samples[:1024])]
-    assert len(pieces[0]) == 1  # lookahead 0: a frame per complete analysis window
+    assert pieces[0].shape[1] == 1  # lookahead 0: a frame per complete analysis window
     pieces += [stream.push(samples[1024:]), stream.flush()]
-    assert len(pieces[1]) == len(offline[0]) - 1 - 1  # all but the last frame (needs end padding)
-    np.testing.assert_allclose(np.concatenate(pieces)[:, 0], offline[0], rtol=0, atol=1e-5)
+    assert pieces[1].shape[1] == offline.shape[1] - 1 - 1  # all but the last frame (needs end padding)
+    np.testing.assert_allclose(np.concatenate(pieces, axis=1), offline, rtol=0, atol=1e-5)
 
 
 def test_stream_refuses_a_sample_rate_that_is_not_positive(synth):
@@ -118,3 +123,40 @@ def test_stream_of_too_little_audio(synth):
     stream.push(np.zeros(100, np.float32))
     with pytest.raises(AudioError, match="too short"):
         stream.flush()
+
+
+def stereo_clip(seconds: float) -> tuple[np.ndarray, int]:
+    """(samples (N, 2) float32, rate): the sample speech with a different tone added to each channel."""
+    samples, rate = speech_clip(seconds=seconds)
+    tone = 0.05 * np.sin(2 * np.pi * 440 * np.arange(len(samples)) / rate).astype(np.float32)
+    return np.stack([samples + tone, samples - 0.5 * tone], axis=1), rate
+
+
+def test_stereo_stream_equals_offline_synthesis_of_the_stereo_wav(synth, tmp_path):
+    stereo, rate = stereo_clip(seconds=2.1)
+    path = tmp_path / "stereo.wav"
+    sf.write(path, stereo, rate, subtype="FLOAT")
+    offline = synth.generate(path, samples=2, seed=3).motion
+    stream = synth.stream(samples=2, seed=3, sample_rate=rate)
+    streamed = np.concatenate(feed(stream, stereo, 900, smallest=2) + [stream.flush()], axis=1)
+    assert streamed.shape == offline.shape
+    np.testing.assert_allclose(streamed, offline, rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize("chunk, match", [
+    (np.zeros(800, np.int16), r"int16; pass float samples in \[-1, 1\]: divide int16 samples by 32768"),
+    (np.zeros((2, 800), np.float32), r"shape \(2, 800\).*pass \(samples, channels\)"),
+    (np.zeros((800, 2, 1), np.float32), r"pass a 1-D array \(samples,\) or a 2-D array \(samples, channels\)"),
+], ids=["int16", "channels-first", "3-D"])
+def test_stream_refuses_integer_and_misshaped_chunks(synth, chunk, match):
+    stream = synth.stream()
+    with pytest.raises(AudioError, match="the audio chunk: samples .*" + match):
+        stream.push(chunk)
+
+
+def test_streaming_band_limited_audio_warns(synth):
+    with pytest.warns(UserWarning, match=r"streamed audio: audio at 8000 Hz .* above 4000 Hz .* >= 16000 Hz"):
+        synth.stream(sample_rate=8000)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        synth.stream(sample_rate=16000)

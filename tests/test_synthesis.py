@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -218,6 +219,58 @@ def test_user_errors(checkpoint_path, synth, tmp_path):
         Synthesizer(tmp_path / "old.pt")
 
 
+def test_speech_arrays_are_mixed_down_like_the_stereo_wav(synth, tmp_path):
+    samples, rate = speech_clip(seconds=1.2)
+    stereo = np.stack([samples, 0.5 * samples[::-1]], axis=1)
+    path = tmp_path / "stereo.wav"
+    sf.write(path, stereo, rate, subtype="FLOAT")
+    from_wav, seconds = synth.speech_features(path)
+    assert seconds == pytest.approx(1.2, abs=1e-3)
+    np.testing.assert_array_equal(synth.speech_features((stereo, rate))[0], from_wav)
+    np.testing.assert_array_equal(synth.speech_features(stereo)[0], from_wav)  # at the checkpoint's 16 kHz
+
+
+@pytest.mark.parametrize("speech, match", [
+    ((np.zeros(16000, np.int16), 16000),
+     "samples are int16; pass float samples in [-1, 1]: divide int16 samples by 32768"),
+    (np.zeros(16000, np.int16), "divide int16 samples by 32768"),
+    ((np.zeros((2, 16000), np.float32), 16000), "more channels (16000) than samples (2); pass (samples, channels)"),
+], ids=["int16-pair", "int16-array", "channels-first"])
+def test_integer_and_channels_first_speech_arrays_are_refused(synth, speech, match):
+    with pytest.raises(AudioError, match=re.escape(match)) as error:
+        synth.generate(speech)
+    assert str(error.value).startswith("audio samples: ")
+
+
+@pytest.mark.parametrize("device, available, match", [
+    ("gpu", {}, "device 'gpu' is not a torch device; use e.g. cpu, cuda, cuda:1 or mps"),
+    ("cuda", {"cuda": False}, "device 'cuda': no CUDA GPU is available to this torch"),
+    ("cuda:1", {"cuda": True},
+     "device 'cuda:1': this machine has 1 CUDA GPU (cuda:0); use one of them or --device cpu"),
+    ("mps", {"mps": False}, "device 'mps': no Apple MPS GPU is available to this torch"),
+], ids=["unparsable", "no-cuda", "cuda-index", "no-mps"])
+def test_unusable_devices_are_config_errors_naming_the_fix(checkpoint_path, monkeypatch, device, available, match):
+    if "cuda" in available:
+        monkeypatch.setattr(torch.cuda, "is_available", lambda: available["cuda"])
+        monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
+    if "mps" in available:
+        monkeypatch.setattr(torch.backends.mps, "is_available", lambda: available["mps"])
+    with pytest.raises(ConfigError, match=re.escape(match)) as error:
+        Synthesizer(checkpoint_path, device=device)
+    assert "gpu" in device or "--device cpu" in str(error.value)
+
+
+def test_8khz_speech_warns_once_naming_the_file(synth, tmp_path):
+    samples, rate = speech_clip(seconds=1.0)
+    path = tmp_path / "phone.wav"
+    sf.write(path, samples[::2], rate // 2, subtype="PCM_16")
+    with pytest.warns(UserWarning, match=re.escape(f"{path}: audio at 8000 Hz")) as record:
+        synth.synthesize(path)
+    assert len(record) == 1 and "bands above 4000 Hz" in str(record[0].message)
+    with pytest.warns(UserWarning, match="audio samples: audio at 8000 Hz"):
+        synth.synthesize((samples[::2], rate // 2))
+
+
 def test_outputs_appear_complete_or_not_at_all(checkpoint_path, wav, tmp_path, monkeypatch):
     out = tmp_path / "out"
     real_write = output_module.write_bvh
@@ -234,13 +287,9 @@ def test_outputs_appear_complete_or_not_at_all(checkpoint_path, wav, tmp_path, m
     monkeypatch.setattr(output_module, "write_bvh", real_write)
     synthesize_to_dir(checkpoint_path, wav, out, samples=3, seed=1)
     before = {p.name: p.read_bytes() for p in out.iterdir()}
-    monkeypatch.setattr(output_module, "write_bvh", failing_write)
-    with pytest.raises(OSError):
-        synthesize_to_dir(checkpoint_path, wav, out, samples=2, seed=2)
+    with pytest.raises(ConfigError, match="already holds"):  # earlier takes are never overwritten
+        synthesize_to_dir(checkpoint_path, wav, out, samples=1, seed=2)
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before and len(list(tmp_path.iterdir())) == 1
-    monkeypatch.setattr(output_module, "write_bvh", real_write)
-    synthesize_to_dir(checkpoint_path, wav, out, samples=1, seed=2)
-    assert sorted(p.name for p in out.iterdir()) == ["features.npz", "sample_000.bvh", "settings.json"]
 
 
 def test_int8_sampling_stays_close_to_float(checkpoint_path):

@@ -3,7 +3,14 @@
 Knows nothing of torch or motion: arrays in, float32 (time, features) arrays out.
 """
 
-from moglow.audio.features import SpeechFeatureConfig, speech_features, wav_features
-from moglow.audio.wav import load_wav
+from moglow.audio.features import SpeechFeatureConfig, speech_features, warn_if_band_limited, wav_features
+from moglow.audio.wav import as_mono_float, load_wav
 
-__all__ = ["SpeechFeatureConfig", "load_wav", "speech_features", "wav_features"]
+__all__ = [
+    "SpeechFeatureConfig",
+    "as_mono_float",
+    "load_wav",
+    "speech_features",
+    "warn_if_band_limited",
+    "wav_features",
+]

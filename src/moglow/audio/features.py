@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from dataclasses import dataclass
 from fractions import Fraction
 from functools import lru_cache
@@ -137,17 +138,19 @@ def _validate(c: SpeechFeatureConfig) -> None:
 def wav_features(path: str | Path, config: SpeechFeatureConfig, num_frames: int | None = None) -> np.ndarray:
     """Features (T, D) float32 of an audio file; see `speech_features`."""
     samples, sample_rate = load_wav(path)
-    return speech_features(samples, sample_rate, config, num_frames)
+    return speech_features(samples, sample_rate, config, num_frames, source=str(path))
 
 
 def speech_features(
-    samples: np.ndarray, sample_rate: int, config: SpeechFeatureConfig, num_frames: int | None = None
+    samples: np.ndarray, sample_rate: int, config: SpeechFeatureConfig, num_frames: int | None = None,
+    source: str = "audio samples",
 ) -> np.ndarray:
     """Features (T, config.num_features) float32 of mono float samples (N,) in [-1, 1].
 
     Frame t is centred at t / config.fps seconds. T = round(N / sample_rate * fps) (halves
     up) unless `num_frames` is given: then frames past the end of the audio are silence and
-    extra audio is ignored.
+    extra audio is ignored. Warns (`warn_if_band_limited`, naming `source`) when the audio's
+    Nyquist frequency is below config.fmax.
     """
     samples = np.asarray(samples)
     if samples.ndim != 1 or not np.issubdtype(samples.dtype, np.floating) or not np.isfinite(samples).all():
@@ -159,6 +162,7 @@ def speech_features(
     elif num_frames != int(num_frames) or num_frames < 0:
         raise ValueError(f"num_frames must be a non-negative integer, got {num_frames!r}")
     num_frames = int(num_frames)
+    warn_if_band_limited(int(sample_rate), config, source)
     if num_frames == 0:
         return np.zeros((0, config.num_features), np.float32)
     x = _resample(samples.astype(np.float32), int(sample_rate), config.sample_rate)
@@ -170,6 +174,22 @@ def speech_features(
     if config.prosody:
         parts.append(_prosody(x, centres, config))
     return np.concatenate(parts, axis=1).astype(np.float32)
+
+
+def warn_if_band_limited(sample_rate: int, config: SpeechFeatureConfig, source: str) -> None:
+    """UserWarning naming `source` when audio at `sample_rate` Hz holds nothing above its
+    Nyquist frequency sample_rate / 2 < config.fmax: the log-mel bands above it are empty, so
+    the features differ from those of speech recorded at >= 2 * fmax Hz, as in training."""
+    nyquist = sample_rate / 2
+    if nyquist < config.fmax:
+        warnings.warn(
+            f"{source}: audio at {sample_rate} Hz holds no frequencies above {nyquist:g} Hz, so the log-mel "
+            f"bands above {nyquist:g} Hz (of {config.fmin:g}-{config.fmax:g} Hz) are empty and the speech "
+            f"features differ from the training ones; use speech recorded at >= {2 * config.fmax:g} Hz to "
+            "match training",
+            UserWarning,
+            stacklevel=3,
+        )
 
 
 def _log_mel(x: np.ndarray, centres: np.ndarray, config: SpeechFeatureConfig) -> np.ndarray:

@@ -42,8 +42,42 @@ def load_wav(path: str | Path) -> tuple[np.ndarray, int]:
     if data.shape[0] == 0:
         raise AudioError(f"{path}: holds no audio samples (0 frames); re-export the recording")
     _check_finite(path, data, rate)
-    mono = data.mean(axis=1, dtype=np.float32) if data.shape[1] > 1 else data[:, 0]
-    return np.clip(mono, -1.0, 1.0), rate
+    return np.clip(as_mono_float(data, str(path)), -1.0, 1.0), rate
+
+
+def as_mono_float(samples: np.ndarray, source: str) -> np.ndarray:
+    """Mono float32 samples (N,) of float samples (N,) or (N, channels) in [-1, 1]; channels
+    are averaged.
+
+    Raises AudioError naming `source` and the fix for integer or other non-float dtypes
+    (unscaled PCM), for arrays that are not 1-D or 2-D, and for 2-D arrays with more channels
+    than samples (they look like (channels, N)).
+    """
+    x = np.asarray(samples)
+    if not np.issubdtype(x.dtype, np.floating):
+        raise AudioError(f"{source}: samples are {x.dtype}; pass float samples in [-1, 1]{_scaling_hint(x.dtype)}")
+    if x.ndim not in (1, 2):
+        raise AudioError(
+            f"{source}: samples have shape {x.shape}; pass a 1-D array (samples,) or a 2-D array (samples, channels)"
+        )
+    if x.ndim == 1:
+        return x.astype(np.float32, copy=False)
+    if x.shape[1] > x.shape[0]:
+        raise AudioError(
+            f"{source}: samples have shape {x.shape}, more channels ({x.shape[1]}) than samples ({x.shape[0]}); "
+            "pass (samples, channels), e.g. the transpose `audio.T` of a (channels, samples) array"
+        )
+    return x.mean(axis=1, dtype=np.float32) if x.shape[1] > 1 else x[:, 0].astype(np.float32, copy=False)
+
+
+def _scaling_hint(dtype: np.dtype) -> str:
+    """How to turn integer PCM of `dtype` into float samples ('' for other dtypes)."""
+    if not np.issubdtype(dtype, np.integer):
+        return ""
+    full = 2 ** (8 * dtype.itemsize - 1)
+    if np.issubdtype(dtype, np.unsignedinteger):
+        return f": convert {dtype} samples with `(audio - {full}) / {full}`"
+    return f": divide {dtype} samples by {full} (`audio / {full}`)"
 
 
 def _read_head(path: Path) -> bytes:

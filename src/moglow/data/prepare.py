@@ -132,15 +132,17 @@ class _LoadedTake:
 
 
 def _speech_per_phase(
-    samples: np.ndarray, sample_rate: int, speech: SpeechFeatureConfig, sequences: list[Motion], source_fps: float
+    samples: np.ndarray, sample_rate: int, speech: SpeechFeatureConfig, sequences: list[Motion], source_fps: float,
+    source: str,
 ) -> list[np.ndarray]:
     """Speech features centred on each phase sequence's frames: for phase sequences of a take
     at k * fps (k = source_fps / fps; a take shorter than k frames has fewer than k phases),
-    features at k * fps (same FFT size) taken every k-th frame from frame p."""
+    features at k * fps (same FFT size) taken every k-th frame from frame p. `source` names
+    the WAV in warnings."""
     k = int(round(source_fps / speech.fps)) if len(sequences) > 1 else 1
     dense = dataclasses.replace(speech, fps=speech.fps * k, n_fft=speech.resolved_n_fft) if k > 1 else speech
     frames = max(p + k * (seq.num_frames - 1) + 1 for p, seq in enumerate(sequences))
-    features = speech_features(samples, sample_rate, dense, num_frames=frames)
+    features = speech_features(samples, sample_rate, dense, num_frames=frames, source=source)
     return [features[p::k][: seq.num_frames] for p, seq in enumerate(sequences)]
 
 
@@ -172,7 +174,7 @@ def _read_takes(
         offsets = [p / source_fps for p in range(len(sequences))] if len(sequences) > 1 else [0.0]
         loaded.append(_LoadedTake(
             take, alignment, source_fps, sequences, offsets,
-            _speech_per_phase(samples, rate, speech, sequences, source_fps),
+            _speech_per_phase(samples, rate, speech, sequences, source_fps, str(take.wav)),
             read_style_csv(take.csv) if take.csv else None,
         ))
         bar.update()

@@ -4,7 +4,8 @@ Frame t needs the speech features of frames up to t + r (the lookahead), and fea
 t + r needs the audio up to the end of its analysis window. `push` computes the features that
 became final (`StreamingSpeechFeatures`, equal to the offline ones) and samples every frame
 whose lookahead they complete; `flush` pads the end as offline synthesis does and emits the
-rest. With the same seed the frames equal `Synthesizer.synthesize`'s (up to float rounding).
+rest. Both return the new frames as (samples N, frames k, Dm), like `poses()`. With the same
+seed the frames equal `Synthesizer.synthesize`'s (up to float rounding).
 
 Latency: a frame comes out `latency_seconds` (r / fps plus half an FFT window, plus the
 resampling filter's reach when the audio is not at the model's sample rate) after its time
@@ -19,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from moglow.audio import as_mono_float, warn_if_band_limited
 from moglow.errors import AudioError, ConfigError
 from moglow.motion.skeleton import Motion
 from moglow.synthesis.root_path import RootPath
@@ -36,6 +38,7 @@ class StreamingSynthesizer:
         self.sample_rate = int(synthesizer.speech_config.sample_rate if sample_rate is None else sample_rate)
         if self.sample_rate < 1:
             raise ConfigError(f"streaming synthesis: sample_rate={sample_rate}; give the audio's rate in Hz (e.g. 16000)")
+        warn_if_band_limited(self.sample_rate, synthesizer.speech_config, "streamed audio")
         self.features = StreamingSpeechFeatures(synthesizer.speech_config, self.sample_rate)
         self.root = synthesizer.root_path(root)
         self.rollout = synthesizer.rollout(samples, seed, temperature, synthesizer.style_plan(style), self.root)
@@ -49,19 +52,21 @@ class StreamingSynthesizer:
         return self.synthesizer.lookahead_seconds + self.features.latency_seconds
 
     def push(self, audio: np.ndarray) -> np.ndarray:
-        """Add mono float samples in [-1, 1] at `sample_rate`; returns the newly sampled pose
-        frames (k, N, Dm), standardised features (`Synthesizer.pipeline.inverse` of
-        [:, i] gives sample i's motion; `motions()` does it for all frames so far)."""
+        """Add float samples (n,) or (n, channels) in [-1, 1] at `sample_rate` (channels are
+        averaged, as `load_wav` does; a 2-D chunk needs at least as many samples as channels);
+        returns the newly sampled pose frames (N, k, Dm), standardised features
+        (`Synthesizer.pipeline.inverse` of [i] gives sample i's motion; `motions()` does it
+        for all frames so far)."""
         if self.finished:
             raise AudioError("streaming synthesis: push after flush(); start a new stream with Synthesizer.stream()")
-        audio = np.asarray(audio, dtype=np.float32).reshape(-1)
+        audio = as_mono_float(audio, "streaming synthesis: the audio chunk")
         if not np.isfinite(audio).all():
             raise AudioError("streaming synthesis: the audio chunk holds NaN or infinite samples; pass finite samples")
         self._received += len(audio)
         return self._keep(self.rollout.push(self._tensor(self.features.push(audio))))
 
     def flush(self) -> np.ndarray:
-        """End of audio: the remaining frames (k, N, Dm), the end padded as offline."""
+        """End of audio: the remaining frames (N, k, Dm), the end padded as offline."""
         if self.finished:
             raise AudioError("streaming synthesis: flush() was called already; start a new stream")
         self.synthesizer.check_duration(self._received, self.sample_rate, "streamed audio")
@@ -73,8 +78,9 @@ class StreamingSynthesizer:
         return torch.from_numpy(features).to(self.synthesizer.device)
 
     def _keep(self, poses: torch.Tensor) -> np.ndarray:
+        """Record the rollout's new frames (k, N, Dm); return them as (N, k, Dm)."""
         self._poses.append(poses)
-        return poses.cpu().numpy()
+        return poses.transpose(0, 1).cpu().numpy()
 
     @property
     def frames_done(self) -> int:

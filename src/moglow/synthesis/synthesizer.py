@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 import moglow
-from moglow.audio import load_wav, speech_features
+from moglow.audio import as_mono_float, load_wav, speech_features
 from moglow.errors import AudioError, ConfigError
 from moglow.motion.resample import resample
 from moglow.motion.skeleton import Motion
@@ -53,17 +53,18 @@ class Generation:
 class Synthesizer:
     """Samples gestures from a checkpoint (a path or a loaded `Checkpoint`).
 
-    device: torch device of the model; threads: torch CPU threads (None: torch's default;
-    it is process-wide); quantize: int8 dynamic quantisation of the conditioners' matrix
-    products (CPU only; see `moglow.flows.inference`)."""
+    device: torch device of the model (ConfigError if this torch cannot use it); threads:
+    torch CPU threads (None: torch's default; it is process-wide); quantize: int8 dynamic
+    quantisation of the conditioners' matrix products (CPU only; see
+    `moglow.flows.inference`)."""
 
     def __init__(self, checkpoint: str | Path | Checkpoint, device: str | torch.device = "cpu",
                  threads: int | None = None, quantize: bool = False):
+        self.device = _torch_device(device)
         if threads is not None:
             torch.set_num_threads(int(threads))
         self.checkpoint = checkpoint if isinstance(checkpoint, Checkpoint) else load_checkpoint(checkpoint)
         self.source = "<Checkpoint>" if isinstance(checkpoint, Checkpoint) else str(checkpoint)
-        self.device = torch.device(device)
         if quantize and self.device.type != "cpu":
             raise ConfigError(f"quantize=True runs on the CPU only; use device='cpu' (got {self.device})")
         self.quantize = quantize
@@ -90,24 +91,24 @@ class Synthesizer:
 
     # -- inputs -----------------------------------------------------------------------------
     def speech_features(self, speech: Speech) -> tuple[np.ndarray, float]:
-        """Raw speech features (T, Da) of a WAV path, of samples at the checkpoint's sample
-        rate, or of a (samples, sample_rate) pair, T = round(duration * fps); and the
-        duration in seconds."""
+        """Raw speech features (T, Da) of a WAV path, of float samples (N,) or (N, channels)
+        in [-1, 1] at the checkpoint's sample rate, or of a (samples, sample_rate) pair,
+        T = round(duration * fps); and the duration in seconds. Channels are averaged as
+        `load_wav` does; integer samples are refused (AudioError), not scaled."""
+        source = "audio samples"
         if isinstance(speech, (str, Path)):
             samples, rate = load_wav(speech)
             source = str(speech)
         elif isinstance(speech, tuple):
-            samples, rate = np.asarray(speech[0], np.float32), int(speech[1])
-            source = "audio samples"
+            samples, rate = as_mono_float(speech[0], source), int(speech[1])
         else:
-            samples, rate = np.asarray(speech, np.float32), self.speech_config.sample_rate
-            source = "audio samples"
+            samples, rate = as_mono_float(speech, source), self.speech_config.sample_rate
         if rate < 1:
             raise AudioError(f"{source}: sample rate {rate} Hz; give the audio's rate in Hz (e.g. 16000)")
         self.check_duration(len(samples), rate, source)
         if not np.isfinite(samples).all():
             raise AudioError(f"{source}: holds NaN or infinite samples; give finite audio in [-1, 1]")
-        return speech_features(samples, rate, self.speech_config), len(samples) / rate
+        return speech_features(samples, rate, self.speech_config, source=source), len(samples) / rate
 
     def check_duration(self, num_samples: int, sample_rate: int, source: str) -> None:
         """AudioError unless the audio lasts at least one motion frame."""
@@ -266,6 +267,32 @@ class Synthesizer:
         from moglow.synthesis.streaming import StreamingSynthesizer
 
         return StreamingSynthesizer(self, samples, seed, temperature, style, root, sample_rate)
+
+
+def _torch_device(device: str | torch.device) -> torch.device:
+    """`device` as a torch.device this torch can use; ConfigError naming the fix otherwise."""
+    try:
+        parsed = torch.device(device)
+    except (RuntimeError, TypeError, ValueError):
+        raise ConfigError(
+            f"device {device!r} is not a torch device; use e.g. cpu, cuda, cuda:1 or mps (moglow synthesize --device)"
+        ) from None
+    if parsed.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ConfigError(
+                f"device {device!r}: no CUDA GPU is available to this torch ({torch.__version__}); "
+                "use --device cpu (Python: device='cpu')"
+            )
+        count = torch.cuda.device_count()
+        if parsed.index is not None and parsed.index >= count:
+            gpus = "1 CUDA GPU (cuda:0)" if count == 1 else f"{count} CUDA GPUs (cuda:0 to cuda:{count - 1})"
+            raise ConfigError(f"device {device!r}: this machine has {gpus}; use one of them or --device cpu")
+    if parsed.type == "mps" and not torch.backends.mps.is_available():
+        raise ConfigError(
+            f"device {device!r}: no Apple MPS GPU is available to this torch ({torch.__version__}); "
+            "use --device cpu (Python: device='cpu')"
+        )
+    return parsed
 
 
 def _describe(value: StyleValue) -> str | float:
