@@ -221,3 +221,74 @@ def test_describe_a_damaged_manifest_is_a_corpus_error(tmp_path):
     (tmp_path / "manifest.json").write_text(json.dumps({"format_version": FORMAT_VERSION, "fps": 20.0}))
     with pytest.raises(CorpusError, match=r"manifest\.json: a field is missing or malformed"):
         describe_corpus(tmp_path)
+
+
+def _folder(root, name: str, files: dict[str, str]):
+    """A folder `root/name` holding `files` {relative path: text}."""
+    folder = root / name
+    folder.mkdir(parents=True)
+    for rel, text in files.items():
+        (folder / rel).parent.mkdir(parents=True, exist_ok=True)
+        (folder / rel).write_text(text)
+    return folder
+
+
+RUN_CONFIG = json.dumps({"train": {"preset": "tiny"}, "model": {}, "corpus": "/data/my-corpus"})
+NOT_CORPORA = {  # name: (files, what the message must say)
+    "takes": ({"a.bvh": "", "a.wav": "", "b.bvh": ""},
+              r"takes is a folder of takes \(2 BVH and 1 WAV files\), not a corpus: prepare a corpus from it "
+              r"with `moglow prepare \S*takes --out CORPUS`"),
+    "split-takes": ({"motion/a.bvh": "", "audio/a.wav": "", "audio/b.wav": ""}, r"a folder of takes \(1 BVH and 2 WAV"),
+    "started-run": ({"config.json": RUN_CONFIG, "logs/metrics.csv": "step\n"},
+                    r"a moglow training run, not a corpus.*saved no checkpoint yet; its corpus is /data/my-corpus"),
+    "run": ({"config.json": RUN_CONFIG, "best.pt": "", "last.pt": "", "resume.pt": ""},
+            r"a moglow training run, not a corpus.*inspect or synthesize its best\.pt "
+            r"\(`moglow inspect \S*run/best\.pt`"),
+    "synthesis": ({"settings.json": "{}", "sample_000.bvh": "", "sample_001.bvh": "", "features.npz": ""},
+                  r"a synthesis output \(settings\.json, 2 sample BVH files\), not a corpus: .*moglow inspect "
+                  r"\S*synthesis/sample_000\.bvh"),
+    "motion-only": ({"a.bvh": "", "b.bvh": ""},
+                    r"motion-only is not a moglow corpus \(no manifest\.json; it holds a\.bvh, b\.bvh\)"),
+    "other": ({"notes.txt": "", "sub/x": ""},
+              r"other is not a moglow corpus \(no manifest\.json; it holds notes\.txt, sub/\); give a folder "
+              r"written by `moglow prepare DATA_DIR --out CORPUS`"),
+}
+
+
+def test_a_folder_that_is_not_a_corpus_is_named_for_what_it_is(tmp_path):
+    for name, (files, message) in NOT_CORPORA.items():
+        folder = _folder(tmp_path, name, files)
+        with pytest.raises(CorpusError, match=message) as error:
+            Corpus.load(folder)
+        assert "incomplete" not in str(error.value) and "interrupted" not in str(error.value), name
+        assert f"--out {folder}" not in str(error.value), name  # never: write a corpus into it
+        with pytest.raises(CorpusError, match=message):
+            describe_corpus(folder)
+
+
+def test_only_an_interrupted_preparation_is_called_incomplete(tmp_path):
+    empty = _folder(tmp_path, "empty", {})
+    with pytest.raises(CorpusError, match=rf"{empty} is empty, not a moglow corpus; make one with `moglow prepare "
+                                          rf"DATA_DIR --out {empty}`"):
+        Corpus.load(empty)
+    half = _folder(tmp_path, "half", {"pipeline.json": "{}", "arrays/a.phase0.npz": "", "README": ""})
+    with pytest.raises(CorpusError, match=r"manifest\.json is missing: \S*half is an incomplete corpus \(it holds "
+                                          r"arrays/, pipeline\.json but no manifest\.json.*re-run `moglow prepare "
+                                          rf"DATA_DIR --out {half}`"):
+        Corpus.load(half)
+    # What `moglow prepare --out c` leaves when it is killed: a hidden staging folder beside c.
+    staging = _folder(tmp_path, ".c.partial-k3x9", {"arrays/a.phase0.npz": ""})
+    target = tmp_path / "c"
+    fix = rf"re-run `moglow prepare DATA_DIR --out {target}`"
+    with pytest.raises(CorpusError, match=rf"{staging} is the temporary folder of an interrupted `moglow prepare`, "
+                                          rf"not a corpus; delete it and {fix}"):
+        Corpus.load(staging)
+    with pytest.raises(CorpusError, match=rf"{target}: no such corpus folder; its preparation was interrupted "
+                                          rf"\(it left {staging}\); delete that and {fix}"):
+        Corpus.load(target)
+    with pytest.raises(CorpusError, match=rf"{tmp_path / 'd'}: no such corpus folder; make one with "
+                                          rf"`moglow prepare DATA_DIR --out {tmp_path / 'd'}`"):
+        Corpus.load(tmp_path / "d")
+    (tmp_path / "file.txt").write_text("")
+    with pytest.raises(CorpusError, match=r"file\.txt is a file, not a corpus folder"):
+        Corpus.load(tmp_path / "file.txt")

@@ -46,7 +46,8 @@ def test_constants_and_defaults():
     assert style.shape == (7, 2) and style.dtype == np.float32
     np.testing.assert_array_equal(style[:, 0], 8.0)
     np.testing.assert_allclose(style[:, 1], 0.7)
-    default = resolve_style({"speed": "12.5"}, ["height", "speed"], PERCENTILES, 3, FPS)
+    with pytest.warns(UserWarning, match="far outside the training range"):  # speed 0.1 .. 0.9 in training
+        default = resolve_style({"speed": "12.5"}, ["height", "speed"], PERCENTILES, 3, FPS)
     np.testing.assert_array_equal(default[:, 0], 5.0)  # 50th percentile
     np.testing.assert_array_equal(default[:, 1], 12.5)
     assert resolve_style(None, [], {}, 4, FPS).shape == (4, 0)

@@ -1,6 +1,7 @@
 """Training: presets and overrides, the Noam schedule, tiny runs, checkpoints, resume, NaN stop."""
 
 import csv
+import importlib.util
 import json
 import math
 
@@ -50,6 +51,32 @@ def test_overrides_are_typed_and_checked():
     assert parse_style(" height, speed ") == ("height", "speed") and parse_style(None) == ()
     with pytest.raises(ConfigError, match="twice"):
         parse_style("height,height")
+
+
+def test_lightning_options_are_checked_as_lightning_takes_them():
+    import typing
+
+    from lightning.fabric import connector
+    from lightning.pytorch.accelerators import AcceleratorRegistry
+
+    from moglow.training.presets import ACCELERATORS, PRECISIONS
+
+    assert set(ACCELERATORS) == set(AcceleratorRegistry.available_accelerators()) | {"auto", "gpu"}
+    assert set(PRECISIONS) == {"auto", *typing.get_args(connector._PRECISION_INPUT_STR),
+                               *typing.get_args(connector._PRECISION_INPUT_STR_ALIAS)}
+    for field, values in {"accelerator": ACCELERATORS, "precision": PRECISIONS,
+                          "devices": ("auto", "1", "4", "-1", "0,1", "1,", "0, 1")}.items():
+        for value in values:
+            assert getattr(apply_overrides(PRESETS["tiny"], [f"{field}={value}"]), field) == value.strip()
+    with pytest.raises(ConfigError, match=r"'accelerator' = 'foo': use one of auto, cpu, gpu, cuda, mps, tpu"):
+        apply_overrides(PRESETS["tiny"], ["accelerator=foo"])
+    with pytest.raises(ConfigError, match=r"'precision' = 'fp16': use one of auto, 32-true, .*bf16-mixed"):
+        apply_overrides(PRESETS["tiny"], ["precision=fp16"])
+    for devices in ("0", "two", "1.5", "-2", ""):
+        with pytest.raises(ConfigError, match=r"'devices' = .*: use auto, a number of devices .* or GPU ids"):
+            apply_overrides(PRESETS["tiny"], [f"devices={devices}"])
+    # A checkpoint's config names the machine it was trained on: it loads anywhere.
+    assert TrainConfig.from_dict(TrainConfig(accelerator="gpu", devices="0,1").to_dict()).accelerator == "gpu"
 
 
 def test_noam_schedule():
@@ -143,6 +170,42 @@ def test_bad_checkpoints_raise_checkpoint_error(tiny_run, tmp_path):
         load_checkpoint(tmp_path / "missing.pt")
 
 
+def test_inspect_a_run_folder_and_a_synthesis_output(tiny_run, corpus, data_dir, tmp_path):
+    import soundfile as sf
+
+    from moglow.inspect import describe_path
+    from moglow.synthesis import Synthesizer
+
+    run, best = tiny_run
+    text = describe_path(run)
+    assert text.startswith(f"{run}: moglow training run, preset tiny, style height, speed")
+    assert f"corpus {corpus.resolve()}" in text and "max_steps 40" in text
+    assert "best.pt: step" in text and "last.pt: step 40, val_nll_frame" in text
+    assert f"moglow train CORPUS --out {run} --resume" in text and f"moglow synthesize {best} SPEECH.wav" in text
+    assert "4 development samples" in text and "metrics.csv: loss logged at steps 5-40, validation NLL" in text
+    samples, rate = sf.read(data_dir / "zeggs-9j" / "001_Neutral_0_x_1_0.wav", frames=32000)
+    sf.write(tmp_path / "speech.wav", samples, rate)
+    out = tmp_path / "out"
+    Synthesizer(best).synthesize_to_dir(tmp_path / "speech.wav", out, samples=2, seed=5, style={"height": "85%"})
+    text = describe_path(out)
+    assert text.startswith(f"{out}: moglow synthesis output, 2 samples (sample_000.bvh, sample_001.bvh)")
+    assert f"checkpoint {best} (step 40)" in text and "seeds 5, 6" in text and "temperature 1" in text
+    assert "style height=85%, speed=50% (default)" in text and f"moglow render {out / 'sample_000.bvh'}" in text
+
+
+def test_folder_names_agree_with_the_corpus_checks():
+    """moglow.data.manifest recognises run and synthesis folders by these names."""
+    from moglow.data import manifest
+    from moglow.synthesis import output
+    from moglow.training import callbacks
+    from moglow.training import train as training
+
+    assert (manifest.RUN_CONFIG, *manifest.RUN_CHECKPOINTS) == training.RUN_FILES
+    assert manifest.RUN_CHECKPOINTS == (callbacks.BEST, callbacks.LAST, callbacks.RESUME)
+    assert (manifest.SYNTHESIS_SETTINGS, manifest.SYNTHESIS_FEATURES) == (output.SETTINGS_NAME, output.FEATURES_NAME)
+    assert output.sample_name(7) == "sample_007.bvh"
+
+
 def test_run_errors(tiny_run, corpus, tmp_path):
     run, _ = tiny_run
     with pytest.raises(ConfigError, match="already holds a training run"):
@@ -153,6 +216,73 @@ def test_run_errors(tiny_run, corpus, tmp_path):
         train(corpus, run, preset="paper", resume=True)
     with pytest.raises(ConfigError, match="no run to resume"):
         train(corpus, tmp_path / "none", preset="tiny", resume=True)
+
+
+def _poison_after(monkeypatch, steps: int) -> None:
+    """The training loss becomes NaN after `steps` training passes."""
+    real = MoGlow.log_likelihood
+    calls = {"n": 0}
+
+    def poisoned(self, *args, **kwargs):
+        ll = real(self, *args, **kwargs)
+        calls["n"] += 1 if self.training else 0
+        return ll * float("nan") if calls["n"] > steps else ll
+
+    monkeypatch.setattr(MoGlow, "log_likelihood", poisoned)
+
+
+def test_a_run_without_an_available_accelerator_writes_nothing(corpus, tmp_path, monkeypatch):
+    from lightning.pytorch.accelerators import MPSAccelerator
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    monkeypatch.setattr(MPSAccelerator, "is_available", staticmethod(lambda: False))
+    out = tmp_path / "ra"
+    for accelerator in ("gpu", "cuda"):
+        with pytest.raises(ConfigError, match=rf"--set accelerator={accelerator}: no CUDA GPU is available .*"
+                                              r"use --set accelerator=cpu or auto"):
+            train(corpus, out, preset="tiny", overrides=[f"accelerator={accelerator}"])
+    with pytest.raises(ConfigError, match=r"--set devices=0,1: on CPU, devices is a number of processes"):
+        train(corpus, out, preset="tiny", overrides=["devices=0,1"])
+    if importlib.util.find_spec("transformer_engine") is None:
+        with pytest.raises(ConfigError, match=r"--set precision=transformer-engine: needs NVIDIA Transformer Engine"):
+            train(corpus, out, preset="tiny", overrides=["precision=transformer-engine"])
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
+    for devices in ("2", "0,1"):
+        with pytest.raises(ConfigError, match=rf"--set devices={devices}: this machine has 1 CUDA GPU \(id 0\)"):
+            train(corpus, out, preset="tiny", overrides=["accelerator=gpu", f"devices={devices}"])
+    assert not out.exists()
+
+
+def test_a_run_that_saved_no_checkpoint_starts_again(corpus, tmp_path, monkeypatch, capsys):
+    """A start that failed before its first checkpoint (config.json and logs only) is started
+    again in place, its CSV log replaced; a run with checkpoints but no resume state says so."""
+    run = tmp_path / "ra"
+    _poison_after(monkeypatch, 3)
+    with pytest.raises(TrainingDiverged):
+        train(corpus, run, preset="tiny", overrides=QUIET + ["log_every=1"])
+    assert sorted(p.name for p in run.iterdir()) == ["config.json", "logs"] and _losses(run)
+    with pytest.raises(CheckpointError, match=r"resume\.pt is missing: the run stopped before its first checkpoint; "
+                                              "start it again without --resume"):
+        train(corpus, run, resume=True)
+    monkeypatch.undo()
+    again = QUIET + ["log_every=1", "max_steps=10", "seed=1"]
+    train(corpus, run, preset="tiny", overrides=again)
+    assert f"{run} holds a run that stopped before its first checkpoint" in capsys.readouterr().err
+    fresh = train(corpus, tmp_path / "fresh", preset="tiny", overrides=again).parent
+    assert (run / "logs" / "metrics.csv").read_text() == (fresh / "logs" / "metrics.csv").read_text()
+    assert [step for step, _ in _losses(run)] == list(range(10))
+    assert json.loads((run / "config.json").read_text())["train"]["seed"] == 1
+    # best.pt without resume.pt (stopped between the first validation and the first checkpoint)
+    (run / "resume.pt").unlink()
+    (run / "last.pt").unlink()
+    with pytest.raises(ConfigError, match=rf"{run} holds best\.pt of a run that saved no resume\.pt, so it cannot be "
+                                          rf"resumed: synthesize from {run / 'best.pt'}, or start a new run with "
+                                          "another --out"):
+        train(corpus, run, preset="tiny")
+    with pytest.raises(CheckpointError, match=r"resume\.pt is missing: the run saved best\.pt but no resume state, so "
+                                              rf"it cannot be resumed: synthesize from {run / 'best.pt'}"):
+        train(corpus, run, resume=True)
 
 
 def test_resume_continues_exactly(corpus, tmp_path):
@@ -199,15 +329,7 @@ def test_step_batches_split_into_micro_batches_and_ranks():
 
 
 def test_nan_loss_stops_and_keeps_the_last_checkpoint(corpus, tmp_path, monkeypatch):
-    real = MoGlow.log_likelihood
-    calls = {"n": 0}
-
-    def poisoned(self, *args, **kwargs):
-        ll = real(self, *args, **kwargs)
-        calls["n"] += 1 if self.training else 0
-        return ll * float("nan") if calls["n"] > 13 else ll
-
-    monkeypatch.setattr(MoGlow, "log_likelihood", poisoned)
+    _poison_after(monkeypatch, 13)
     with pytest.raises(TrainingDiverged, match="step 13.*NaN"):
         train(corpus, tmp_path / "nan", preset="tiny", overrides=QUIET)
     ckpt = load_checkpoint(tmp_path / "nan" / "last.pt")

@@ -119,8 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"moglow {moglow.__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("inspect", help="what is in a BVH, WAV, corpus or checkpoint")
-    p.add_argument("path", help="FILE.bvh, FILE.wav, a corpus folder or a checkpoint (.pt)")
+    p = sub.add_parser("inspect", help="what is in a BVH, WAV or checkpoint, or a corpus, run, synthesis or takes folder")
+    p.add_argument("path", help="FILE.bvh, FILE.wav, CHECKPOINT.pt, or a corpus, training run, synthesis output or takes folder")
     p.set_defaults(run=_inspect)
 
     p = sub.add_parser("convert", help="resample a BVH and/or keep a subset of its joints")

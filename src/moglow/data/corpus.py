@@ -1,6 +1,6 @@
 """A prepared corpus on disk (see `moglow.data.prepare`) and its segments.
 
-Layout: `manifest.json` (written last: a folder without it is an interrupted preparation),
+Layout: `manifest.json` (written last: a folder without it is no corpus, see `manifest.folder_kind`),
 `pipeline.json` (the fitted MotionPipeline) and `arrays/<take>.<variant>.npz`, each holding
 `motion (T, Dm)` standardised features, `speech (T, Da)` and `style (T, S)` float32 in their
 own units (their training-split mean and std are in the manifest's `normalisation`).

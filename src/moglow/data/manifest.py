@@ -1,8 +1,13 @@
-"""The corpus format: its version, file names and the reading of its manifest."""
+"""The corpus format: its version, file names and the reading of its manifest.
+
+A folder without manifest.json is named for what it is instead (`folder_kind`): a training run,
+a synthesis output, a folder of takes, or a corpus whose preparation was interrupted.
+"""
 
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 from moglow.errors import CorpusError
@@ -13,15 +18,124 @@ PIPELINE = "pipeline.json"
 ARRAYS = "arrays"
 STREAMS = ("motion", "speech", "style")
 
+# The files that mark the other folders moglow writes (their owners: moglow.training.train,
+# moglow.synthesis.output), recognised here so a wrong folder is named for what it is.
+RUN_CONFIG = "config.json"
+RUN_CHECKPOINTS = ("best.pt", "last.pt", "resume.pt")
+SYNTHESIS_SETTINGS = "settings.json"
+SYNTHESIS_FEATURES = "features.npz"
+# `moglow prepare --out X` builds X in a hidden folder .X.partial-* beside it (moglow.data.prepare).
+STAGING = re.compile(r"^\.(?P<target>.+)\.partial-[^.]+$")
+
+
+def media_files(directory: Path) -> tuple[list[Path], list[Path]]:
+    """(BVH files, WAV files) where `moglow prepare` looks for takes: `motion/` and `audio/`
+    if they exist, else `directory` itself (as `moglow.data.takes.find_takes`)."""
+    def files(sub: str, suffix: str) -> list[Path]:
+        folder = directory / sub if (directory / sub).is_dir() else directory
+        return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() == suffix)
+
+    return files("motion", ".bvh"), files("audio", ".wav")
+
+
+def _run_config(directory: Path) -> dict | None:
+    """The config.json of a training run in `directory` (its 'train' and 'model' entries), or None."""
+    try:
+        config = json.loads((directory / RUN_CONFIG).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    return config if isinstance(config, dict) and {"train", "model"} <= set(config) else None
+
+
+def sample_files(directory: Path) -> list[Path]:
+    """The sample BVH files of a synthesis output folder."""
+    return sorted(directory.glob("sample_[0-9][0-9][0-9].bvh"))
+
+
+def folder_kind(directory: Path) -> str:
+    """What the folder `directory` holds: 'corpus', 'run' (a training run), 'synthesis' (a
+    synthesis output), 'staging' (the temporary folder of an interrupted preparation),
+    'incomplete' (corpus files without manifest.json), 'takes' (BVH and WAV files), 'empty' or
+    'other'."""
+    directory = Path(directory)
+    names = {p.name for p in directory.iterdir()}
+    if (directory / MANIFEST).is_file():
+        return "corpus"
+    if names & set(RUN_CHECKPOINTS) or _run_config(directory) is not None:
+        return "run"
+    synthesis = (directory / SYNTHESIS_FEATURES).exists() or sample_files(directory)
+    if (directory / SYNTHESIS_SETTINGS).is_file() and synthesis:
+        return "synthesis"
+    if STAGING.match(directory.name) and names <= {PIPELINE, ARRAYS}:
+        return "staging"
+    if (directory / PIPELINE).is_file() or any((directory / ARRAYS).glob("*.npz")):
+        return "incomplete"
+    if all(media_files(directory)):
+        return "takes"
+    return "other" if names else "empty"
+
+
+def listing(directory: Path, names, limit: int = 5) -> str:
+    """`names` (entries of `directory`) as a short text, folders marked with a slash."""
+    shown = [n + "/" if (directory / n).is_dir() else n for n in sorted(names)]
+    return ", ".join(shown[:limit]) + (f" and {len(shown) - limit} more" if len(shown) > limit else "")
+
+
+def not_a_corpus(directory: Path) -> CorpusError:
+    """The CorpusError for `directory`, which holds no manifest.json: what it is and the fix."""
+    directory = Path(directory)
+    prepare = f"`moglow prepare DATA_DIR --out {directory}`"
+    if not directory.exists():
+        left = sorted(directory.parent.glob(f".{directory.name}.partial-*")) if directory.parent.is_dir() else []
+        if left:
+            return CorpusError(f"{directory}: no such corpus folder; its preparation was interrupted (it left "
+                               f"{left[0]}); delete that and re-run {prepare}")
+        return CorpusError(f"{directory}: no such corpus folder; make one with {prepare}")
+    if not directory.is_dir():
+        return CorpusError(f"{directory} is a file, not a corpus folder; give the folder written by "
+                           "`moglow prepare DATA_DIR --out CORPUS`")
+    try:
+        kind = folder_kind(directory)
+    except OSError as e:
+        return CorpusError(f"{directory}: cannot be read ({e.strerror}); check its permissions")
+    if kind == "run":
+        best = directory / RUN_CHECKPOINTS[0]
+        state = (f"inspect or synthesize its best.pt (`moglow inspect {best}`)" if best.is_file()
+                 else "it has saved no checkpoint yet")
+        corpus = (_run_config(directory) or {}).get("corpus")
+        return CorpusError(f"{directory} is a moglow training run, not a corpus (no {MANIFEST}): {state}"
+                           + (f"; its corpus is {corpus}" if corpus else ""))
+    if kind == "synthesis":
+        samples = sample_files(directory)
+        return CorpusError(
+            f"{directory} is a synthesis output ({SYNTHESIS_SETTINGS}, {len(samples)} sample BVH files), not a corpus: "
+            + (f"inspect a sample with `moglow inspect {samples[0]}`" if samples else f"see its {SYNTHESIS_SETTINGS}")
+        )
+    if kind == "takes":
+        bvhs, wavs = media_files(directory)
+        return CorpusError(f"{directory} is a folder of takes ({len(bvhs)} BVH and {len(wavs)} WAV files), not a "
+                           f"corpus: prepare a corpus from it with `moglow prepare {directory} --out CORPUS`")
+    if kind == "staging":
+        target = directory.parent / STAGING.match(directory.name)["target"]
+        return CorpusError(f"{directory} is the temporary folder of an interrupted `moglow prepare`, not a corpus; "
+                           f"delete it and re-run `moglow prepare DATA_DIR --out {target}`")
+    if kind == "incomplete":
+        held = listing(directory, {p.name for p in directory.iterdir()} & {PIPELINE, ARRAYS})
+        return CorpusError(f"{directory / MANIFEST} is missing: {directory} is an incomplete corpus (it holds {held} "
+                           f"but no {MANIFEST}, which `moglow prepare` writes last: its preparation or copy was "
+                           f"interrupted); re-run {prepare}")
+    if kind == "empty":
+        return CorpusError(f"{directory} is empty, not a moglow corpus; make one with {prepare}")
+    return CorpusError(f"{directory} is not a moglow corpus (no {MANIFEST}; it holds "
+                       f"{listing(directory, [p.name for p in directory.iterdir()])}); give a folder written by "
+                       "`moglow prepare DATA_DIR --out CORPUS`")
+
 
 def read_manifest(directory: Path) -> dict:
     """The manifest of the corpus at `directory`, its format version checked."""
     path = directory / MANIFEST
-    if not directory.is_dir():
-        raise CorpusError(f"{directory}: no such corpus folder; make one with `moglow prepare DATA_DIR --out {directory}`")
     if not path.is_file():
-        state = "an incomplete corpus (its preparation was interrupted)" if any(directory.iterdir()) else "empty"
-        raise CorpusError(f"{path} is missing: {directory} is {state}; re-run `moglow prepare DATA_DIR --out {directory}`")
+        raise not_a_corpus(directory)
     try:
         manifest = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import typing
 from dataclasses import asdict, dataclass, fields, replace
 
@@ -10,6 +11,11 @@ from moglow.model.config import MoGlowConfig
 
 
 CPU_MICRO_BATCH = 40  # on 2 CPU cores, passes of 40 windows run as fast per window as of 80
+# The values Lightning's Trainer takes (lightning 2.x); "auto" precision is resolved by moglow.
+ACCELERATORS = ("auto", "cpu", "gpu", "cuda", "mps", "tpu")
+PRECISIONS = ("auto", "32-true", "16-mixed", "bf16-mixed", "16-true", "bf16-true", "64-true",
+              "transformer-engine", "transformer-engine-float16", "32", "16", "bf16", "64")
+DEVICES = re.compile(r"\s*(auto|-1|0*[1-9]\d*|(\d+\s*,\s*)+(\d+)?)\s*")  # auto, all, a count or GPU ids
 
 
 @dataclass(frozen=True)
@@ -28,8 +34,9 @@ class TrainConfig:
     every checkpoint_every steps and on the best validation NLL; early stop after patience
     validations without a better NLL (0: run all max_steps); dev_samples BVH samples of
     dev_sample_seconds at each validation (0 disables). System: seed; num_workers data-loader
-    processes; threads torch CPU threads (0: torch's default); accelerator, devices, num_nodes,
-    precision ("auto": bf16-mixed on GPU, 32-true on CPU) as Lightning takes them.
+    processes; threads torch CPU threads (0: torch's default); accelerator (ACCELERATORS), devices
+    (auto, -1 for all, a count, or GPU ids "0,1"), num_nodes, precision (PRECISIONS; "auto":
+    bf16-mixed on GPU, 32-true on CPU) as Lightning takes them (train checks this machine has them).
     """
 
     preset: str = "custom"
@@ -84,6 +91,16 @@ class TrainConfig:
             raise ConfigError(
                 f"train config field 'micro_batch' = {self.micro_batch}: use 0 (auto) or a divisor of "
                 f"batch_size = {self.batch_size}"
+            )
+        for name, valid in (("accelerator", ACCELERATORS), ("precision", PRECISIONS)):
+            if getattr(self, name) not in valid:
+                raise ConfigError(
+                    f"train config field {name!r} = {getattr(self, name)!r}: use one of {', '.join(valid)}"
+                )
+        if not isinstance(self.devices, str) or not DEVICES.fullmatch(self.devices):
+            raise ConfigError(
+                f"train config field 'devices' = {self.devices!r}: use auto, a number of devices (e.g. 1), -1 for "
+                "all, or GPU ids (e.g. 0,1)"
             )
         if not 0 < self.lr_floor <= self.lr:
             raise ConfigError(f"train config: lr_floor = {self.lr_floor} must be in (0, lr = {self.lr}]")

@@ -2,7 +2,9 @@
 
 Run folder: config.json (the final train and model configs), best.pt (lowest validation NLL)
 and last.pt (moglow checkpoints, see `checkpoint.py`), resume.pt (the full training state),
-logs/metrics.csv (and logs/tensorboard when tensorboard is installed), samples/*.bvh.
+logs/metrics.csv (and logs/tensorboard when tensorboard is installed), samples/*.bvh. A folder
+holding only what a run writes before its first checkpoint (config.json, logs) is a start that
+failed: a new run starts there again, replacing it.
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ import importlib.util
 import json
 import logging
 import os
+import shutil
+import sys
 import warnings
 from dataclasses import replace
 from pathlib import Path
@@ -18,6 +22,7 @@ from pathlib import Path
 import lightning.pytorch as pl
 import numpy as np
 import torch
+from lightning.pytorch.accelerators import MPSAccelerator, XLAAccelerator
 from lightning.pytorch.loggers import TensorBoardLogger
 from torch.utils.data import Subset, default_collate
 
@@ -26,7 +31,7 @@ from moglow.data.windows import OrderedWindowDataset, WindowDataset
 from moglow.errors import CheckpointError, ConfigError
 from moglow.model.config import MoGlowConfig
 from moglow.model.moglow import MoGlow
-from moglow.training.callbacks import BEST, RESUME, RunMonitor, StepProgressBar
+from moglow.training.callbacks import BEST, LAST, RESUME, RunMonitor, StepProgressBar
 from moglow.training.csvlog import RunCSVLogger
 from moglow.training.module import EpochIndexed, MoGlowModule
 from moglow.training.presets import TrainConfig, apply_overrides, parse_style, preset_config
@@ -34,7 +39,8 @@ from moglow.training.resume import SafeCheckpointIO, load_resume_state
 
 DEFAULT_PRESET = "cpu-small"
 CONFIG = "config.json"
-RUN_FILES = (CONFIG, BEST, "last.pt", RESUME)
+RUN_FILES = (CONFIG, BEST, LAST, RESUME)
+STARTED = {CONFIG, "logs"}  # what a run holds before its first checkpoint
 FIELD_SOURCES = {"given_dim": "given_dim (--root-control)", "style_dim": "style_dim (--style)",
                  "motion_dim": "motion_dim (the corpus)", "speech_dim": "speech_dim (the corpus)"}
 
@@ -57,6 +63,7 @@ def train(corpus_dir: str | os.PathLike, out_dir: str | os.PathLike, preset: str
             raise ConfigError(f"--root-control: the run in {out} samples its root (FB-U); omit --root-control "
                               "when resuming, or start a new run")
         config = replace(config, root_control=True)
+    _check_hardware(config)
     corpus = Corpus.load(corpus_dir)
     style_columns = _style_columns(config.style, corpus)
     threads = torch.get_num_threads()
@@ -95,6 +102,10 @@ def _fit(corpus: Corpus, corpus_dir: Path, out: Path, config: TrainConfig, style
         batch = default_collate([EpochIndexed(train_windows)[g] for g in range(config.batch_size)])
         style_t = batch["style"][..., style_columns] if style_columns else None
         model.data_init(batch["motion"], batch["speech"], style_t)
+        if (out / CONFIG).exists():  # a start that saved no checkpoint (_check_new_run): replace it
+            print(f"note: {out} holds a run that stopped before its first checkpoint ({CONFIG}, logs); "
+                  "starting it again", file=sys.stderr)
+            shutil.rmtree(out / "logs" / "tensorboard", ignore_errors=True)  # metrics.csv is rewritten
     out.mkdir(parents=True, exist_ok=True)
     _write_json(out / CONFIG, {"train": config.to_dict(), "model": model_config.to_dict(),
                                "corpus": str(corpus_dir.resolve())})
@@ -116,18 +127,15 @@ def _fit(corpus: Corpus, corpus_dir: Path, out: Path, config: TrainConfig, style
 def _run_config(out: Path, preset: str | None, style, overrides: list[str], resume: bool) -> TrainConfig:
     """The new run's config (preset, style, overrides), or the resumed run's saved one."""
     if not resume:
-        existing = [name for name in RUN_FILES if (out / name).exists()]
-        if existing:
-            raise ConfigError(
-                f"{out} already holds a training run ({', '.join(existing)}); continue it with --resume, "
-                "or choose another --out folder"
-            )
+        _check_new_run(out)
         config = preset_config(preset or DEFAULT_PRESET)
         config = replace(config, style=parse_style(style))
         return apply_overrides(config, overrides)
     path = out / CONFIG
     if not path.is_file():
         raise ConfigError(f"{path} is missing: {out} holds no run to resume; start it without --resume")
+    if not (out / RESUME).is_file():
+        raise _no_resume_state(out)
     try:
         saved = TrainConfig.from_dict(json.loads(path.read_text())["train"], source=str(path))
     except (json.JSONDecodeError, KeyError, TypeError) as e:
@@ -142,11 +150,72 @@ def _run_config(out: Path, preset: str | None, style, overrides: list[str], resu
     return apply_overrides(saved, overrides)
 
 
+def _check_new_run(out: Path) -> None:
+    """ConfigError unless `out` holds no run, or only a start that saved no checkpoint (STARTED)."""
+    if (out / RESUME).exists():
+        existing = [name for name in RUN_FILES if (out / name).exists()]
+        raise ConfigError(
+            f"{out} already holds a training run ({', '.join(existing)}); continue it with --resume, "
+            "or choose another --out folder"
+        )
+    saved = [name for name in (BEST, LAST) if (out / name).exists()]
+    if saved:
+        raise ConfigError(f"{out} holds {', '.join(saved)} of a run that saved no {RESUME}, so it cannot be resumed: "
+                          f"synthesize from {out / saved[0]}, or start a new run with another --out")
+    if (out / CONFIG).exists():
+        others = sorted(p.name for p in out.iterdir() if p.name not in STARTED and not p.name.startswith("."))
+        if others:
+            raise ConfigError(f"{out} holds the {CONFIG} of a run that saved no checkpoint, and {', '.join(others)}; "
+                              "choose another --out, or remove the folder")
+
+
+def _no_resume_state(out: Path) -> CheckpointError:
+    """The error for resuming a run in `out` that has no resume.pt."""
+    saved = [name for name in (BEST, LAST) if (out / name).exists()]
+    if saved:
+        return CheckpointError(
+            f"{out / RESUME} is missing: the run saved {', '.join(saved)} but no resume state, so it cannot be "
+            f"resumed: synthesize from {out / saved[0]}, or start a new run with another --out"
+        )
+    return CheckpointError(f"{out / RESUME} is missing: the run stopped before its first checkpoint; "
+                           "start it again without --resume")
+
+
+def _check_hardware(config: TrainConfig) -> None:
+    """ConfigError, before anything is written, if this machine lacks the accelerator, devices or
+    precision that `config` asks for (Lightning would stop with a traceback)."""
+    accelerator, devices = config.accelerator, config.devices.strip()
+    cuda, mps = torch.cuda.is_available(), MPSAccelerator.is_available()
+    fix = "use --set accelerator=cpu or auto"
+    if accelerator in ("gpu", "cuda") and not cuda and not (accelerator == "gpu" and mps):
+        raise ConfigError(f"--set accelerator={accelerator}: no CUDA GPU is available (torch.cuda.is_available() "
+                          f"is False); {fix}")
+    if accelerator == "mps" and not mps:
+        raise ConfigError(f"--set accelerator=mps: no Apple GPU (MPS) is available; {fix}")
+    tpu = accelerator in ("auto", "tpu") and XLAAccelerator.is_available()
+    if accelerator == "tpu" and not tpu:
+        raise ConfigError(f"--set accelerator=tpu: no TPU is available (it needs torch_xla); {fix}")
+    if accelerator == "auto":  # Lightning's choice
+        accelerator = "tpu" if tpu else "mps" if mps else "cuda" if cuda else "cpu"
+    elif accelerator == "gpu":
+        accelerator = "mps" if mps else "cuda"
+    if accelerator == "cpu" and devices != "auto" and not devices.isdigit():
+        raise ConfigError(f"--set devices={devices}: on CPU, devices is a number of processes (e.g. 1) or auto")
+    if accelerator == "cuda" and devices not in ("auto", "-1"):
+        count = torch.cuda.device_count()
+        ids = [int(i) for i in devices.split(",") if i.strip()]
+        if (max(ids) >= count) if "," in devices else ids[0] > count:
+            have = "id 0" if count == 1 else f"ids 0-{count - 1}"
+            raise ConfigError(f"--set devices={devices}: this machine has {count} CUDA GPU{'s' * (count != 1)} "
+                              f"({have}); ask for fewer, or auto")
+    if config.precision.startswith("transformer-engine") and importlib.util.find_spec("transformer_engine") is None:
+        raise ConfigError(f"--set precision={config.precision}: needs NVIDIA Transformer Engine (the "
+                          "transformer_engine package), which is not installed; use auto, 32-true or bf16-mixed")
+
+
 def _check_resumable(out: Path, model_config) -> int:
     """The step resume.pt holds, after checking the corpus gives the saved model's sizes."""
     path = out / RESUME
-    if not path.is_file():
-        raise CheckpointError(f"{path} is missing: the run saved no resume state yet; start it again without --resume")
     saved = MoGlowConfig.from_dict(json.loads((out / CONFIG).read_text())["model"], source=str(out / CONFIG))
     if saved != model_config:
         new, old = model_config.to_dict(), saved.to_dict()
