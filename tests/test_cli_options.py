@@ -35,3 +35,12 @@ def test_style_far_outside_training_warns():
 def test_prepare_refuses_a_frame_rate_that_is_not_positive(tmp_path, data_dir):
     r = moglow("prepare", data_dir / "zeggs-9j", "--out", tmp_path / "c", "--fps", "0")
     assert r.returncode == 2 and "--fps 0: give the corpus frame rate" in r.stderr and not (tmp_path / "c").exists()
+
+
+def test_inspect_reads_flac_like_synthesis_does(tmp_path):
+    import numpy as np
+    import soundfile
+
+    soundfile.write(tmp_path / "speech.flac", (0.1 * np.sin(np.arange(16000) / 10)).astype(np.float32), 16000)
+    r = moglow("inspect", tmp_path / "speech.flac")
+    assert r.returncode == 0 and "FLAC" in r.stdout and "16000 Hz" in r.stdout

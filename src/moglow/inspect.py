@@ -24,7 +24,7 @@ def describe_path(path: Path) -> str:
         from moglow.motion.describe import describe_motion
 
         return describe_motion(read_bvh(path), source=path)
-    if suffix == ".wav":
+    if suffix in (".wav", ".flac", ".aif", ".aiff", ".mp3", ".m4a"):  # the last two get how to convert them
         from moglow.audio.describe import describe_wav
 
         return describe_wav(path)
