@@ -505,3 +505,51 @@ def test_a_checkpoint_whose_given_channels_are_not_root_motion_is_refused(tmp_pa
                            ckpt.style, ckpt.train_config.to_dict(), step=0)
     with pytest.raises(CheckpointError, match="odd.pt.*3 of them given.*0 of root motion"):
         Synthesizer(path)
+
+
+# --- requests that are easy to get wrong from Python -------------------------------------------
+
+def test_style_arrays_must_match_the_frames_and_requests_must_be_mappings(synth):
+    clip = speech_clip(seconds=2.0)  # 40 frames
+    ramp = np.linspace(-5, 5, 40)
+    as_list = synth.generate(clip, seed=1, style={"height": ramp.tolist()})
+    np.testing.assert_allclose(as_list.style[:, 0], ramp, atol=1e-6)
+    np.testing.assert_array_equal(as_list.motion, synth.generate(clip, seed=1, style={"height": ramp}).motion)
+    with pytest.raises(StyleError, match="an array of 120 values for 40 frames of speech at 20 fps"):
+        synth.generate(clip, style={"height": np.linspace(-5, 5, 120)})  # a 60 fps curve
+    with pytest.raises(StyleError, match="give a mapping of channel to value"):
+        synth.generate(clip, style="height=85%")
+    with pytest.raises(StyleError, match="not a bool"):
+        synth.generate(clip, style={"height": True})
+
+
+def test_root_requests_from_python_are_checked(root_control, tmp_path):
+    from moglow.synthesis import RootPath
+
+    clip = speech_clip("full", seconds=2.0)
+    at_60 = RootPath("mine", 60.0, np.zeros((120, 2)), np.zeros(120))
+    with pytest.raises(ConfigError, match="root path mine: at 60 fps; give it at the model's 20 fps"):
+        root_control.generate(clip, root=at_60)
+    with pytest.raises(ConfigError, match="root=ndarray: give a CSV or BVH path"):
+        root_control.generate(clip, root=np.zeros((10, 4)))
+    late = write(tmp_path / "late.csv", "1,0,0,0\n9,10,0,0\n")
+    with pytest.raises(ConfigError, match="late.csv: the path starts at 1.00 s; its rows must start at 0 s"):
+        root_control.generate(clip, root=str(late))
+    reference = read_bvh(TAKE_067.with_suffix(".bvh")).slice(0, 90)
+    from moglow.motion.convert import subset_motion
+
+    hips_only = tmp_path / "hips.bvh"  # the root is all a reference path needs
+    write_bvh(subset_motion(reference, [0]), hips_only)
+    write_bvh(reference, tmp_path / "full.bvh")
+    got = root_control.generate(clip, seed=0, root=hips_only).root.trajectory(40)
+    want = root_control.generate(clip, seed=0, root=tmp_path / "full.bvh").root.trajectory(40)
+    np.testing.assert_allclose(got[0], want[0], atol=1e-6)
+    np.testing.assert_allclose(got[1], want[1], atol=1e-9)
+
+
+def test_threads_and_an_empty_stream(checkpoint_path):
+    Synthesizer(checkpoint_path, threads=0)  # torch's default
+    with pytest.raises(ConfigError, match="threads=-1"):
+        Synthesizer(checkpoint_path, threads=-1)
+    with pytest.raises(AudioError, match="no pose frames yet"):
+        Synthesizer(checkpoint_path).stream().motions()

@@ -182,7 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("demo", help="the whole pipeline on the sample corpus")
     p.add_argument("--out", default="demo-output", help="folder for the corpus, run, samples and videos")
-    p.add_argument("--quick", action="store_true", help="a tiny model in about a minute")
+    p.add_argument("--quick", action="store_true", help="train 120 steps (about 2 minutes on 2 CPU cores) instead of until the held-out NLL stops improving")
     p.add_argument("--data", default="../shared/data", help="the sample data folder")
     p.set_defaults(run=_demo)
     return parser

@@ -6,8 +6,8 @@ Sources:
   interpolated to the frame times (heading unwrapped first);
 - a BVH, whose hips' smoothed floor trajectory is taken exactly as in training, after
   resampling the take to the model rate, and held one frame past its end (so the reference
-  take of a WAV covers its speech, whose frame count may round up). It must be on the
-  model's skeleton.
+  take of a WAV covers its speech, whose frame count may round up). Its root joint must be
+  the model's (same name, so the same rig convention); the other joints are not read.
 The path's per-frame deltas (dx, dz, dyaw) are the root features the model is given.
 """
 
@@ -70,7 +70,9 @@ def read_root_csv(path: str | Path, fps: float) -> RootPath:
     """The path of a `time,x,z,heading` CSV, sampled at frames t / fps from 0 to its last row."""
     table = read_table(path, ROOT_COLUMNS, ConfigError)
     times = table[:, 0]
-    check_coverage(path, times, 0, 1, fps, ConfigError)
+    if times[0] > 0.5 / fps:
+        raise ConfigError(f"{path}: the path starts at {times[0]:.2f} s; its rows must start at 0 s or before, "
+                          "where the speech starts")
     at = np.arange(int(np.floor(times[-1] * fps + 0.5)) + 1) / fps
     xz = sample_table(times, table[:, 1:3], at)
     heading = sample_table(times, np.unwrap(np.radians(table[:, 3])), at)[:, 0]
@@ -78,14 +80,15 @@ def read_root_csv(path: str | Path, fps: float) -> RootPath:
 
 
 def read_root_bvh(path: str | Path, pipeline: MotionPipeline) -> RootPath:
-    """The smoothed hip trajectory of a BVH on the pipeline's skeleton, at the model rate."""
+    """The smoothed hip trajectory of a BVH whose root joint is the model's (same name; any
+    of the other joints may differ or be missing), at the model rate."""
     motion = read_bvh(path)
     check_y_up(motion, str(path), ConfigError)
-    if motion.skeleton.names != pipeline.skeleton.names:
+    root, expected = motion.skeleton.names[0], pipeline.skeleton.names[0]
+    if root != expected:
         raise ConfigError(
-            f"{path}: its skeleton ({motion.skeleton.num_joints} joints, root {motion.skeleton.names[0]!r}) "
-            f"is not the model's ({pipeline.skeleton.num_joints} joints, root {pipeline.skeleton.names[0]!r}); "
-            f"give a take on the model's skeleton or a CSV of {','.join(ROOT_COLUMNS)} rows"
+            f"{path}: its root joint is {root!r}, the model's {expected!r}; give a take of the model's rig "
+            f"(its root is what is read) or a CSV of {','.join(ROOT_COLUMNS)} rows"
         )
     fps = pipeline.config.fps
     if abs(motion.fps - fps) > 1e-9 * fps:

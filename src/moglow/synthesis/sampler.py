@@ -87,7 +87,7 @@ class Rollout:
     def push(self, speech: torch.Tensor) -> torch.Tensor:
         """Add speech feature frames (k, Da); returns the poses sampled now, (n, B, Dm)."""
         if len(speech) == 0:
-            return self._empty()
+            return self.empty()
         start, stop = self.frames_received, self.frames_received + len(speech)
         if self.given is not None:  # may raise for frames it does not cover: before any change
             speech = torch.cat([speech, self.given(start, stop).to(speech)], dim=1)
@@ -101,7 +101,7 @@ class Rollout:
     def flush(self) -> torch.Tensor:
         """End of speech: pad with the last frame and sample the remaining poses, (n, B, Dm)."""
         if self._last is None:
-            return self._empty()
+            return self.empty()
         self._window = torch.cat([self._window, self._last.expand(self.lookahead, -1)])
         return self._emit()
 
@@ -109,7 +109,7 @@ class Rollout:
         width = self.tau + self.lookahead + 1
         ready = len(self._window) - width + 1
         if ready <= 0:
-            return self._empty()
+            return self.empty()
         start = self.frames_done
         style = self.style(start, start + ready)
         windows = self._window.unfold(0, width, 1).transpose(1, 2)  # (ready, width, Da + g) views
@@ -122,6 +122,7 @@ class Rollout:
         self.frames_done += ready
         return torch.stack(poses)
 
-    def _empty(self) -> torch.Tensor:
+    def empty(self) -> torch.Tensor:
+        """No pose frames: a (0, B, Dm) tensor."""
         past = self.sampler.past
         return past.new_zeros(0, past.shape[0], self.sampler.config.motion_dim)

@@ -89,11 +89,16 @@ class StreamingSynthesizer:
 
     def poses(self) -> np.ndarray:
         """All pose frames emitted so far as (N, T, Dm) standardised features."""
+        if not self._poses:
+            return self.rollout.empty().transpose(0, 1).cpu().numpy()
         return torch.cat(self._poses).transpose(0, 1).cpu().numpy()
 
     def motions(self, fps: float | None = None) -> list[Motion]:
         """The motions of the frames emitted so far, on the full skeleton (at `fps` if given)."""
         poses = self.poses()
+        if poses.shape[1] == 0:
+            raise AudioError(f"streaming synthesis: no pose frames yet; push more audio (the first frame comes "
+                             f"{self.latency_seconds:.2f} s of audio after its time)")
         trajectory = None if self.root is None else self.root.trajectory(poses.shape[1])
         pipeline = self.synthesizer.pipeline
         seconds = self._received / self.sample_rate if self.finished else poses.shape[1] / self.synthesizer.fps

@@ -47,7 +47,10 @@ class StylePlan:
 
     def __init__(self, request: Mapping[str, StyleValue] | None, names: Sequence[str],
                  percentiles: Mapping[str, Mapping[str, float]], fps: float):
-        request = dict(request or {})
+        if request is not None and not isinstance(request, Mapping):
+            raise StyleError(f"style={request!r}: give a mapping of channel to value, e.g. {{'height': '85%'}}")
+        request = {k: np.asarray(v, dtype=np.float64) if isinstance(v, (list, tuple)) else v
+                   for k, v in (request or {}).items()}
         unknown = sorted(set(request) - set(names))
         if unknown:
             known = ", ".join(names) if names else "none (the model has no style input)"
@@ -56,6 +59,17 @@ class StylePlan:
         self.fps = float(fps)
         self._curves = [self._parse(name, request.get(name, "50%"), percentiles.get(name, {}))
                         for name in self.names]
+        self._arrays = {name: len(v) for name, v in request.items() if isinstance(v, np.ndarray)}
+
+    def check_arrays(self, num_frames: int) -> None:
+        """StyleError unless every per-frame array request holds exactly `num_frames` values
+        (a longer one is most likely at another frame rate)."""
+        for name, length in self._arrays.items():
+            if length != num_frames:
+                raise StyleError(
+                    f"style {name!r}: an array of {length} values for {num_frames} frames of speech at {self.fps:g} "
+                    "fps; give one value per model frame (or a CSV curve of time,value rows)"
+                )
 
     def _parse(self, name: str, value: StyleValue, saved: Mapping[str, float]):
         """One channel's request -> (source, times (N,) seconds or None, values (N,) finite)."""
@@ -70,6 +84,8 @@ class StylePlan:
             if value.ndim != 1 or len(value) == 0:
                 raise StyleError(f"style {name!r}: array of shape {value.shape}; give one value per frame, shape (T,)")
             return f"style {name!r} array", np.arange(len(value)) / self.fps, value.astype(np.float64)
+        if isinstance(value, bool):
+            raise StyleError(f"style {name}={value}: give a number, a percentile (85%) or a CSV curve, not a bool")
         if isinstance(value, (int, float)):
             return None, None, np.array([float(value)])
         text = str(value).strip()

@@ -37,7 +37,7 @@ from moglow.training.checkpoint import Checkpoint, load_checkpoint
 Speech = str | Path | np.ndarray | tuple[np.ndarray, int]
 
 
-@dataclass
+@dataclass(eq=False)
 class Generation:
     """The sampled features of one call: motion (N, T, Dm) standardised, speech (T, Da) raw,
     style (T, S) in signal units, the given root path (FB-C) or None, and the speech's
@@ -54,14 +54,16 @@ class Synthesizer:
     """Samples gestures from a checkpoint (a path or a loaded `Checkpoint`).
 
     device: torch device of the model (ConfigError if this torch cannot use it); threads:
-    torch CPU threads (None: torch's default; it is process-wide); quantize: int8 dynamic
+    torch CPU threads (None or 0: torch's default; it is process-wide); quantize: int8 dynamic
     quantisation of the conditioners' matrix products (CPU only; see
     `moglow.flows.inference`)."""
 
     def __init__(self, checkpoint: str | Path | Checkpoint, device: str | torch.device = "cpu",
                  threads: int | None = None, quantize: bool = False):
         self.device = _torch_device(device)
-        if threads is not None:
+        if threads is not None and (not isinstance(threads, numbers.Integral) or threads < 0):
+            raise ConfigError(f"threads={threads!r}: give a whole number of CPU threads, or 0 for torch's default")
+        if threads:
             torch.set_num_threads(int(threads))
         self.checkpoint = checkpoint if isinstance(checkpoint, Checkpoint) else load_checkpoint(checkpoint)
         self.source = "<Checkpoint>" if isinstance(checkpoint, Checkpoint) else str(checkpoint)
@@ -143,7 +145,14 @@ class Synthesizer:
                 "a path; train a model that takes the root as an input (moglow train CORPUS --root-control), "
                 "or omit --root"
             )
-        return root if isinstance(root, RootPath) else read_root_path(root, self.pipeline)
+        if isinstance(root, RootPath):
+            if abs(root.fps - self.fps) > 1e-9 * self.fps:
+                raise ConfigError(f"root path {root.source}: at {root.fps:g} fps; give it at the model's {self.fps:g} fps "
+                                  "(or as a CSV or BVH file, which are resampled)")
+            return root
+        if not isinstance(root, (str, Path)):
+            raise ConfigError(f"root={type(root).__name__}: give a CSV or BVH path, or a RootPath")
+        return read_root_path(root, self.pipeline)
 
     def root_features(self, path: RootPath):
         """A `Rollout` given source: the path's standardised root features of frames [start, stop)."""
@@ -179,6 +188,7 @@ class Synthesizer:
         features, seconds = self.speech_features(speech)
         plan, path = self.style_plan(style), self.root_path(root)
         frames = len(features)
+        plan.check_arrays(frames)
         style_values = plan.frames(0, frames)
         if path is not None:
             path.check_covers(frames)
@@ -237,7 +247,7 @@ class Synthesizer:
             "moglow_version": moglow.__version__,
             "checkpoint": self.source,
             "checkpoint_step": self.checkpoint.step,
-            "speech": str(speech),
+            "speech": str(speech) if isinstance(speech, (str, Path)) else "audio samples",
             "samples": samples,
             "seed": seed,
             "temperature": temperature,
