@@ -34,9 +34,9 @@ def test_presets_match_the_paper_sizes():
 
 def test_overrides_are_typed_and_checked():
     cfg = apply_overrides(PRESETS["tiny"], ["batch_size=7", "lr=1e-3", "progress_bar=false",
-                                            "style=height,speed", "accelerator=cpu", "max_steps=1e3"])
-    assert (cfg.batch_size, cfg.lr, cfg.progress_bar, cfg.style, cfg.accelerator, cfg.max_steps) == (
-        7, 1e-3, False, ("height", "speed"), "cpu", 1000)
+                                            "root_control=true", "accelerator=cpu", "max_steps=1e3"])
+    assert (cfg.batch_size, cfg.lr, cfg.progress_bar, cfg.root_control, cfg.accelerator, cfg.max_steps) == (
+        7, 1e-3, False, True, "cpu", 1000)
     with pytest.raises(ConfigError, match="valid: .*batch_size"):
         apply_overrides(cfg, ["batchsize=3"])
     with pytest.raises(ConfigError, match="whole number"):
@@ -47,6 +47,12 @@ def test_overrides_are_typed_and_checked():
         apply_overrides(cfg, ["batch_size"])
     with pytest.raises(ConfigError, match="window_frames"):
         apply_overrides(cfg, ["window_frames=4"])
+    with pytest.raises(ConfigError, match=r"'seed' = -3: must be >= 0"):
+        apply_overrides(cfg, ["seed=-3"])
+    with pytest.raises(ConfigError, match=r"--set preset: preset has its own flag: use --preset paper instead"):
+        apply_overrides(cfg, ["preset=paper"])
+    with pytest.raises(ConfigError, match=r"--set style: style has its own flag: use --style height,speed instead"):
+        apply_overrides(cfg, ["style=height,speed"])
     assert TrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
     assert parse_style(" height, speed ") == ("height", "speed") and parse_style(None) == ()
     with pytest.raises(ConfigError, match="twice"):
@@ -216,6 +222,25 @@ def test_run_errors(tiny_run, corpus, tmp_path):
         train(corpus, run, preset="paper", resume=True)
     with pytest.raises(ConfigError, match="no run to resume"):
         train(corpus, tmp_path / "none", preset="tiny", resume=True)
+    for resume in (False, True):
+        with pytest.raises(ConfigError, match=rf"--out {run / 'best.pt'} is a file; give a folder for the run"):
+            train(corpus, run / "best.pt", preset="tiny", resume=resume)
+
+
+def test_resume_refuses_a_corpus_prepared_again(tiny_run, corpus, tmp_path):
+    import shutil
+
+    from moglow.training.train import corpus_fingerprint
+
+    run = shutil.copytree(tiny_run[0], tmp_path / "run")
+    assert json.loads((run / "config.json").read_text())["corpus_sha256"] == corpus_fingerprint(corpus)
+    again = shutil.copytree(corpus, tmp_path / "again")  # as if prepared again with another split
+    manifest = json.loads((again / "manifest.json").read_text())
+    manifest["source"]["split"] = "val=001_Neutral_0_x_1_0:0-10"
+    (again / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(ConfigError, match=rf"the corpus at {again} changed since the run in {run} started "
+                                          r"\(re-prepared\?\); resume on the corpus it was trained on, or start a new run"):
+        train(again, run, overrides=["max_steps=42"], resume=True)
 
 
 def _poison_after(monkeypatch, steps: int) -> None:
@@ -308,10 +333,11 @@ def test_resume_a_run_saved_before_root_control(tiny_run, corpus, tmp_path):
 
     run = shutil.copytree(tiny_run[0], tmp_path / "old")
     saved = json.loads((run / "config.json").read_text())
-    del saved["model"]["given_dim"], saved["train"]["root_control"]
+    del saved["model"]["given_dim"], saved["train"]["root_control"], saved["corpus_sha256"]
     (run / "config.json").write_text(json.dumps(saved))
     train(corpus, run, overrides=["max_steps=42"], resume=True)
     assert load_checkpoint(run / "last.pt").step == 42
+    assert "corpus_sha256" not in json.loads((run / "config.json").read_text())  # not made up on resume
     with pytest.raises(ConfigError, match="differs from the saved one in hidden;"):
         train(corpus, run, overrides=["hidden=32", "max_steps=44"], resume=True)
 
@@ -383,6 +409,7 @@ def test_root_control_run_follows_a_given_root(full_body_corpus, corpus, data_di
 
 
 def test_training_stops_early_when_validation_stops_improving(corpus, tmp_path, monkeypatch, capsys):
+    from moglow.inspect import describe_path
     from moglow.training.callbacks import RunMonitor
 
     def worsening(self, trainer, pl_module):  # the best is the first validation, at step 10
@@ -393,8 +420,17 @@ def test_training_stops_early_when_validation_stops_improving(corpus, tmp_path, 
     train(corpus, run, preset="tiny", overrides=QUIET + ["max_steps=100", "patience=2", "checkpoint_every=50"])
     assert load_checkpoint(run / "best.pt").step == 10
     assert load_checkpoint(run / "last.pt").step == 30  # two validations (20, 30) without improvement
-    assert "stopping early at step 30" in capsys.readouterr().err
+    assert "stopping early at step 30: the validation NLL has not improved since step 10 (2 validations)" in (
+        capsys.readouterr().err)
     assert max(step for step, _ in _losses(run)) == 29
+    text = describe_path(run)
+    assert "resume.pt: stopped early at step 30: the validation NLL has not improved since step 10 (patience 2)" in text
+    assert f"`moglow train CORPUS --out {run} --resume --set patience=0` (or a larger patience)" in text
+    # Resumed with less patience: the message counts the validations since the best, not patience.
+    train(corpus, run, overrides=["patience=1"], resume=True)
+    assert "stopping early at step 40: the validation NLL has not improved since step 10 (3 validations)" in (
+        capsys.readouterr().err)
+    assert load_checkpoint(run / "last.pt").step == 40
 
 
 def test_the_progress_bar_counts_steps_of_the_run(corpus, tmp_path, capsys):

@@ -150,7 +150,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", default=None, choices=["tiny", "cpu-small", "preferred", "paper"],
                    help="model and schedule sizes (default: cpu-small; a resumed run keeps its own)")
     p.add_argument("--style", default="", help="style channels, e.g. height or height,speed,radius,symmetry")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config field")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a training config field, e.g. max_steps=2000 (preset and style have their own flags)")
     p.add_argument("--root-control", action="store_true",
                    help="full body: the root motion is an input and synthesis follows a given path (FB-C)")
     p.add_argument("--resume", action="store_true", help="carry on from the run's last checkpoint")

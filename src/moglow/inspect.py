@@ -92,15 +92,21 @@ def describe_run(run: Path) -> str:
             f"{str(m.get('conditioner', '?')).upper()} {m.get('lstm_layers', '?')} x {m.get('hidden', '?')}"
         )
     best, last, resume = (run / name for name in RUN_CHECKPOINTS)
+    steps = {}
     for path in (best, last):
         if path.is_file():
             try:
                 d = read_checkpoint_dict(path)
+                steps[path] = d["step"]
                 metrics = ", ".join(f"{k} {v:.4f}" for k, v in d["metrics"].items())
                 lines.append(f"  {path.name}: step {d['step']}" + (f", {metrics}" if metrics else ""))
             except CheckpointError as e:
                 lines.append(f"  {path.name}: unreadable: {e}")
-    if resume.is_file():
+    stopped = _early_stop(t, steps.get(best), steps.get(last))
+    if resume.is_file() and stopped:
+        lines.append(f"  {resume.name}: {stopped}; to train longer: `moglow train CORPUS --out {run} --resume "
+                     "--set patience=0` (or a larger patience)")
+    elif resume.is_file():
         lines.append(f"  {resume.name}: continue with `moglow train CORPUS --out {run} --resume` "
                      "(e.g. --set max_steps=N to train longer)")
     elif not best.is_file():
@@ -114,6 +120,19 @@ def describe_run(run: Path) -> str:
     if best.is_file():
         lines.append(f"  use: `moglow inspect {best}`, `moglow synthesize {best} SPEECH.wav --out DIR`")
     return "\n".join(lines)
+
+
+def _early_stop(train: dict, best_step, last_step) -> str:
+    """'stopped early at step S ...' if last.pt ended the run before max_steps because `patience`
+    validations had not improved on best.pt (as RunMonitor stops), else ''."""
+    patience, val_every, max_steps = (train.get(k) for k in ("patience", "val_every", "max_steps"))
+    numbers = (patience, val_every, max_steps, best_step, last_step)
+    if not all(isinstance(v, int) for v in numbers) or not patience or last_step >= max_steps:
+        return ""
+    if last_step - best_step < patience * val_every:
+        return ""
+    return (f"stopped early at step {last_step}: the validation NLL has not improved since step {best_step} "
+            f"(patience {patience})")
 
 
 def _log_summary(path: Path) -> list[str]:

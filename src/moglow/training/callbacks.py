@@ -43,12 +43,15 @@ class RunMonitor(pl.Callback):
         self.pipeline = pipeline
         self.best_nll = math.inf
         self.best_step = -1
+        self.stale = 0  # validations since the best
         self.last_metrics: dict = {}
         self.saved_step: int | None = None  # the step resume.pt holds
 
     def on_train_start(self, trainer, pl_module) -> None:
         if (self.run_dir / RESUME).exists():  # a resumed run
             self.saved_step = trainer.global_step
+            if self.stale < 0:
+                self.stale = (trainer.global_step - self.best_step) // pl_module.config.val_every
 
     def on_exception(self, trainer, pl_module, exception: BaseException) -> None:
         if trainer.is_global_zero and self.saved_step is not None:
@@ -57,11 +60,13 @@ class RunMonitor(pl.Callback):
                   file=sys.stderr)
 
     def state_dict(self) -> dict:
-        return {"best_nll": self.best_nll, "best_step": self.best_step, "last_metrics": self.last_metrics}
+        return {"best_nll": self.best_nll, "best_step": self.best_step, "stale": self.stale,
+                "last_metrics": self.last_metrics}
 
     def load_state_dict(self, state: dict) -> None:
         self.best_nll, self.best_step = float(state["best_nll"]), int(state["best_step"])
         self.last_metrics = dict(state["last_metrics"])
+        self.stale = int(state.get("stale", -1))  # -1: a resume.pt saved before the count (on_train_start)
 
     def on_train_batch_end(self, trainer, pl_module: MoGlowModule, outputs, batch, batch_idx):
         if (batch_idx + 1) % pl_module.accumulate:
@@ -72,16 +77,19 @@ class RunMonitor(pl.Callback):
             self.last_metrics = self.validate(trainer, pl_module)
             for logger in trainer.loggers:  # once, at this step (self.log would repeat it on later rows)
                 logger.log_metrics({f"val/{k}": v for k, v in self.last_metrics.items()}, step=step - 1)
+            self.stale += 1
             if self.last_metrics["nll_frame"] < self.best_nll:
-                self.best_nll, self.best_step = self.last_metrics["nll_frame"], step
+                self.best_nll, self.best_step, self.stale = self.last_metrics["nll_frame"], step, 0
                 self._save(trainer, pl_module, BEST)
             if config.dev_samples and trainer.is_global_zero:
                 self.write_samples(pl_module, step)
-            if config.patience and step - self.best_step >= config.patience * config.val_every and not final:
+            if config.patience and self.stale >= config.patience and not final:
                 final = trainer.should_stop = True  # every rank decides alike: the NLL is reduced
                 if trainer.is_global_zero:
-                    print(f"\nstopping early at step {step}: the validation NLL has not improved on step "
-                          f"{self.best_step}'s for {config.patience} validations", file=sys.stderr)
+                    print(f"\nstopping early at step {step}: the validation NLL has not improved since step "
+                          f"{self.best_step} ({self.stale} validation{'s' * (self.stale != 1)}); to train longer, "
+                          f"`moglow train CORPUS --out {self.run_dir} --resume --set patience=0` (or a larger "
+                          "patience)", file=sys.stderr)
         if step % config.checkpoint_every == 0 or final:
             self._save(trainer, pl_module, LAST)
             trainer.save_checkpoint(self.run_dir / RESUME, weights_only=False)

@@ -15,6 +15,7 @@ CPU_MICRO_BATCH = 40  # on 2 CPU cores, passes of 40 windows run as fast per win
 ACCELERATORS = ("auto", "cpu", "gpu", "cuda", "mps", "tpu")
 PRECISIONS = ("auto", "32-true", "16-mixed", "bf16-mixed", "16-true", "bf16-true", "64-true",
               "transformer-engine", "transformer-engine-float16", "32", "16", "bf16", "64")
+FLAG_FIELDS = {"preset": "--preset", "style": "--style"}  # fields set by their own flag, not by --set
 DEVICES = re.compile(r"\s*(auto|-1|0*[1-9]\d*|(\d+\s*,\s*)+(\d+)?)\s*")  # auto, all, a count or GPU ids
 
 
@@ -84,7 +85,7 @@ class TrainConfig:
             if getattr(self, name) < 1:
                 raise ConfigError(f"train config field {name!r} = {getattr(self, name)}: must be >= 1")
         for name in ("lookahead", "warmup_steps", "weight_decay", "grad_clip_value", "grad_clip_norm", "patience",
-                     "dev_samples", "dev_sample_seconds", "num_workers", "threads"):
+                     "dev_samples", "dev_sample_seconds", "seed", "num_workers", "threads"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"train config field {name!r} = {getattr(self, name)}: must be >= 0")
         if self.micro_batch < 0 or (self.micro_batch and self.batch_size % self.micro_batch):
@@ -176,6 +177,9 @@ def apply_overrides(config: TrainConfig, overrides: list[str]) -> TrainConfig:
         if not sep:
             raise ConfigError(f"--set {item!r}: expected key=value, e.g. --set batch_size=32")
         _check_keys({key: None}, f"--set {item!r}")
+        if key in FLAG_FIELDS:
+            raise ConfigError(f"--set {key}: {key} has its own flag: use {FLAG_FIELDS[key]} {text.strip() or '...'} "
+                              "instead (a resumed run keeps the one it was started with)")
         changes[key] = _parse(text.strip(), hints[key], key)
     return replace(config, **changes)
 

@@ -1,14 +1,16 @@
 """`moglow train`: fit a MoGlow on a prepared corpus; the run folder holds everything.
 
-Run folder: config.json (the final train and model configs), best.pt (lowest validation NLL)
-and last.pt (moglow checkpoints, see `checkpoint.py`), resume.pt (the full training state),
-logs/metrics.csv (and logs/tensorboard when tensorboard is installed), samples/*.bvh. A folder
-holding only what a run writes before its first checkpoint (config.json, logs) is a start that
-failed: a new run starts there again, replacing it.
+Run folder: config.json (the final train and model configs; the corpus and its fingerprint, which
+--resume checks), best.pt (lowest validation NLL) and last.pt (moglow checkpoints, see
+`checkpoint.py`), resume.pt (the full training state), logs/metrics.csv (and logs/tensorboard
+when tensorboard is installed), samples/*.bvh; docs/training.md describes them. A folder holding
+only what a run writes before its first checkpoint (config.json, logs) is a start that failed:
+a new run starts there again, replacing it.
 """
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import json
 import logging
@@ -27,6 +29,7 @@ from lightning.pytorch.loggers import TensorBoardLogger
 from torch.utils.data import Subset, default_collate
 
 from moglow.data.corpus import Corpus
+from moglow.data.manifest import MANIFEST, PIPELINE
 from moglow.data.windows import OrderedWindowDataset, WindowDataset
 from moglow.errors import CheckpointError, ConfigError
 from moglow.model.config import MoGlowConfig
@@ -39,6 +42,7 @@ from moglow.training.resume import SafeCheckpointIO, load_resume_state
 
 DEFAULT_PRESET = "cpu-small"
 CONFIG = "config.json"
+FINGERPRINT = "corpus_sha256"  # config.json's fingerprint of the corpus (corpus_fingerprint)
 RUN_FILES = (CONFIG, BEST, LAST, RESUME)
 STARTED = {CONFIG, "logs"}  # what a run holds before its first checkpoint
 FIELD_SOURCES = {"given_dim": "given_dim (--root-control)", "style_dim": "style_dim (--style)",
@@ -57,6 +61,8 @@ def train(corpus_dir: str | os.PathLike, out_dir: str | os.PathLike, preset: str
     the root motion is a model input (FB-C) rather than sampled (FB-U).
     """
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file; give a folder for the run")
     config = _run_config(out, preset, style, list(overrides), resume)
     if root_control:
         if resume and not config.root_control:
@@ -96,8 +102,9 @@ def _fit(corpus: Corpus, corpus_dir: Path, out: Path, config: TrainConfig, style
     val_windows = _validation_windows(corpus, config)
 
     start_step = 0
+    fingerprint = corpus_fingerprint(corpus_dir)
     if resume:
-        start_step = _check_resumable(out, model_config)
+        fingerprint, start_step = _check_resumable(out, corpus_dir, fingerprint, model_config)
     else:
         batch = default_collate([EpochIndexed(train_windows)[g] for g in range(config.batch_size)])
         style_t = batch["style"][..., style_columns] if style_columns else None
@@ -107,8 +114,8 @@ def _fit(corpus: Corpus, corpus_dir: Path, out: Path, config: TrainConfig, style
                   "starting it again", file=sys.stderr)
             shutil.rmtree(out / "logs" / "tensorboard", ignore_errors=True)  # metrics.csv is rewritten
     out.mkdir(parents=True, exist_ok=True)
-    _write_json(out / CONFIG, {"train": config.to_dict(), "model": model_config.to_dict(),
-                               "corpus": str(corpus_dir.resolve())})
+    saved = {"train": config.to_dict(), "model": model_config.to_dict(), "corpus": str(corpus_dir.resolve())}
+    _write_json(out / CONFIG, saved | ({FINGERPRINT: fingerprint} if fingerprint else {}))
 
     payload = {
         "pipeline": json.loads((corpus.directory / "pipeline.json").read_text()),
@@ -213,10 +220,27 @@ def _check_hardware(config: TrainConfig) -> None:
                           "transformer_engine package), which is not installed; use auto, 32-true or bf16-mixed")
 
 
-def _check_resumable(out: Path, model_config) -> int:
-    """The step resume.pt holds, after checking the corpus gives the saved model's sizes."""
+def corpus_fingerprint(corpus_dir: Path) -> str:
+    """sha256 of the corpus's manifest.json and pipeline.json (prepare writes them byte-identically
+    for the same takes and options): it changes when the corpus is prepared again differently."""
+    digest = hashlib.sha256()
+    for name in (MANIFEST, PIPELINE):
+        digest.update((corpus_dir / name).read_bytes())
+    return digest.hexdigest()
+
+
+def _check_resumable(out: Path, corpus_dir: Path, fingerprint: str, model_config) -> tuple[str | None, int]:
+    """(The saved corpus fingerprint, None for a run started before fingerprints, and the step
+    resume.pt holds), after checking the corpus is the one the run started on and gives the saved
+    model's sizes."""
     path = out / RESUME
-    saved = MoGlowConfig.from_dict(json.loads((out / CONFIG).read_text())["model"], source=str(out / CONFIG))
+    config = json.loads((out / CONFIG).read_text())
+    if config.get(FINGERPRINT, fingerprint) != fingerprint:
+        raise ConfigError(
+            f"the corpus at {corpus_dir} changed since the run in {out} started (re-prepared?); resume on the "
+            "corpus it was trained on, or start a new run with another --out"
+        )
+    saved = MoGlowConfig.from_dict(config["model"], source=str(out / CONFIG))
     if saved != model_config:
         new, old = model_config.to_dict(), saved.to_dict()
         changed = [FIELD_SOURCES.get(k, k) for k in sorted(old) if old[k] != new[k]]
@@ -224,7 +248,7 @@ def _check_resumable(out: Path, model_config) -> int:
             f"{out / CONFIG}: the resumed model differs from the saved one in {', '.join(changed)}; "
             "resume on the same corpus and without --set changes to the model"
         )
-    return int(load_resume_state(path, mmap=True)["global_step"])
+    return config.get(FINGERPRINT), int(load_resume_state(path, mmap=True)["global_step"])
 
 
 def _style_columns(names: tuple[str, ...], corpus: Corpus) -> list[int]:
