@@ -18,7 +18,8 @@ QUICK_OVERRIDES = ["max_steps=120", "val_every=20", "checkpoint_every=40"]
 
 
 def run_demo(out: Path, quick: bool = False, data: Path = SAMPLE_DATA) -> Path:
-    """Run the demo into `out`; returns the path of the comparison video."""
+    """Run the demo into `out`; returns the path of the comparison video. What an earlier run
+    left in `out` (the corpus, the trained model, the samples) is reused."""
     from moglow.data.prepare import prepare_corpus
     from moglow.render import render_files
     from moglow.synthesis import synthesize_to_dir
@@ -33,16 +34,18 @@ def run_demo(out: Path, quick: bool = False, data: Path = SAMPLE_DATA) -> Path:
     if not (corpus / "manifest.json").exists():
         prepare_corpus(takes, corpus, preset="upper-body", split=SPLIT)
     run = out / ("run-quick" if quick else "run-cpu-small")
-    overrides = QUICK_OVERRIDES if quick else []
-    checkpoint = train(corpus, run, preset="cpu-small", style=["height"], overrides=overrides, resume=False)
+    checkpoint = run / "best.pt"
+    if checkpoint.is_file():
+        print(f"reusing the model in {run} (delete {out} to train again)")
+    else:
+        train(corpus, run, preset="cpu-small", style=["height"], overrides=QUICK_OVERRIDES if quick else [])
 
     clips = []
     for level in ("15%", "85%"):
-        paths = synthesize_to_dir(
-            checkpoint, speech, out / f"samples-height-{level[:-1]}", samples=1, seed=0,
-            temperature=1.0, style={"height": level}, root=None, fps=None,
-        )
-        clips.append(next(p for p in paths if p.suffix == ".bvh"))
+        folder = out / f"samples-height-{level[:-1]}{'-quick' if quick else ''}"
+        if not (folder / "settings.json").is_file():
+            synthesize_to_dir(checkpoint, speech, folder, samples=1, seed=0, style={"height": level})
+        clips.append(folder / "sample_000.bvh")
     video = out / "demo.mp4"
     render_files(clips, video, wav=speech, labels=["hands low (15%)", "hands high (85%)"], views=("front",))
     print(f"demo video: {video}")
