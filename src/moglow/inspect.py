@@ -183,8 +183,7 @@ def _g(value) -> str:
 
 def describe_takes(folder: Path) -> str:
     """A folder of BVH and WAV files: the takes `moglow prepare` would pair and the files it would skip."""
-    from moglow.data.manifest import media_files
-    from moglow.data.takes import find_takes
+    from moglow.data.takes import find_takes, media_files
     from moglow.errors import CorpusError
 
     bvhs, wavs = media_files(folder)

@@ -10,6 +10,7 @@ import json
 import re
 from pathlib import Path
 
+from moglow.data.takes import media_files
 from moglow.errors import CorpusError
 
 FORMAT_VERSION = 1
@@ -26,16 +27,6 @@ SYNTHESIS_SETTINGS = "settings.json"
 SYNTHESIS_FEATURES = "features.npz"
 # `moglow prepare --out X` builds X in a hidden folder .X.partial-* beside it (moglow.data.prepare).
 STAGING = re.compile(r"^\.(?P<target>.+)\.partial-[^.]+$")
-
-
-def media_files(directory: Path) -> tuple[list[Path], list[Path]]:
-    """(BVH files, WAV files) where `moglow prepare` looks for takes: `motion/` and `audio/`
-    if they exist, else `directory` itself (as `moglow.data.takes.find_takes`)."""
-    def files(sub: str, suffix: str) -> list[Path]:
-        folder = directory / sub if (directory / sub).is_dir() else directory
-        return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() == suffix)
-
-    return files("motion", ".bvh"), files("audio", ".wav")
 
 
 def _run_config(directory: Path) -> dict | None:

@@ -24,20 +24,23 @@ class Take:
         return path if path.is_file() else None
 
 
-def _by_stem(folder: Path, suffix: str) -> dict[str, Path]:
-    return {p.stem: p for p in sorted(folder.iterdir()) if p.is_file() and p.suffix.lower() == suffix}
+def media_files(data_dir: Path) -> tuple[list[Path], list[Path]]:
+    """(BVH files, WAV files) of a data folder, sorted: BVH from `data_dir/motion/` if it
+    exists, else `data_dir`; WAV from `data_dir/audio/` if it exists, else `data_dir`."""
+    def files(sub: str, suffix: str) -> list[Path]:
+        folder = data_dir / sub if (data_dir / sub).is_dir() else data_dir
+        return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() == suffix)
+
+    return files("motion", ".bvh"), files("audio", ".wav")
 
 
 def find_takes(data_dir: Path) -> list[Take]:
-    """Takes of `data_dir`, sorted by name. BVH files are read from `data_dir/motion/` if it
-    exists, else `data_dir`; WAV files from `data_dir/audio/` if it exists, else `data_dir`.
-    Unpaired files are reported with a warning; a folder without any pair is a CorpusError."""
+    """Takes of `data_dir` (its `media_files`) paired by file stem, sorted by name. Unpaired
+    files are reported with a warning; a folder without any pair is a CorpusError."""
     data_dir = Path(data_dir)
     if not data_dir.is_dir():
         raise CorpusError(f"{data_dir}: no such folder; give the folder holding the BVH and WAV takes")
-    motion_dir = data_dir / "motion" if (data_dir / "motion").is_dir() else data_dir
-    audio_dir = data_dir / "audio" if (data_dir / "audio").is_dir() else data_dir
-    bvhs, wavs = _by_stem(motion_dir, ".bvh"), _by_stem(audio_dir, ".wav")
+    bvhs, wavs = ({p.stem: p for p in files} for files in media_files(data_dir))
     unpaired = sorted(
         [str(p) for stem, p in bvhs.items() if stem not in wavs]
         + [str(p) for stem, p in wavs.items() if stem not in bvhs]
