@@ -18,6 +18,7 @@ from moglow.flows import (
     cached_weights,
     data_init,
 )
+from moglow.training.precision import fast_cpu_bf16
 
 COND_DIM = 3
 
@@ -300,8 +301,20 @@ def test_cached_weights_computes_once_per_block_and_never_goes_stale():
     assert not torch.allclose(layer.reverse(x)[0], outside)
 
 
-def test_under_autocast_only_conditioners_lose_precision():
-    stack = make_layer("stack-lstm-lu", 5)
+@pytest.mark.parametrize(
+    "name",
+    [
+        "stack-mlp-lu",
+        pytest.param(
+            "stack-lstm-lu",
+            marks=pytest.mark.skipif(
+                not fast_cpu_bf16(), reason="oneDNN has no bf16 LSTM on a CPU without bf16 instructions"
+            ),
+        ),
+    ],
+)
+def test_under_autocast_only_conditioners_lose_precision(name):
+    stack = make_layer(name, 5)
     x, cond = inputs(5)
     y_full, logdet_full, _ = stack(x, cond)
     with torch.autocast("cpu", dtype=torch.bfloat16):

@@ -537,3 +537,53 @@ def test_the_progress_bar_counts_steps_of_the_run(corpus, tmp_path, capsys):
     out = capsys.readouterr().out.replace("\r", "\n")
     assert "train: 100%" in out and "12/12" in out
     assert "Epoch" not in out and "Training" not in out  # no per-epoch bars of Lightning's own
+
+
+# --- precision ---------------------------------------------------------------------------------
+
+
+def test_auto_precision_is_bf16_mixed_only_on_cpus_with_bf16_instructions(tmp_path, monkeypatch):
+    from moglow.training import precision
+
+    amx, avx2 = tmp_path / "amx", tmp_path / "avx2"
+    amx.write_text("processor\t: 0\nflags\t\t: fpu sse avx2 avx512f avx512_bf16 amx_bf16 amx_tile\n\n")
+    avx2.write_text("processor\t: 0\nflags\t\t: fpu sse avx2 fma\n\nprocessor\t: 1\nflags\t\t: fpu sse avx2 fma\n")
+    assert precision.fast_cpu_bf16(amx) and not precision.fast_cpu_bf16(avx2)
+    assert not precision.fast_cpu_bf16(tmp_path / "missing")
+    for fast, expected in ((True, "bf16-mixed"), (False, "32-true")):
+        monkeypatch.setattr(precision, "fast_cpu_bf16", lambda fast=fast: fast)
+        assert precision.resolve_precision("auto", gpu=False) == expected
+        assert precision.resolve_precision("16-mixed", gpu=False) == "16-mixed"  # as given
+    with pytest.raises(ConfigError, match="bf16-mixed: this CPU has no bfloat16 instructions"):
+        precision.check_precision("bf16-mixed", gpu=False)
+    monkeypatch.setattr(precision, "fast_cpu_bf16", lambda: True)
+    precision.check_precision("bf16-mixed", gpu=False)  # an AMX CPU runs it
+    precision.check_precision("32-true", gpu=False)
+
+
+def test_under_autocast_the_linear_dynamics_and_likelihood_stay_float32():
+    from moglow.model.config import MoGlowConfig
+
+    config = MoGlowConfig(num_steps=2, hidden=8, lstm_layers=1, tau=2, lookahead=2, conditioner="mlp")
+    model = MoGlow(replace_sized(config, linear_dynamics=True), generator=0)
+    generator = torch.Generator().manual_seed(1)
+    for parameter in [model.dynamics.weight] + [
+        step.coupling.conditioner.output_layer().weight for step in model.flow.steps
+    ]:
+        torch.nn.init.normal_(parameter, std=0.3, generator=generator)
+    motion, speech = torch.randn(3, 12, 6), torch.randn(3, 12, 4)
+    full = model.log_likelihood(motion, speech, None)
+    past = motion.unfold(1, 2, 1).transpose(-1, -2)[:, :-1]
+    mean = model.predicted(past, None)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        assert torch.equal(model.predicted(past, None), mean)  # exact: float32 with autocast off
+        mixed = model.log_likelihood(motion, speech, None)
+    assert mixed.dtype == torch.float32
+    torch.testing.assert_close(mixed, full, rtol=0.02, atol=0.5)  # only the conditioners ran in bf16
+    assert not torch.equal(mixed, full)
+
+
+def replace_sized(config, **changes):
+    from dataclasses import replace
+
+    return replace(config, **changes).sized(6, 4, 0, 0)

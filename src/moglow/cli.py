@@ -13,6 +13,7 @@ from pathlib import Path
 
 import moglow
 from moglow.errors import ConfigError, MoglowError
+from moglow.folderlock import secondary_rank
 from moglow.training.presets import MODELS
 
 PRESET_NAMES = ["tiny", "cpu-small", "preferred", "paper", "paper-full-body"]  # moglow.training.presets.PRESETS
@@ -65,7 +66,8 @@ def _train(args: argparse.Namespace) -> None:
         root_control=args.root_control,
         model=args.model,
     )
-    print(f"best checkpoint: {best}")
+    if not secondary_rank():  # the other processes of a multi-process run say nothing
+        print(f"best checkpoint: {best}")
 
 
 def _parse_style(items: list[str]) -> dict[str, str]:

@@ -96,7 +96,7 @@ def release(path: Path) -> None:
 RANK_VARIABLES = ("RANK", "LOCAL_RANK", "NODE_RANK", "SLURM_PROCID")  # set by Lightning, torchrun, SLURM
 
 
-def _secondary_rank() -> bool:
+def secondary_rank() -> bool:
     """Whether this process is a rank > 0 of a multi-process (DDP) run, launched by its rank 0."""
     return any(os.environ.get(name, "0").strip() not in ("", "0") for name in RANK_VARIABLES)
 
@@ -106,7 +106,7 @@ def folder_lock(folder: str | os.PathLike, command: str) -> Iterator[Path | None
     """Hold the lock of `folder` for the block (see `acquire`), then remove leftovers of killed
     writers (`remove_leftovers`) before the block runs. The other ranks of a multi-process
     run (RANK_VARIABLES non-zero) work under their rank 0's lock: they take none (None)."""
-    if _secondary_rank():
+    if secondary_rank():
         yield None
         return
     path = acquire(Path(folder), command)

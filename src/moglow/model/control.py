@@ -10,20 +10,35 @@ Training windows and the step-by-step sampler build it with the same `assemble` 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import torch
 
+Generators = torch.Generator | Sequence[torch.Generator] | None
 
-def drop_frames(frames: torch.Tensor, p: float, generator: torch.Generator | None = None) -> torch.Tensor:
+
+def uniform(shape: tuple[int, ...], generator: Generators, device: torch.device) -> torch.Tensor:
+    """U(0, 1) float32 samples of `shape` (B, ...): from one generator, or with a sequence of B
+    generators item b's from generator b (so an item's draws do not depend on which batch,
+    micro-batch or process it is in); on the generators' device (None: `device`)."""
+    if generator is None or isinstance(generator, torch.Generator):
+        device = generator.device if generator is not None else device
+        return torch.rand(shape, generator=generator, device=device)
+    if len(generator) != shape[0]:
+        raise ValueError(f"{len(generator)} generators for a batch of {shape[0]}")
+    return torch.stack([torch.rand(shape[1:], generator=g, device=g.device) for g in generator])
+
+
+def drop_frames(frames: torch.Tensor, p: float, generator: Generators = None) -> torch.Tensor:
     """Data dropout: zero each frame of a control block with probability p.
 
     frames: (B, N, L, D), L lags of D channels (past poses, or a speech window). One Bernoulli
-    draw per (batch, frame, lag); no rescaling (inputs are standardised, so zero is the mean).
-    The mask is drawn on the generator's device.
+    draw per (batch, frame, lag) from `generator` (see `uniform`); no rescaling (inputs are
+    standardised, so zero is the mean).
     """
     if p <= 0.0:
         return frames
-    device = generator.device if generator is not None else frames.device
-    keep = torch.rand(frames.shape[:-1] + (1,), generator=generator, device=device) >= p
+    keep = uniform(frames.shape[:-1] + (1,), generator, frames.device) >= p
     return frames * keep.to(device=frames.device, dtype=frames.dtype)
 
 
@@ -32,7 +47,7 @@ def assemble(
     speech: torch.Tensor,
     style: torch.Tensor | None,
     dropout: float = 0.0,
-    generator: torch.Generator | None = None,
+    generator: Generators = None,
 ) -> torch.Tensor:
     """Concatenate the control blocks of N frames.
 

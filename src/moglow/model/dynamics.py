@@ -25,13 +25,15 @@ def lagged_inputs(pose: torch.Tensor, style: torch.Tensor | None, tau: int) -> t
 
 def predict(dynamics: torch.nn.Linear | None, past: torch.Tensor, style: torch.Tensor | None) -> torch.Tensor | float:
     """The prediction m_t (..., P) of `dynamics` from past poses (..., tau, P) and standardised
-    style (..., S) (or None); 0 when there are no dynamics."""
+    style (..., S) (or None); 0 when there are no dynamics. Runs in the weights' precision with
+    autocast off: the flow models the residual, so m_t must be as exact as the poses."""
     if dynamics is None:
         return 0.0
     inputs = past.flatten(-2)
     if style is not None and style.shape[-1]:
         inputs = torch.cat([inputs, style.to(inputs.dtype)], dim=-1)
-    return dynamics(inputs)
+    with torch.autocast(inputs.device.type, enabled=False):
+        return dynamics(inputs.to(dynamics.weight.dtype))
 
 
 def fit_least_squares(

@@ -23,7 +23,7 @@ from torch import nn
 
 from moglow.flows import FlowStack, GaussianPrior, StudentTPrior, cached_weights, data_init
 from moglow.model.config import MoGlowConfig
-from moglow.model.control import assemble, drop_frames, window_blocks
+from moglow.model.control import Generators, assemble, drop_frames, window_blocks
 from moglow.model.dynamics import fit_least_squares, predict
 
 
@@ -94,13 +94,12 @@ class MoGlow(nn.Module):
             return None
         return (style - self.style_mean) / self.style_std
 
-    def conditioning(
-        self, motion, speech, style, dropout: bool = False, generator: torch.Generator | None = None
-    ) -> torch.Tensor:
+    def conditioning(self, motion, speech, style, dropout: bool = False, generator: Generators = None) -> torch.Tensor:
         """Controls (B, W - tau - r, C) of target frames tau .. W-r-1 of windows motion (B, W, Dm),
         speech (B, W, Da), style (B, W, S) (None or S = 0 for speech only); `dropout` applies
         data dropout (probability config.data_dropout per past pose frame, config.speech_dropout
-        per speech window frame) drawn with `generator`."""
+        per speech window frame) drawn with `generator` (one, or one per window: see
+        `moglow.model.control.uniform`)."""
         return self._control(motion, speech, style, dropout, generator)[0]
 
     def _control(self, motion, speech, style, dropout=False, generator=None):
@@ -131,7 +130,7 @@ class MoGlow(nn.Module):
         self.dynamics.bias.copy_(bias)
 
     def log_likelihood(
-        self, motion, speech, style, dropout: bool = False, generator: torch.Generator | None = None
+        self, motion, speech, style, dropout: bool = False, generator: Generators = None
     ) -> torch.Tensor:
         """log p(x_t | ...) in nats, (B, N), for frames t = tau .. W-r-1 (teacher forcing; the
         recurrent state starts from zeros at frame tau of each window)."""

@@ -1,10 +1,12 @@
 """The LightningModule: teacher-forced NLL, Adam(W) + Noam, two-stage gradient clipping.
 
-Randomness is a function of the step: the batch of optimiser step s on rank r holds dataset
-items that depend only on (seed, s, r) (`StepBatchSampler`), and the data-dropout mask of its
-micro-batch m is drawn from a generator seeded by (seed, s, r, m). Nothing random lives in
-global RNG state, so resuming from step s continues exactly, on any number of ranks. A batch
-is split into micro-batches whose gradients Lightning accumulates (accumulate_grad_batches).
+Randomness is a function of the item: optimiser step s on rank r of W trains on the global
+items (s * W + r) * B .. + B - 1 (`StepBatchSampler`), each a window that depends only on
+(seed, item), and the data-dropout masks of item g are drawn from a generator seeded by
+(seed, g) (`item_seed`). So the training is the same however a step's items are split into
+micro-batches (whose gradients Lightning accumulates) and processes: W processes with batch B
+follow one with batch W * B. Nothing random lives in global RNG state, so resuming from step s
+continues exactly.
 """
 
 from __future__ import annotations
@@ -26,13 +28,19 @@ class TrainingDiverged(MoglowError):
 
 def step_seed(seed: int, step: int, rank: int = 0, micro: int = 0, stream: int = 0) -> int:
     """A 63-bit seed mixed from non-negative (seed, step, rank, micro-batch) for random `stream`
-    (0: data dropout, 1: development samples)."""
+    (0: baselines' training noise, 1: development samples, 2: baselines' validation, 3: `item_seed`)."""
     entropy = [stream, seed, step, rank, micro]
     return int(np.random.SeedSequence(entropy).generate_state(1, np.uint64)[0] >> np.uint64(1))
 
 
+def item_seed(seed: int, item: int) -> int:
+    """The seed of global training item `item`'s data-dropout masks in a run with `seed`."""
+    return step_seed(seed, item, stream=3)
+
+
 class EpochIndexed(Dataset):
-    """Item g of a WindowDataset-like `windows` (with set_epoch) read as item g % n of epoch g // n."""
+    """Item g of a WindowDataset-like `windows` (with set_epoch) read as item g % n of epoch g // n,
+    with its global index g under 'item'."""
 
     def __init__(self, windows):
         self.windows = windows
@@ -40,7 +48,7 @@ class EpochIndexed(Dataset):
     def __getitem__(self, g: int):
         epoch, i = divmod(int(g), len(self.windows))
         self.windows.set_epoch(epoch)
-        return self.windows[i]
+        return {**self.windows[i], "item": g}
 
 
 class StepBatchSampler(Sampler):
@@ -109,9 +117,10 @@ class MoGlowModule(pl.LightningModule):
         )
 
     def training_step(self, batch, batch_idx):
-        seed = step_seed(self.config.seed, self.global_step, self.global_rank, micro=batch_idx % self.accumulate)
-        generator = torch.Generator(device=self.device).manual_seed(seed)
-        ll = self.model.log_likelihood(*self.inputs(batch), dropout=True, generator=generator)
+        generators = [
+            torch.Generator(device=self.device).manual_seed(item_seed(self.config.seed, int(g))) for g in batch["item"]
+        ]
+        ll = self.model.log_likelihood(*self.inputs(batch), dropout=True, generator=generators)
         nll_frame = -ll.mean()
         loss = nll_frame / self.model.config.pose_dim
         if self.trainer.strategy.reduce_boolean_decision(not bool(torch.isfinite(loss)), all=False):
@@ -120,10 +129,19 @@ class MoGlowModule(pl.LightningModule):
                 "The last checkpoint in the run folder is intact: lower --set lr=..., tighten "
                 "--set grad_clip_norm=..., and restart or --resume from it"
             )
-        self.log("loss", loss, prog_bar=True)
-        self.log("train/nll_frame", nll_frame)
-        self.log("lr", self.trainer.optimizers[0].param_groups[0]["lr"])
+        self.log_step_mean(batch_idx, nll_frame.detach())
         return loss
+
+    def log_step_mean(self, batch_idx: int, nll_frame: torch.Tensor) -> None:
+        """Log the optimiser step's training NLL per frame (and per channel as 'loss') once its
+        last micro-batch is done: the mean over its micro-batches and ranks, the whole batch's."""
+        first, last = batch_idx % self.accumulate == 0, (batch_idx + 1) % self.accumulate == 0
+        self.step_nll = nll_frame if first else self.step_nll + nll_frame
+        if last:
+            nll = self.step_nll / self.accumulate
+            self.log("loss", nll / self.model.config.pose_dim, prog_bar=True, sync_dist=True)
+            self.log("train/nll_frame", nll, sync_dist=True)
+            self.log("lr", self.trainer.optimizers[0].param_groups[0]["lr"])
 
     def configure_gradient_clipping(self, optimizer, gradient_clip_val=None, gradient_clip_algorithm=None):
         """Clip each gradient entry to +-grad_clip_value, then the total norm to grad_clip_norm;

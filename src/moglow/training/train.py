@@ -32,7 +32,7 @@ from moglow.data.corpus import Corpus
 from moglow.data.manifest import MANIFEST, PIPELINE
 from moglow.data.windows import OrderedWindowDataset, WindowDataset
 from moglow.errors import CheckpointError, ConfigError, WriteError
-from moglow.folderlock import folder_lock
+from moglow.folderlock import folder_lock, secondary_rank
 from moglow.formats.atomic import write_json
 from moglow.formats.layout import BEST, LAST, LOGS, METRICS, RESUME, RUN_FILES
 from moglow.formats.layout import RUN_CONFIG as CONFIG
@@ -44,6 +44,7 @@ from moglow.training import baselines
 from moglow.training.callbacks import RunMonitor, StepProgressBar
 from moglow.training.csvlog import COLUMNS, RunCSVLogger
 from moglow.training.module import EpochIndexed, MoGlowModule
+from moglow.training.precision import check_precision, resolve_precision
 from moglow.training.presets import TrainConfig, apply_overrides, parse_style, preset_config
 from moglow.training.resume import SafeCheckpointIO, load_resume_state
 
@@ -110,6 +111,7 @@ def _train(
             )
         config = replace(config, root_control=True)
     _check_hardware(config)
+    check_precision(config.precision, _uses_cuda(config))
     corpus = Corpus.load(corpus_dir)
     style_columns = _style_columns(config.style, corpus)
     threads = torch.get_num_threads()
@@ -156,23 +158,12 @@ def _fit(
     fingerprint = corpus_fingerprint(corpus_dir)
     if resume:
         fingerprint, start_step = _check_resumable(out, corpus_dir, fingerprint, model_config)
-    else:
-        if not baseline:
-            _data_init(model, corpus, train_windows, config, style_columns)
-        if (out / CONFIG).exists():  # a start that saved no checkpoint, or was killed saving it (_check_new_run)
-            saved = [name for name in (BEST, LAST) if (out / name).exists()]
-            state = (
-                f"was stopped while saving its first checkpoint ({', '.join(saved)}, no {RESUME})"
-                if saved
-                else f"stopped before its first checkpoint ({CONFIG}, logs)"
-            )
-            print(f"note: {out} holds a run that {state}; starting it again", file=sys.stderr)
-            for name in saved:
-                (out / name).unlink()
-            shutil.rmtree(out / "logs" / "tensorboard", ignore_errors=True)  # metrics.csv is rewritten
-    out.mkdir(parents=True, exist_ok=True)
-    saved = {"train": config.to_dict(), "model": model_config.to_dict(), "corpus": str(corpus_dir.resolve())}
-    write_json(out / CONFIG, saved | ({FINGERPRINT: fingerprint} if fingerprint else {}))
+    elif not secondary_rank():
+        _restart_failed_start(out)
+    if not secondary_rank():
+        out.mkdir(parents=True, exist_ok=True)
+        saved = {"train": config.to_dict(), "model": model_config.to_dict(), "corpus": str(corpus_dir.resolve())}
+        write_json(out / CONFIG, saved | ({FINGERPRINT: fingerprint} if fingerprint else {}))
 
     payload = {
         "pipeline": json.loads((corpus.directory / PIPELINE).read_text()),
@@ -183,21 +174,50 @@ def _fit(
     monitor = (baselines.BaselineMonitor if baseline else RunMonitor)(
         out, payload, val_windows, _dev_inputs(corpus, config), corpus.pipeline
     )
-    gpu = config.accelerator in ("auto", "gpu", "cuda") and torch.cuda.is_available()
+    gpu = _uses_cuda(config)
     module = (baselines.BaselineModule if baseline else MoGlowModule)(
         model, config, train_windows, style_columns, config.micro_batch_size(gpu), start_step
     )
     columns = baselines.COLUMNS if baseline else COLUMNS
     trainer = _trainer(out, config, monitor, start_step, gpu, module.accumulate, columns)
+    if not config.threads and not gpu and trainer.num_devices > 1:  # CPU processes share the cores
+        torch.set_num_threads(max(1, torch.get_num_threads() // trainer.num_devices))
+    if not resume and not baseline:  # every rank alike, on the first step's batches of all ranks
+        _data_init(
+            model, corpus, train_windows, config.batch_size * trainer.num_devices * trainer.num_nodes, style_columns
+        )
     trainer.fit(module, ckpt_path=out / RESUME if resume else None, weights_only=True)
     return out / BEST
 
 
-def _data_init(model: MoGlow, corpus: Corpus, train_windows, config: TrainConfig, style_columns: list[int]) -> None:
+def _uses_cuda(config: TrainConfig) -> bool:
+    """Whether the run trains on CUDA GPUs (accelerator auto, gpu or cuda, and one is there)."""
+    return config.accelerator in ("auto", "gpu", "cuda") and torch.cuda.is_available()
+
+
+def _restart_failed_start(out: Path) -> None:
+    """Clear what a start that saved no checkpoint left in `out` (`_check_new_run` allowed it)."""
+    if not (out / CONFIG).exists():
+        return
+    saved = [name for name in (BEST, LAST) if (out / name).exists()]
+    state = (
+        f"was stopped while saving its first checkpoint ({', '.join(saved)}, no {RESUME})"
+        if saved
+        else f"stopped before its first checkpoint ({CONFIG}, logs)"
+    )
+    print(f"note: {out} holds a run that {state}; starting it again", file=sys.stderr)
+    for name in saved:
+        (out / name).unlink()
+    shutil.rmtree(out / "logs" / "tensorboard", ignore_errors=True)  # metrics.csv is rewritten
+
+
+def _data_init(model: MoGlow, corpus: Corpus, train_windows, windows: int, style_columns: list[int]) -> None:
     """MoGlow's data-dependent initialisation: the linear dynamics by least squares on the whole
-    training split (when the model has them), then ActNorm on the first training batch's residuals."""
+    training split (when the model has them), then ActNorm on the residuals of the first
+    `windows` training windows (the first step's batches of all processes, so that one process
+    with batch 2B starts where two with batch B do)."""
     model.fit_dynamics(_train_sequences(corpus, style_columns))
-    batch = default_collate([EpochIndexed(train_windows)[g] for g in range(config.batch_size)])
+    batch = default_collate([EpochIndexed(train_windows)[g] for g in range(windows)])
     style_t = batch["style"][..., style_columns] if style_columns else None
     model.data_init(batch["motion"], batch["speech"], style_t)
 
@@ -235,7 +255,8 @@ def _run_config(
 ) -> TrainConfig:
     """The new run's config (preset, style, model, overrides), or the resumed run's saved one."""
     if not resume:
-        _check_new_run(out)
+        if not secondary_rank():  # the other ranks start once rank 0 has checked and written the folder
+            _check_new_run(out)
         config = preset_config(preset or DEFAULT_PRESET)
         config = replace(config, style=parse_style(style), model=model or "moglow")
         return baselines.resolved(apply_overrides(config, overrides))
@@ -463,9 +484,6 @@ def _trainer(
     columns: tuple[str, ...] = COLUMNS,
 ) -> pl.Trainer:
     _quiet_lightning()
-    precision = config.precision
-    if precision == "auto":
-        precision = "bf16-mixed" if gpu and torch.cuda.is_bf16_supported() else "32-true"
     loggers = [RunCSVLogger(out / LOGS / METRICS, start_step, columns)]
     if importlib.util.find_spec("tensorboard") is not None:
         loggers.append(TensorBoardLogger(out / LOGS, name="", version="tensorboard"))
@@ -474,7 +492,7 @@ def _trainer(
         accelerator=config.accelerator,
         devices=config.devices,
         num_nodes=config.num_nodes,
-        precision=precision,
+        precision=resolve_precision(config.precision, gpu),
         max_steps=config.max_steps,
         max_epochs=-1,
         accumulate_grad_batches=accumulate,
