@@ -37,7 +37,7 @@ from moglow.synthesis.speech_stream import StreamingSpeechFeatures
 from moglow.training.presets import PRESETS
 
 FPS = 20.0
-MOTION_DIM = 42  # upper body: 14 joints below the hips, 3 exponential-map channels each
+MOTION_DIM = 45  # the paper's shape: zeggs-067's upper body, 15 joints of 3 exponential-map channels
 SPEECH_DIM = 27
 STYLE_DIM = 1
 

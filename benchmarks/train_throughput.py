@@ -1,18 +1,21 @@
 """Training throughput and peak memory of MoGlow presets on CPU (or GPU with --accelerator).
 
-    .venv/bin/python benchmarks/train_throughput.py [--presets preferred,cpu-small]
-        [--threads 2] [--steps 3] [--warmup 1] [--window 95] [--batch N] [--corpus CORPUS]
+    .venv/bin/python benchmarks/train_throughput.py [--presets preferred] [--threads 2]
+        [--steps 3] [--warmup 1] [--window 120] [--batch 80] [--corpus CORPUS]
         [--set key=value ...] [--accelerator cpu]
 
-Each preset runs in its own process (so peak memory is its own): the real Lightning training
-loop (MoGlowModule: data dropout, teacher-forced NLL, value + norm clipping, Adam, Noam) on
-windows of a corpus (by default zeggs-9j, prepared into a temporary folder: 24 motion, 27
-speech channels, speech only). It times `--steps` optimiser steps after `--warmup` and
-reports the fastest (the least disturbed by other processes) and the median, as
+The defaults are the paper's shapes: zeggs-067's upper body (45 pose channels, 27 mel bands,
+prepared into a temporary folder), K = 16, H = 512, 2 LSTM layers, tau 5, r 20 (`preferred`),
+batch 80, windows of 120 frames, of which 95 are scored. Each preset runs in its own process
+(so peak memory is its own): the real Lightning training loop (MoGlowModule: data dropout,
+teacher-forced NLL, value + norm clipping, Adam, Noam) at the run's precision (`--set
+precision=...`; auto: bf16-mixed where the hardware runs bfloat16 fast). It times `--steps`
+optimiser steps after `--warmup` and reports the fastest (the least disturbed by other
+processes) and the median, as
 
-    window frames/s = batch x window frames / seconds per step, and
-    predicted frames/s = batch x (window - tau - r) / seconds per step (the teacher-forced
-    frames that carry the loss);
+    scored frames/s = batch x (window - tau - r) / seconds per step (the teacher-forced frames
+    that carry the loss: the unit to compare), and
+    window frames/s = batch x window frames / seconds per step;
 
 peak memory is the process's maximum resident set size. Prints a Markdown table.
 """
@@ -29,7 +32,7 @@ import tempfile
 import time
 from pathlib import Path
 
-DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "zeggs-9j"
+DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "zeggs-067"
 
 
 def run_one(args) -> dict:
@@ -41,6 +44,7 @@ def run_one(args) -> dict:
     from moglow.data.windows import WindowDataset
     from moglow.model.moglow import MoGlow
     from moglow.training.module import MoGlowModule
+    from moglow.training.precision import check_precision, resolve_precision
     from moglow.training.presets import apply_overrides, preset_config
 
     torch.set_num_threads(args.threads)
@@ -53,7 +57,10 @@ def run_one(args) -> dict:
     dims = corpus.dims()
     model_config = config.model_config(dims["motion"], dims["speech"], 0)
     windows = WindowDataset(corpus, "train", config.window_frames, 0)
-    micro = config.micro_batch_size(gpu=args.accelerator == "gpu")
+    gpu = args.accelerator == "gpu"
+    check_precision(config.precision, gpu)
+    precision = resolve_precision(config.precision, gpu)
+    micro = config.micro_batch_size(gpu)
     model = MoGlow(model_config, generator=0)
     norm = corpus.manifest["normalisation"]["speech"]
     model.set_normalisation(norm["mean"], norm["std"])
@@ -84,7 +91,7 @@ def run_one(args) -> dict:
         num_sanity_val_steps=0,
         callbacks=[clock],
         use_distributed_sampler=False,
-        precision="bf16-mixed" if args.accelerator == "gpu" else "32-true",
+        precision=precision,
     )
     trainer.fit(module)
     timed = [b - a for a, b in zip([start, *clock.ends], clock.ends)][args.warmup :]
@@ -92,6 +99,7 @@ def run_one(args) -> dict:
     best, median = min(timed), statistics.median(timed)
     return {
         "preset": args.one,
+        "precision": precision,
         "batch": config.batch_size,
         "micro_batch": micro,
         "window": window,
@@ -100,20 +108,20 @@ def run_one(args) -> dict:
         "seconds_per_step_best": best,
         "seconds_per_step_median": median,
         "window_frames_per_s": config.batch_size * window / best,
-        "predicted_frames_per_s": config.batch_size * predicted / best,
+        "scored_frames_per_s": config.batch_size * predicted / best,
         "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6,
     }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--presets", default="preferred,cpu-small")
+    parser.add_argument("--presets", default="preferred")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--steps", type=int, default=3)
     parser.add_argument("--warmup", type=int, default=1)
-    parser.add_argument("--window", type=int, default=95)
-    parser.add_argument("--batch", type=int, default=0, help="batch size (default: the preset's)")
-    parser.add_argument("--corpus", type=Path, help="a prepared corpus (default: zeggs-9j, prepared here)")
+    parser.add_argument("--window", type=int, default=120)
+    parser.add_argument("--batch", type=int, default=80, help="batch size (0: the preset's)")
+    parser.add_argument("--corpus", type=Path, help="a prepared corpus (default: zeggs-067 upper body, prepared here)")
     parser.add_argument("--set", action="append", default=[], help="TrainConfig override key=value")
     parser.add_argument("--accelerator", default="cpu")
     parser.add_argument("--one", help=argparse.SUPPRESS)
@@ -126,7 +134,7 @@ def main() -> None:
         if args.corpus is None:
             from moglow.data.prepare import prepare_corpus
 
-            args.corpus = prepare_corpus(DATA, Path(tmp) / "corpus", progress=False)
+            args.corpus = prepare_corpus(DATA, Path(tmp) / "corpus", progress=False)  # upper body
         rows = []
         for preset in args.presets.split(","):
             command = [
@@ -155,15 +163,15 @@ def main() -> None:
             rows.append(json.loads(out.strip().splitlines()[-1]))
 
     print(
-        "| preset | batch (micro) x window | threads | parameters | s/step (best, median) | window frames/s | "
-        "predicted frames/s | peak RSS |"
+        "| preset | precision | batch (micro) x window | threads | parameters | s/step (best, median) | "
+        "scored frames/s | window frames/s | peak RSS |"
     )
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
         print(
-            f"| {r['preset']} | {r['batch']} ({r['micro_batch']}) x {r['window']} | {r['threads']} | {r['parameters'] / 1e6:.1f} M | "
-            f"{r['seconds_per_step_best']:.2f}, {r['seconds_per_step_median']:.2f} | {r['window_frames_per_s']:.0f} | "
-            f"{r['predicted_frames_per_s']:.0f} | {r['peak_rss_gb']:.2f} GB |"
+            f"| {r['preset']} | {r['precision']} | {r['batch']} ({r['micro_batch']}) x {r['window']} | {r['threads']} | "
+            f"{r['parameters'] / 1e6:.1f} M | {r['seconds_per_step_best']:.2f}, {r['seconds_per_step_median']:.2f} | "
+            f"**{r['scored_frames_per_s']:.0f}** | {r['window_frames_per_s']:.0f} | {r['peak_rss_gb']:.2f} GB |"
         )
 
 
