@@ -140,15 +140,15 @@ def test_style_and_root_control_are_refused_before_anything_is_written(corpus, t
     assert code == 2 and "Traceback" not in err
     assert "--style height: the cvae baseline takes speech only" in err and "omit --style" in err
     assert not out.exists()
-    with pytest.raises(ConfigError, match="--root-control: the lstm baseline"):
+    with pytest.raises(ConfigError, match="`root_control=True`: the lstm baseline"):
         train(corpus, out, preset="tiny", model="lstm", root_control=True)
-    with pytest.raises(ConfigError, match="--set model: model has its own flag: use --model"):
+    with pytest.raises(ConfigError, match="override 'model=lstm': model is an argument of its own: give `model=lstm`"):
         train(corpus, out, preset="tiny", overrides=["model=lstm"])
     assert not out.exists()
 
 
 def test_resume_keeps_the_model(corpus, runs, tmp_path):
-    with pytest.raises(ConfigError, match="trains 'lstm'; omit --model when resuming"):
+    with pytest.raises(ConfigError, match="trains 'lstm'; omit `model` when resuming"):
         train(corpus, runs / "lstm", resume=True, model="arp")
     with pytest.raises(ConfigError, match="already holds a training run"):
         train(corpus, runs / "lstm", preset="tiny", model="lstm")
@@ -162,12 +162,12 @@ def test_synthesis_refuses_what_a_baseline_cannot_do(runs, speech, tmp_path):
         synthesizer.generate(speech, style={"height": "85%"})
     with pytest.raises(ConfigError, match="does not stream"):
         synthesizer.stream()
-    with pytest.raises(ConfigError, match="omit --quantize"):
+    with pytest.raises(ConfigError, match="omit `quantize`"):
         Synthesizer(runs / "arp" / "best.pt", quantize=True)
 
 
 def test_baseline_config_checks():
-    with pytest.raises(ConfigError, match="--model rnn: use one of moglow, lstm, cvae, arp"):
+    with pytest.raises(ConfigError, match="`model=rnn`: use one of moglow, lstm, cvae, arp"):
         TrainConfig(model="rnn")
     with pytest.raises(ConfigError, match="arp needs windows of at least speech_context = 61"):
         apply_overrides(replace(PRESETS["cpu-small"], model="arp"), ["window_frames=40"])

@@ -82,7 +82,7 @@ def test_train_on_a_folder_of_takes_says_to_prepare_it(tmp_path):
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert (
         f"{ZEGGS_9J} is a folder of takes (2 BVH and 2 WAV files), not a corpus: prepare a corpus from it "
-        f"with `moglow prepare {ZEGGS_9J} --out CORPUS`" in r.stderr
+        f"(moglow prepare {ZEGGS_9J})" in r.stderr
     )
     assert not (tmp_path / "run").exists()
 
@@ -98,5 +98,5 @@ def test_train_with_a_bad_accelerator_is_a_one_line_error_before_anything_is_wri
 def test_train_on_gpu_without_one_is_a_one_line_error_before_anything_is_written(tmp_path):
     r = moglow("train", ZEGGS_9J, "--out", tmp_path / "ra", "--preset", "tiny", "--set", "accelerator=gpu")
     assert r.returncode == 2 and "Traceback" not in r.stderr
-    assert "--set accelerator=gpu: no CUDA GPU is available" in r.stderr and "accelerator=cpu or auto" in r.stderr
+    assert "--set accelerator=gpu: no CUDA GPU is available" in r.stderr and "--set accelerator=cpu" in r.stderr
     assert not (tmp_path / "ra").exists()

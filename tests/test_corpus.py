@@ -152,7 +152,7 @@ def test_load_refuses_other_format_versions(tmp_path):
     _, manifest = synthetic_corpus(tmp_path, {"a": (10, "train")})
     manifest["format_version"] = FORMAT_VERSION + 1
     (tmp_path / "manifest.json").write_text(json.dumps(manifest))
-    with pytest.raises(CorpusError, match=r"format_version 2.*re-run `moglow prepare"):
+    with pytest.raises(CorpusError, match=r"format_version 2.*re-run moglow prepare"):
         Corpus.load(tmp_path)
 
 
@@ -236,7 +236,7 @@ NOT_CORPORA = {  # name: (files, what the message must say)
     "takes": (
         {"a.bvh": "", "a.wav": "", "b.bvh": ""},
         r"takes is a folder of takes \(2 BVH and 1 WAV files\), not a corpus: prepare a corpus from it "
-        r"with `moglow prepare \S*takes --out CORPUS`",
+        r"\(moglow prepare \S*takes\)",
     ),
     "split-takes": ({"motion/a.bvh": "", "audio/a.wav": "", "audio/b.wav": ""}, r"a folder of takes \(1 BVH and 2 WAV"),
     "started-run": (
@@ -260,7 +260,7 @@ NOT_CORPORA = {  # name: (files, what the message must say)
     "other": (
         {"notes.txt": "", "sub/x": ""},
         r"other is not a moglow corpus \(no manifest\.json; it holds notes\.txt, sub/\); give a folder "
-        r"written by `moglow prepare DATA_DIR --out CORPUS`",
+        r"written by moglow prepare \(its `out`\)",
     ),
 }
 
@@ -271,7 +271,7 @@ def test_a_folder_that_is_not_a_corpus_is_named_for_what_it_is(tmp_path):
         with pytest.raises(CorpusError, match=message) as error:
             Corpus.load(folder)
         assert "incomplete" not in str(error.value) and "interrupted" not in str(error.value), name
-        assert f"--out {folder}" not in str(error.value), name  # never: write a corpus into it
+        assert f"`out={folder}`" not in str(error.value), name  # never: write a corpus into it
         with pytest.raises(CorpusError, match=message):
             describe_corpus(folder)
 
@@ -280,22 +280,22 @@ def test_only_an_interrupted_preparation_is_called_incomplete(tmp_path):
     empty = _folder(tmp_path, "empty", {})
     with pytest.raises(
         CorpusError,
-        match=rf"{empty} is empty, not a moglow corpus; make one with `moglow prepare "
-        rf"DATA_DIR --out {empty}`",
+        match=rf"{empty} is empty, not a moglow corpus; make one with moglow prepare "
+        rf"\(`out={empty}`\)",
     ):
         Corpus.load(empty)
     half = _folder(tmp_path, "half", {"pipeline.json": "{}", "arrays/a.phase0.npz": "", "README": ""})
     with pytest.raises(
         CorpusError,
         match=r"manifest\.json is missing: \S*half is an incomplete corpus \(it holds "
-        r"arrays/, pipeline\.json but no manifest\.json.*re-run `moglow prepare "
-        rf"DATA_DIR --out {half}`",
+        r"arrays/, pipeline\.json but no manifest\.json.*re-run moglow prepare "
+        rf"\(`out={half}`\)",
     ):
         Corpus.load(half)
     # What `moglow prepare --out c` leaves when it is killed: a hidden staging folder beside c.
     staging = _folder(tmp_path, ".c.partial-k3x9", {"arrays/a.phase0.npz": ""})
     target = tmp_path / "c"
-    fix = rf"re-run `moglow prepare DATA_DIR --out {target}`"
+    fix = rf"re-run moglow prepare \(`out={target}`\)"
     with pytest.raises(
         CorpusError,
         match=rf"{staging} is the temporary folder of an interrupted `moglow prepare`, "
@@ -311,7 +311,7 @@ def test_only_an_interrupted_preparation_is_called_incomplete(tmp_path):
     with pytest.raises(
         CorpusError,
         match=rf"{tmp_path / 'd'}: no such corpus folder; make one with "
-        rf"`moglow prepare DATA_DIR --out {tmp_path / 'd'}`",
+        rf"moglow prepare \(`out={tmp_path / 'd'}`\)",
     ):
         Corpus.load(tmp_path / "d")
     (tmp_path / "file.txt").write_text("")

@@ -387,7 +387,7 @@ def test_a_half_written_folder_is_refused(tmp_path, two_takes):
     half = tmp_path / "half"
     (half / "arrays").mkdir(parents=True)
     (half / "pipeline.json").write_bytes((out / "pipeline.json").read_bytes())
-    with pytest.raises(CorpusError, match="incomplete corpus.*re-run `moglow prepare"):
+    with pytest.raises(CorpusError, match="incomplete corpus.*re-run moglow prepare"):
         Corpus.load(half)
 
 

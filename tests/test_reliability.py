@@ -207,7 +207,7 @@ def test_a_full_disk_during_train_names_the_file_and_keeps_the_run(corpus, tmp_p
     assert f"moglow train: error: {run / 'best.pt'}: cannot be written (the write failed with " in err
     assert (
         f"MiB free on its disk: is the disk full?); best.pt is as it was before. The run's other files in "
-        f"{run} are intact: free some space, then continue with `moglow train CORPUS --out {run} --resume`" in err
+        f"{run} are intact: free some space, then continue it (--resume)" in err
     )
     after = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
     assert after.keys() == before.keys() | {"config.json"} and after["best.pt"] == before["best.pt"]
@@ -318,7 +318,7 @@ def test_a_negative_lr_is_named_as_lr(corpus, tmp_path):
     with pytest.raises(
         ConfigError,
         match=r"train config field 'lr' = -1\.0: must be > 0 \(a learning rate, e\.g\. "
-        r"--set lr=2e-3\)",
+        r"`lr=2e-3`\)",
     ):
         train(corpus, tmp_path / "run", preset="tiny", overrides=["lr=-1"])
     with pytest.raises(ConfigError, match=r"lr_floor = 0\.5 \(the floor of the decay\) must not exceed lr = 0\.1"):

@@ -203,7 +203,7 @@ def test_bad_outputs_and_options_are_config_errors(take_9j, tmp_path):
         render_video([take_9j], blocker / "clip.mp4", progress=False)  # its folder is a file
     with pytest.raises(ConfigError, match=r"clip\.avi"):
         render_video([take_9j], tmp_path / "clip.avi", progress=False)
-    with pytest.raises(ConfigError, match=r"^labels=a,b: 2 labels for 1 motions") as info:
+    with pytest.raises(ConfigError, match=r"^`labels=a,b`: 2 labels for 1 motions") as info:
         render_video([take_9j], tmp_path / "clip.mp4", labels=["a", "b"], progress=False)
     from moglow.cli import error_message
 

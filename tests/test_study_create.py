@@ -126,7 +126,7 @@ def test_create_errors(tmp_path, capsys):
     assert main(args + ["--clip-seconds", "10"]) == 2
     assert "--clip-seconds 10: longer than the shared takes" in capsys.readouterr().err
     assert main(args + ["--question", "nice"]) == 2
-    assert "--question 'nice'" in capsys.readouterr().err
+    assert "--question nice: use" in capsys.readouterr().err
     assert main(args + ["--bottom-line", "MG=nothere.pt", "--clip-seconds", "1.5"]) == 2
     assert "no such checkpoint" in capsys.readouterr().err
     assert main(args + ["--training", "-1"]) == 2

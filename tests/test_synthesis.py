@@ -218,7 +218,7 @@ def test_user_errors(checkpoint_path, synth, tmp_path):
             synth.synthesize(speech_clip(seconds=1.0), **bad)
     taken = tmp_path / "taken"
     taken.write_text("mine")
-    with pytest.raises(ConfigError, match="taken: is a file"):
+    with pytest.raises(ConfigError, match="taken`: is a file"):
         synth.synthesize_to_dir(speech_clip(seconds=1.0), taken)
     assert taken.read_text() == "mine"
     old = read_checkpoint_dict(checkpoint_path)
@@ -260,14 +260,14 @@ def test_integer_and_channels_first_speech_arrays_are_refused(synth, speech, mat
 @pytest.mark.parametrize(
     "device, available, match",
     [
-        ("gpu", {}, "device 'gpu' is not a torch device; use e.g. cpu, cuda, cuda:1 or mps"),
-        ("cuda", {"cuda": False}, "device 'cuda': no CUDA GPU is available to this torch"),
+        ("gpu", {}, "`device=gpu`: not a torch device; use e.g. cpu, cuda, cuda:1 or mps"),
+        ("cuda", {"cuda": False}, "`device=cuda`: no CUDA GPU is available to this torch"),
         (
             "cuda:1",
             {"cuda": True},
-            "device 'cuda:1': this machine has 1 CUDA GPU (cuda:0); use one of them or --device cpu",
+            "`device=cuda:1`: this machine has 1 CUDA GPU (cuda:0); use one of them or `device=cpu`",
         ),
-        ("mps", {"mps": False}, "device 'mps': no Apple MPS GPU is available to this torch"),
+        ("mps", {"mps": False}, "`device=mps`: no Apple MPS GPU is available to this torch"),
     ],
     ids=["unparsable", "no-cuda", "cuda-index", "no-mps"],
 )
@@ -279,7 +279,7 @@ def test_unusable_devices_are_config_errors_naming_the_fix(checkpoint_path, monk
         monkeypatch.setattr(torch.backends.mps, "is_available", lambda: available["mps"])
     with pytest.raises(ConfigError, match=re.escape(match)) as error:
         Synthesizer(checkpoint_path, device=device)
-    assert "gpu" in device or "--device cpu" in str(error.value)
+    assert "gpu" in device or "`device=cpu`" in str(error.value)
 
 
 def test_8khz_speech_warns_once_naming_the_file(synth, tmp_path):
@@ -416,13 +416,13 @@ def test_root_paths_go_with_root_control_models_only(full_body, root_control, tm
     from moglow.cli import error_message
 
     path = write(tmp_path / "walk.csv", "0,0,0,0\n3,10,0,0\n")
-    with pytest.raises(ConfigError, match=r"^root=\S*walk.csv: .*FB-U.*--root-control") as info:
+    with pytest.raises(ConfigError, match=r"^`root=\S*walk.csv`: .*FB-U.*`root_control=True`") as info:
         full_body.generate(speech_clip("full", seconds=1.0), root=str(path))
     # the library names its argument; the command line says it by its flag
     assert info.value.field == "root" and error_message(info.value).startswith(f"--root {path}: ")
-    with pytest.raises(ConfigError, match="FB-C.*give one as root") as info:
+    with pytest.raises(ConfigError, match="FB-C.*give one as `root`") as info:
         root_control.generate(speech_clip("full", seconds=1.0))
-    assert error_message(info.value).endswith("a reference BVH (--root)")
+    assert "give one as --root, a CSV" in error_message(info.value)
     with pytest.raises(ConfigError, match="short.csv"):  # a stream longer than the path
         stream = root_control.stream(root=str(write(tmp_path / "short.csv", "0,0,0,0\n1,10,0,0\n")), sample_rate=16000)
         stream.push(np.zeros(16000 * 2, np.float32))

@@ -34,7 +34,7 @@ def test_a_folder_with_files_is_refused_and_left_alone(tmp_path):
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     with pytest.raises(
         ConfigError,
-        match=r"takes: the folder already holds features.npz, sample_000.bvh, "
+        match=r"takes`: the folder already holds features.npz, sample_000.bvh, "
         r"sample_001.bvh and 1 more; give a new or empty folder",
     ):
         _write(out)

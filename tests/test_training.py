@@ -71,9 +71,9 @@ def test_overrides_are_typed_and_checked():
         apply_overrides(cfg, ["window_frames=4"])
     with pytest.raises(ConfigError, match=r"'seed' = -3: must be >= 0"):
         apply_overrides(cfg, ["seed=-3"])
-    with pytest.raises(ConfigError, match=r"--set preset: preset has its own flag: use --preset paper instead"):
+    with pytest.raises(ConfigError, match=r"'preset=paper': preset is an argument of its own: give `preset=paper`"):
         apply_overrides(cfg, ["preset=paper"])
-    with pytest.raises(ConfigError, match=r"--set style: style has its own flag: use --style height,speed instead"):
+    with pytest.raises(ConfigError, match=r"style is an argument of its own: give `style=height,speed` instead"):
         apply_overrides(cfg, ["style=height,speed"])
     assert TrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
     # The model's fields are flat keys too, student_t_dof included; the model config gets them.
@@ -268,7 +268,7 @@ def test_run_errors(tiny_run, corpus, tmp_path):
     with pytest.raises(ConfigError, match="no run to resume"):
         train(corpus, tmp_path / "none", preset="tiny", resume=True)
     for resume in (False, True):
-        with pytest.raises(ConfigError, match=rf"--out {run / 'best.pt'} is a file; give a folder for the run"):
+        with pytest.raises(ConfigError, match=rf"`out={run / 'best.pt'}`: is a file; give a folder for the run"):
             train(corpus, run / "best.pt", preset="tiny", resume=resume)
 
 
@@ -313,19 +313,19 @@ def test_a_run_without_an_available_accelerator_writes_nothing(corpus, tmp_path,
     for accelerator in ("gpu", "cuda"):
         with pytest.raises(
             ConfigError,
-            match=rf"--set accelerator={accelerator}: no CUDA GPU is available .*"
-            r"use --set accelerator=cpu or auto",
+            match=rf"`accelerator={accelerator}`: no CUDA GPU is available .*"
+            r"use `accelerator=cpu` or `accelerator=auto`",
         ):
             train(corpus, out, preset="tiny", overrides=[f"accelerator={accelerator}"])
-    with pytest.raises(ConfigError, match=r"--set devices=0,1: on CPU, devices is a number of processes"):
+    with pytest.raises(ConfigError, match=r"`devices=0,1`: on CPU, devices is a number of processes"):
         train(corpus, out, preset="tiny", overrides=["devices=0,1"])
     if importlib.util.find_spec("transformer_engine") is None:
-        with pytest.raises(ConfigError, match=r"--set precision=transformer-engine: needs NVIDIA Transformer Engine"):
+        with pytest.raises(ConfigError, match=r"`precision=transformer-engine`: needs NVIDIA Transformer Engine"):
             train(corpus, out, preset="tiny", overrides=["precision=transformer-engine"])
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
     monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
     for devices in ("2", "0,1"):
-        with pytest.raises(ConfigError, match=rf"--set devices={devices}: this machine has 1 CUDA GPU \(id 0\)"):
+        with pytest.raises(ConfigError, match=rf"`devices={devices}`: this machine has 1 CUDA GPU \(id 0\)"):
             train(corpus, out, preset="tiny", overrides=["accelerator=gpu", f"devices={devices}"])
     assert not out.exists()
 
@@ -341,7 +341,7 @@ def test_a_run_that_saved_no_checkpoint_starts_again(corpus, tmp_path, monkeypat
     with pytest.raises(
         CheckpointError,
         match=r"resume\.pt is missing: the run stopped before its first checkpoint; "
-        "start it again without --resume",
+        "start it again without `resume`",
     ):
         train(corpus, run, resume=True)
     monkeypatch.undo()
@@ -358,7 +358,7 @@ def test_a_run_that_saved_no_checkpoint_starts_again(corpus, tmp_path, monkeypat
     with pytest.raises(
         CheckpointError,
         match=r"resume\.pt is missing: the run stopped while saving its first "
-        r"checkpoint \(best\.pt, last\.pt\); start it again without --resume",
+        r"checkpoint \(best\.pt, last\.pt\); start it again without `resume`",
     ):
         train(corpus, run, resume=True)
     (run / ".last.pt.999999999.tmp").write_bytes(b"cut short")  # what the killed save left
@@ -379,7 +379,7 @@ def test_a_run_that_saved_no_checkpoint_starts_again(corpus, tmp_path, monkeypat
         ConfigError,
         match=rf"{run} holds best\.pt of a run that saved no resume\.pt, so it cannot be "
         rf"resumed: synthesize from {run / 'best.pt'}, or start a new run with "
-        "another --out",
+        "another `out`",
     ):
         train(corpus, run, preset="tiny")
     with pytest.raises(
@@ -501,7 +501,7 @@ def test_root_control_run_follows_a_given_root(full_body_corpus, corpus, data_di
     train(full_body_corpus, tmp_path / "fbu", preset="tiny", overrides=QUIET + ["max_steps=10"])
     with pytest.raises(ConfigError, match="FB-U"):
         train(full_body_corpus, tmp_path / "fbu", resume=True, root_control=True)
-    with pytest.raises(ConfigError, match=r"differs from the saved one in given_dim \(--root-control\)"):
+    with pytest.raises(ConfigError, match=r"differs from the saved one in given_dim \(`root_control`\)"):
         train(full_body_corpus, tmp_path / "fbu", resume=True, overrides=["root_control=true", "max_steps=20"])
 
 

@@ -7,13 +7,14 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import warnings
 from pathlib import Path
 
 import moglow
 from moglow.errors import ConfigError, MoglowError
-from moglow.training.presets import MODELS
+from moglow.training.presets import CONFIG_KEYS, MODELS
 
 PRESET_NAMES = ["tiny", "cpu-small", "preferred", "paper", "paper-full-body"]  # moglow.training.presets.PRESETS
 
@@ -386,18 +387,46 @@ def _one_line_warning(message, category, filename, lineno, line=None) -> str:
     return f"warning: {message}\n"
 
 
-FLAGS = {"root": "--root", "labels": "--labels"}  # library arguments named in errors -> their flags
+# The library names its arguments and config keys in backticks (`out=run`, `resume=True`, `lr`);
+# the command line says them by their flags. Library argument -> flag, where one exists:
+FLAGS = {
+    name: "--" + name.replace("_", "-")
+    for name in (
+        "bottom_line_count clip_seconds checkpoint corpus device fgd_encoder fps host joints labels "
+        "metadata mismatched model out port preset question reference resume root root_control samples "
+        "seed speech split style systems training wav workdir"
+    ).split()
+}
+FLAGS |= {"max_mismatch_seconds": "--max-mismatch", "data_dir": "--data", "bottom_lines": "--bottom-line"}
+FLAGS |= {
+    "max_segments": "--segments",
+    "quantize": "--quantize",
+    "question_name": "--question",
+    "speech_dir": "--speech",
+}
+FLAGS |= {"overrides": "--set"}
+SWITCHES = {"resume", "root_control", "quantize"}  # flags that take no value
+REFERENCE = re.compile(r"`([a-z_]+)(?:=([^`]*))?`")
+
+
+def _flag(match: re.Match) -> str:
+    name, value = match[1], match[2]
+    if name in FLAGS:
+        return FLAGS[name] if name in SWITCHES or value is None else f"{FLAGS[name]} {value}"
+    if name in CONFIG_KEYS:
+        return f"--set {name}={'...' if value is None else value}"
+    return match[0]
 
 
 def error_message(error: MoglowError) -> str:
-    """A library error as the command line says it: a leading `field=VALUE` becomes `--flag VALUE`,
-    otherwise the flag is added in parentheses; errors without a known field are unchanged."""
-    text, flag = str(error), FLAGS.get(error.field)
-    if flag is None:
-        return text
-    if text.startswith(f"{error.field}="):
-        return f"{flag} {text[len(error.field) + 1 :]}"
-    return f"{text} ({flag})"
+    """A library error as the command line says it: each argument or config key the message names
+    in backticks becomes its flag (`out=run` -> --out run, `resume=True` -> --resume, `lr` ->
+    --set lr=...); an error whose `field` the message does not name gets its flag in parentheses."""
+    text = REFERENCE.sub(_flag, str(error))
+    named = {m[1] for m in REFERENCE.finditer(str(error))}
+    if error.field in FLAGS and error.field not in named:
+        text += f" ({FLAGS[error.field]})"
+    return text
 
 
 def main(argv: list[str] | None = None) -> int:

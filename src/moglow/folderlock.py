@@ -81,9 +81,9 @@ def acquire(folder: Path, command: str) -> Path:
         where = f"process {owner['pid']}" + ("" if here else f" on {owner.get('host')}")
         raise ConfigError(
             f"{folder}: another `moglow {owner.get('command', '?')}` ({where}) is writing this folder (lock file "
-            f"{path}); wait for it to finish or choose another --out (if no such process runs, delete {path})"
+            f"{path}); wait for it to finish or choose another `out` (if no such process runs, delete {path})"
         )
-    raise ConfigError(f"{folder}: its lock file {path} keeps changing hands; choose another --out")
+    raise ConfigError(f"{folder}: its lock file {path} keeps changing hands; choose another `out`")
 
 
 def release(path: Path) -> None:

@@ -35,7 +35,7 @@ def align(
         raise CorpusError(
             f"take {take.name}: motion {take.bvh} lasts {motion_seconds:.3f} s but audio {take.wav} "
             f"lasts {audio_seconds:.3f} s ({mismatch:.3f} s apart, more than the {max_mismatch_seconds:g} s "
-            "allowed); check that they are the same recording, or raise --max-mismatch (seconds)"
+            "allowed); check that they are the same recording, or raise `max_mismatch_seconds`"
         )
     frames = min(motion.num_frames, int(round(audio_seconds * motion.fps)))
     if frames == 0:

@@ -66,7 +66,7 @@ def listing(directory: Path, names, limit: int = 5) -> str:
 def not_a_corpus(directory: Path) -> CorpusError:
     """The CorpusError for `directory`, which holds no manifest.json: what it is and the fix."""
     directory = Path(directory)
-    prepare = f"`moglow prepare DATA_DIR --out {directory}`"
+    prepare = f"moglow prepare (`out={directory}`)"
     if not directory.exists():
         left = sorted(directory.parent.glob(f".{directory.name}.partial-*")) if directory.parent.is_dir() else []
         if left:
@@ -77,8 +77,7 @@ def not_a_corpus(directory: Path) -> CorpusError:
         return CorpusError(f"{directory}: no such corpus folder; make one with {prepare}")
     if not directory.is_dir():
         return CorpusError(
-            f"{directory} is a file, not a corpus folder; give the folder written by "
-            "`moglow prepare DATA_DIR --out CORPUS`"
+            f"{directory} is a file, not a corpus folder; give the folder written by moglow prepare (its `out`)"
         )
     try:
         kind = folder_kind(directory)
@@ -106,13 +105,13 @@ def not_a_corpus(directory: Path) -> CorpusError:
         bvhs, wavs = media_files(directory)
         return CorpusError(
             f"{directory} is a folder of takes ({len(bvhs)} BVH and {len(wavs)} WAV files), not a "
-            f"corpus: prepare a corpus from it with `moglow prepare {directory} --out CORPUS`"
+            f"corpus: prepare a corpus from it (moglow prepare {directory})"
         )
     if kind == "staging":
         target = directory.parent / STAGING.match(directory.name)["target"]
         return CorpusError(
             f"{directory} is the temporary folder of an interrupted `moglow prepare`, not a corpus; "
-            f"delete it and re-run `moglow prepare DATA_DIR --out {target}`"
+            f"delete it and re-run moglow prepare (`out={target}`)"
         )
     if kind == "incomplete":
         held = listing(directory, {p.name for p in directory.iterdir()} & {PIPELINE, ARRAYS})
@@ -126,7 +125,7 @@ def not_a_corpus(directory: Path) -> CorpusError:
     return CorpusError(
         f"{directory} is not a moglow corpus (no {MANIFEST}; it holds "
         f"{listing(directory, [p.name for p in directory.iterdir()])}); give a folder written by "
-        "`moglow prepare DATA_DIR --out CORPUS`"
+        "moglow prepare (its `out`)"
     )
 
 
@@ -143,7 +142,7 @@ def read_manifest(directory: Path) -> dict:
     if version != FORMAT_VERSION:
         raise CorpusError(
             f"{path}: format_version {version!r}, but this moglow reads corpus format {FORMAT_VERSION}; "
-            f"re-run `moglow prepare DATA_DIR --out {directory}` with this moglow"
+            f"re-run moglow prepare (`out={directory}`) with this moglow"
         )
     _check_names(path, manifest)
     return manifest

@@ -65,7 +65,7 @@ CORPUS_ENTRIES = {MANIFEST, PIPELINE, ARRAYS}
 def preset_config(preset: str, fps: float) -> PipelineConfig:
     """The PipelineConfig of a preset: upper-body (hip-centric) or full-body (root deltas)."""
     if preset not in PRESETS:
-        raise ConfigError(f"--preset: unknown preset {preset!r}; use one of {', '.join(PRESETS)}")
+        raise ConfigError(f"`preset={preset}`: unknown joint preset; use one of {', '.join(PRESETS)}")
     joints, root = PRESETS[preset]
     return PipelineConfig(fps=fps, joints=joints, root=root)
 
@@ -73,7 +73,7 @@ def preset_config(preset: str, fps: float) -> PipelineConfig:
 def _check_options(max_mismatch_seconds: float, style_window_seconds: float, percentiles: Sequence[float]) -> None:
     """ConfigError naming the first out-of-range option."""
     if not max_mismatch_seconds >= 0:
-        raise ConfigError(f"max_mismatch_seconds={max_mismatch_seconds!r}: give 0 or more seconds (--max-mismatch)")
+        raise ConfigError(f"`max_mismatch_seconds={max_mismatch_seconds!r}`: give 0 or more seconds")
     if not style_window_seconds > 0:
         raise ConfigError(f"style_window_seconds={style_window_seconds!r}: give a positive number of seconds, e.g. 4")
     if not all(0 <= q <= 100 for q in percentiles):
@@ -99,12 +99,12 @@ def _check_destination(out_dir: Path) -> None:
     if not out_dir.exists():
         return
     if not out_dir.is_dir():
-        raise CorpusError(f"{out_dir}: exists and is not a folder; choose another --out")
+        raise CorpusError(f"`out={out_dir}`: exists and is not a folder; choose another `out`")
     entries = {p.name for p in out_dir.iterdir()}
     if entries and not (MANIFEST in entries and entries <= CORPUS_ENTRIES):
         raise CorpusError(
-            f"{out_dir}: exists and is not a moglow corpus (it holds {', '.join(sorted(entries)[:5])}); "
-            "choose another --out, or remove the folder yourself"
+            f"`out={out_dir}`: exists and is not a moglow corpus (it holds {', '.join(sorted(entries)[:5])}); "
+            "choose another `out`, or remove the folder yourself"
         )
 
 
@@ -230,7 +230,7 @@ def _fit(pipeline: MotionPipeline, loaded: list[_LoadedTake], timelines: dict, s
         for piece in _pieces(timelines[t.take.name], off, fps, seq.num_frames, ["train"])
     ]
     if not training:
-        raise CorpusError(f"--split {split!r} leaves no training data; hold out less")
+        raise CorpusError(f"`split={split}`: leaves no training data; hold out less")
     pipeline.fit(training)
 
 
@@ -368,7 +368,7 @@ def prepare_corpus(
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     _check_options(max_mismatch_seconds, style_window_seconds, percentiles)
     if not 0 < fps <= 1000:
-        raise ConfigError(f"--fps {fps:g}: give the corpus frame rate in frames per second, e.g. 20 (the paper's)")
+        raise ConfigError(f"`fps={fps:g}`: give the corpus frame rate in frames per second, e.g. 20 (the paper's)")
     speech = speech or SpeechFeatureConfig(fps=fps)
     if abs(speech.fps - fps) > 1e-9 * fps:
         raise ConfigError(f"speech feature config: fps={speech.fps:g} must equal the corpus fps {fps:g}")

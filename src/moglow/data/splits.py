@@ -40,17 +40,17 @@ def parse_split(spec: str) -> list[SplitRange]:
     for item in (part.strip() for part in spec.split(",")):
         match = _ITEM.match(item)
         if not match:
-            raise CorpusError(f"--split: {item!r} is not SPLIT=TAKE[:START-END] (e.g. {_EXAMPLE})")
+            raise CorpusError(f"`split`: {item!r} is not SPLIT=TAKE[:START-END] (e.g. {_EXAMPLE})")
         split, take = match["split"].strip(), match["take"].strip()
         if split not in HELD_OUT:
-            raise CorpusError(f"--split: unknown split {split!r} in {item!r}; name val or test (the rest is train)")
+            raise CorpusError(f"`split`: unknown split {split!r} in {item!r}; name val or test (the rest is train)")
         try:
             start = float(match["start"]) if match["start"] is not None else 0.0
             end = float(match["end"]) if match["end"] else None
         except ValueError:
-            raise CorpusError(f"--split: {item!r}: START and END must be seconds, e.g. {_EXAMPLE}") from None
+            raise CorpusError(f"`split`: {item!r}: START and END must be seconds, e.g. {_EXAMPLE}") from None
         if start < 0 or (end is not None and end <= start):
-            raise CorpusError(f"--split: {item!r}: need 0 <= START < END (seconds)")
+            raise CorpusError(f"`split`: {item!r}: need 0 <= START < END (seconds)")
         ranges.append(SplitRange(split, take, start, end))
     return ranges
 
@@ -69,7 +69,7 @@ def check_takes(ranges: list[SplitRange], takes: Iterable[str]) -> None:
     takes = sorted(takes)
     for r in ranges:
         if r.take not in takes:
-            raise CorpusError(f"--split: no take {r.take!r} in the data folder; takes are {', '.join(takes)}")
+            raise CorpusError(f"`split`: no take {r.take!r} in the data folder; takes are {', '.join(takes)}")
 
 
 def take_timelines(
@@ -82,7 +82,7 @@ def take_timelines(
     for r in ranges:
         d = durations[r.take]
         if r.start >= d:
-            raise CorpusError(f"--split: {r.split}={r.take}:{r.start:g}-: the take is only {d:.2f} s long")
+            raise CorpusError(f"`split`: {r.split}={r.take}:{r.start:g}-: the take is only {d:.2f} s long")
         held[r.take].append((r.start, d if r.end is None else min(r.end, d), r.split))
     timelines = {}
     for take, pieces in held.items():
@@ -91,7 +91,7 @@ def take_timelines(
         for start, end, split in pieces:
             if start < t:
                 raise CorpusError(
-                    f"--split: ranges of take {take!r} overlap near {start:g} s; give each second one split"
+                    f"`split`: ranges of take {take!r} overlap near {start:g} s; give each second one split"
                 )
             if start > t:
                 timeline.append(("train", t, start))

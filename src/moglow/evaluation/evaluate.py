@@ -61,15 +61,15 @@ def evaluate(
     command line shown in the report. Returns `out`."""
     out = check_report_dir(Path(out))
     if not generated or not reference:
-        raise ConfigError("moglow evaluate: give at least one generated folder and --reference takes")
+        raise ConfigError("give at least one generated folder and `reference` takes")
     if checkpoint is not None and corpus is None:
-        raise ConfigError(f"--checkpoint {checkpoint}: the NLL needs the corpus it was trained on; add --corpus CORPUS")
+        raise ConfigError(f"`checkpoint={checkpoint}`: the NLL needs the corpus it was trained on; give `corpus`")
     if not fps > 0:
-        raise ConfigError(f"--fps {fps}: give a positive frame rate, e.g. 20")
+        raise ConfigError(f"`fps={fps}`: give a positive frame rate, e.g. 20")
     speech = None if speech is None else Path(speech)
     if speech is not None and not speech.exists():
-        raise ConfigError(f"--speech {speech}: no such WAV file or folder; check the path")
-    references = [load_group(p, "--reference", speech) for p in reference]
+        raise ConfigError(f"`speech={speech}`: no such WAV file or folder; check the path")
+    references = [load_group(p, "`reference`", speech) for p in reference]
     groups = [load_group(p, "generated", speech) for p in generated]
     unique_names(groups)
     check_takes(groups, references, fps)
@@ -77,7 +77,7 @@ def evaluate(
     truth = [t for g in references for t in g.takes]
     if loaded is not None and loaded.pipeline.skeleton.names != truth[0].motion.skeleton.names:
         raise ConfigError(
-            f"--corpus {corpus}: its skeleton is not the reference's ({truth[0].path}); give the corpus "
+            f"`corpus={corpus}`: its skeleton is not the reference's ({truth[0].path}); give the corpus "
             "the takes come from"
         )
 

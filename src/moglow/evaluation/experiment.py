@@ -59,7 +59,7 @@ def _test_interval(corpus: Corpus) -> tuple[str, float, float]:
     ]
     if not intervals:
         raise CorpusError(
-            f"{corpus.directory}: no test split; prepare it with one (moglow prepare --split test=TAKE:START-END)"
+            f"{corpus.directory}: no test split; prepare it with one (moglow prepare's `split=test=TAKE:START-END`)"
         )
     return max(intervals, key=lambda i: i[2] - i[1])
 
@@ -73,7 +73,7 @@ def _conditions(corpus: Corpus, data_dir: Path, folder: Path) -> tuple[str, floa
     takes = {t.name: t for t in find_takes(data_dir)}
     if take not in takes:
         raise CorpusError(
-            f"--data {data_dir}: no take {take} (the corpus's test take); give the takes folder the "
+            f"`data_dir={data_dir}`: no take {take} (the corpus's test take); give the takes folder the "
             "corpus was prepared from"
         )
     motion = read_bvh(takes[take].bvh)
@@ -202,7 +202,7 @@ def run_experiment(
     if state and (state.get("corpus_sha256") != fingerprint or state.get("preset") != preset):
         raise ConfigError(
             f"{out}: holds an experiment on another corpus or preset ({state.get('corpus')}, "
-            f"{state.get('preset')}); give a new --out folder"
+            f"{state.get('preset')}); give a new `out` folder"
         )
     state.update({"corpus": str(corpus_dir), "corpus_sha256": fingerprint, "preset": preset, "notes": []})
     notes = state["notes"]

@@ -111,13 +111,13 @@ def _load(path: Path, fingerprint: str, corpus_dir: Path) -> GestureEncoder:
         network.load_state_dict(d["state_dict"])
     except Exception as e:  # any unreadable file gets the same advice
         raise ConfigError(
-            f"{path}: not a moglow FGD encoder ({type(e).__name__}); delete it or give another "
-            "--fgd-encoder path, and it is trained again"
+            f"`fgd_encoder={path}`: not a moglow FGD encoder ({type(e).__name__}); delete it or give another "
+            "path, and it is trained again"
         ) from None
     if d.get("format_version") != FORMAT_VERSION or d.get("corpus_sha256") != fingerprint:
         raise ConfigError(
             f"{path}: this FGD encoder was trained on another corpus (or another version) than {corpus_dir}; give "
-            "--fgd-encoder a new path (it is trained there for this corpus) or delete the file"
+            "`fgd_encoder` a new path (it is trained there for this corpus) or delete the file"
         )
     return GestureEncoder(
         fingerprint, list(d["joints"]), float(d["fps"]), d["mean"].numpy(), d["std"].numpy(), network.eval()

@@ -96,8 +96,8 @@ def _speech_for(bvh: Path, speech: Path | None, settings: dict) -> Path | None:
     if len(wavs) == 1:
         return wavs[0]
     raise AudioError(
-        f"--speech {speech}: no {bvh.stem}.wav for {bvh} among {len(wavs)} WAV files; name the "
-        "take's speech like its BVH, or give its WAV file as --speech"
+        f"`speech={speech}`: no {bvh.stem}.wav for {bvh} among {len(wavs)} WAV files; name the "
+        "take's speech like its BVH, or give its WAV file as `speech`"
     )
 
 
@@ -131,12 +131,12 @@ def check_takes(groups: list[Group], reference: list[Group], fps: float) -> None
                 raise ConfigError(
                     f"{take.path}: its skeleton ({skeleton.num_joints} joints: {', '.join(skeleton.names[:3])}, ...) is not "
                     f"the reference's ({first.path}: {len(names)} joints: {', '.join(names[:3])}, ...); compare takes of "
-                    "one skeleton (`moglow convert --joints` keeps a joint selection)"
+                    "one skeleton (moglow convert's `joints` keeps a joint selection)"
                 )
             if take.motion.fps < fps * (1 - 1e-6):
                 raise ConfigError(
                     f"{take.path}: at {take.motion.fps:g} fps, below the evaluation rate of {fps:g} fps (upsampling would "
-                    f"invent motion); evaluate at --fps {take.motion.fps:g} or give takes at {fps:g} fps or more"
+                    f"invent motion); evaluate at `fps={take.motion.fps:g}` or give takes at {fps:g} fps or more"
                 )
             if take.speech is not None:
                 samples, rate = load_wav(take.speech)
@@ -144,5 +144,5 @@ def check_takes(groups: list[Group], reference: list[Group], fps: float) -> None
                 if len(samples) / rate < take.motion.duration - slack:
                     raise AudioError(
                         f"{take.speech}: {len(samples) / rate:.2f} s of speech for {take.motion.duration:.2f} s of motion in "
-                        f"{take.path}; give the take's whole speech (--speech), or cut the BVH to the speech"
+                        f"{take.path}; give the take's whole speech (`speech`), or cut the BVH to the speech"
                     )

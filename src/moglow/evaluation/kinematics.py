@@ -51,7 +51,7 @@ def evaluation_positions(motion: Motion, fps: float = 20.0) -> dict[str, np.ndar
     if motion.fps < fps * (1 - 1e-6):
         raise ConfigError(
             f"a take at {motion.fps:g} fps is below the evaluation rate of {fps:g} fps; evaluate at its rate or "
-            f"lower (--fps {motion.fps:g})"
+            f"lower (`fps={motion.fps:g}`)"
         )
     if abs(motion.fps - fps) > 1e-9 * fps:
         motion = resample(motion, fps)

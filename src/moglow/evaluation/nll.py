@@ -49,7 +49,7 @@ def _frames(corpus: Corpus, split: str, tau: int, lookahead: int, window_frames:
     if not current or sum(len(c) for c in current) == 0:
         raise CorpusError(
             f"{corpus.directory}: the {split} split has no frame with {tau} past poses"
-            f"{f' in windows of {window_frames} frames' if window_frames else ''}; give it more time (moglow prepare --split)"
+            f"{f' in windows of {window_frames} frames' if window_frames else ''}; give it more time (moglow prepare's `split`)"
         )
     return np.concatenate(past), np.concatenate(current)
 
@@ -107,7 +107,7 @@ def _check_same_corpus(checkpoint: Checkpoint, corpus: Corpus, source: str) -> N
     if mine.feature_names != theirs.feature_names or not np.allclose(mine.feature_mean, theirs.feature_mean):
         raise CorpusError(
             f"{source}: the checkpoint was trained on another corpus than {corpus.directory} (its motion features or "
-            "their standardisation differ); give --corpus the corpus it was trained on"
+            "their standardisation differ); give as `corpus` the corpus it was trained on"
         )
 
 

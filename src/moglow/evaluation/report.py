@@ -31,10 +31,10 @@ class Plot:
 def check_report_dir(out: Path) -> Path:
     """`out` after checking it is a new or empty folder (ConfigError otherwise)."""
     if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out}: is a file; give a new folder for the report")
+        raise ConfigError(f"`out={out}`: is a file; give a new folder for the report")
     if out.is_dir() and any(out.iterdir()):
         raise ConfigError(
-            f"--out {out}: the folder is not empty; give a new or empty folder (reports are never overwritten)"
+            f"`out={out}`: the folder is not empty; give a new or empty folder (reports are never overwritten)"
         )
     return out
 

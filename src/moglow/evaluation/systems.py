@@ -51,7 +51,7 @@ def select_systems(full_body: bool, names: list[str] | None = None) -> list[Syst
     unknown = [n for n in names if n.lower() not in known]
     if unknown:
         raise ConfigError(
-            f"--systems {','.join(names)}: unknown {', '.join(unknown)}; this corpus's study has "
+            f"`systems={','.join(names)}`: unknown {', '.join(unknown)}; this corpus's study has "
             f"{', '.join(s.name for s in systems)}"
         )
     return [known[n.lower()] for n in names]

@@ -114,7 +114,7 @@ def read_checkpoint_dict(path: str | os.PathLike) -> dict:
         raise CheckpointError(f"{path}: {NOT_READABLE}") from None
     if isinstance(d, dict) and "pytorch-lightning_version" in d:
         raise CheckpointError(
-            f"{path}: a run's resume state (for `moglow train --resume`), not a model checkpoint; "
+            f"{path}: a run's resume state (for resuming training, `resume=True`), not a model checkpoint; "
             "give the run's best.pt or last.pt"
         )
     if not isinstance(d, dict) or "format_version" not in d:

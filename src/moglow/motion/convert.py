@@ -41,7 +41,7 @@ def convert_bvh(
     None), resample to `fps` (frames/second; unchanged if None) and write `out_path`
     atomically. Returns the Motion written."""
     if fps is not None and not 0 < fps <= MAX_FPS:
-        raise ConfigError(f"--fps {fps}: the frame rate must be above 0 and at most {MAX_FPS:g} frames/second")
+        raise ConfigError(f"`fps={fps}`: the frame rate must be above 0 and at most {MAX_FPS:g} frames/second")
     motion = read_bvh(in_path)
     if motion.num_frames == 0:
         raise BVHError(

@@ -53,7 +53,7 @@ def render_video(
         raise ConfigError("render_video: no motions given; pass at least one Motion")
     if labels is not None and len(labels) != len(motions):
         raise ConfigError(
-            f"labels={','.join(map(str, labels))}: {len(labels)} labels for {len(motions)} motions; give one label "
+            f"`labels={','.join(map(str, labels))}`: {len(labels)} labels for {len(motions)} motions; give one label "
             "per motion, in order",
             field="labels",
         )
@@ -143,7 +143,7 @@ def check_wav(wav: Path) -> float:
     """The duration in seconds of `wav`; AudioError unless it is a readable audio file with at
     least one sample."""
     if not wav.is_file():
-        raise AudioError(f"{wav}: no such audio file; check the --wav path")
+        raise AudioError(f"`wav={wav}`: no such audio file; check the path")
     try:
         info = soundfile.info(str(wav))
     except (RuntimeError, soundfile.LibsndfileError) as e:

@@ -52,8 +52,7 @@ class ModelCatalog:
     def __init__(self, checkpoints: list[str | Path], threads: int | None = None):
         if not checkpoints:
             raise ConfigError(
-                "moglow studio: no checkpoint given; name one or more (e.g. moglow studio run/best.pt), "
-                "or put .pt files in the --workdir folder"
+                "no checkpoint given; name one or more (e.g. run/best.pt), or put .pt files in the `workdir` folder"
             )
         self.models = {}
         for i, path in enumerate(checkpoints):

@@ -21,7 +21,7 @@ def _check_port(host: str, port: int) -> None:
             s.bind((host, port))
         except OSError as e:
             raise ConfigError(
-                f"--host {host} --port {port}: cannot serve there ({e.strerror}); give another --port, e.g. --port 8001"
+                f"`host={host}` `port={port}`: cannot serve there ({e.strerror}); give another `port`, e.g. `port=8001`"
             ) from None
 
 

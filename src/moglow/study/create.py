@@ -45,7 +45,7 @@ def speech_keyed_takes(takes_dir: Path) -> dict[str, Path]:
     """{speech file stem: BVH} of a system's takes folder (searched recursively; the first
     take, by path, of each speech)."""
     if not takes_dir.is_dir():
-        raise ConfigError(f"--systems ...={takes_dir}: no such folder; give a folder of BVH takes")
+        raise ConfigError(f"`systems` ...={takes_dir}: no such folder; give a folder of BVH takes")
     takes: dict[str, Path] = {}
     for bvh in sorted(takes_dir.rglob("*.bvh")):
         settings = bvh.parent / SYNTHESIS_SETTINGS
@@ -60,7 +60,7 @@ def parse_systems(items: list[str]) -> dict[str, Path]:
     for item in items:
         name, sep, folder = item.partition("=")
         if not sep or not name.strip() or not folder.strip() or name.strip() in systems:
-            raise ConfigError(f"--systems {item!r}: give NAME=TAKES_DIR, each name once (e.g. MG=samples/MG)")
+            raise ConfigError(f"`systems={item}`: give NAME=TAKES_DIR, each name once (e.g. MG=samples/MG)")
         systems[name.strip()] = Path(folder.strip())
     return systems
 
@@ -105,11 +105,11 @@ def _check_bottom_line(spec: str) -> None:
     name, sep, checkpoint = spec.partition("=")
     if spec not in ("frozen", "jittered") and not (sep and name and checkpoint.endswith(".pt")):
         raise ConfigError(
-            f"--bottom-line {spec!r}: give NAME=EARLY_CHECKPOINT.pt (e.g. MG=run/step_000500.pt), frozen or jittered"
+            f"`bottom_lines={spec}`: give NAME=EARLY_CHECKPOINT.pt (e.g. MG=run/step_000500.pt), frozen or jittered"
         )
     if sep and not Path(checkpoint).is_file():
         raise ConfigError(
-            f"--bottom-line {spec}: no such checkpoint; give an early checkpoint of a run, e.g. run/step_000500.pt"
+            f"`bottom_lines={spec}`: no such checkpoint; give an early checkpoint of a run, e.g. run/step_000500.pt"
         )
 
 
@@ -141,19 +141,19 @@ def create_study(
     study_dir, speech_dir = check_output_dir(study_dir), Path(speech_dir)
     wording = question(question_name)
     if not systems:
-        raise ConfigError("--systems: give at least one NAME=TAKES_DIR")
+        raise ConfigError("`systems`: give at least one NAME=TAKES_DIR")
     if clip_seconds <= 0:
-        raise ConfigError(f"--clip-seconds {clip_seconds:g}: give a positive number of seconds, e.g. 10")
+        raise ConfigError(f"`clip_seconds={clip_seconds:g}`: give a positive number of seconds, e.g. 10")
     if mismatched is not None and mismatched not in systems:
-        raise ConfigError(f"--mismatched {mismatched}: not one of the --systems ({', '.join(systems)})")
+        raise ConfigError(f"`mismatched={mismatched}`: not one of the `systems` ({', '.join(systems)})")
     reserved = [n for n in systems if n == "MM" or n.startswith("BL-")]
     if reserved:
         raise ConfigError(
-            f"--systems {reserved[0]}=...: MM and BL-* name the conditions moglow adds; rename the system"
+            f"`systems={reserved[0]}=...`: MM and BL-* name the conditions moglow adds; rename the system"
         )
     if bottom_line_count < 1 or (max_segments is not None and max_segments < 1) or training < 0:
         raise ConfigError(
-            f"--bottom-line-count {bottom_line_count}, --segments {max_segments}, --training {training}: "
+            f"`bottom_line_count={bottom_line_count}`, `max_segments={max_segments}`, `training={training}`: "
             "give at least 1 for the first two and 0 or more practice videos"
         )
     for spec in bottom_lines:
@@ -163,19 +163,19 @@ def create_study(
     shared = [key for key in wavs if all(key in t for t in takes.values())]
     if not shared:
         raise ConfigError(
-            f"--speech {speech_dir}: none of its WAVs has a take in every system's folder; name the takes "
+            f"`speech_dir={speech_dir}`: none of its WAVs has a take in every system's folder; name the takes "
             "like the WAVs or give `moglow synthesize` output folders of these WAVs"
         )
     wavs = {key: wavs[key] for key in shared}
     motions = {name: {key: read_bvh(t[key]) for key in shared} for name, t in takes.items()}
     segments = _segments(wavs, motions, clip_seconds)
     if not segments:
-        raise ConfigError(f"--clip-seconds {clip_seconds:g}: longer than the shared takes; give a shorter clip length")
+        raise ConfigError(f"`clip_seconds={clip_seconds:g}`: longer than the shared takes; give a shorter clip length")
     rng = np.random.default_rng(seed)
     if max_segments is not None and max_segments < len(segments):
         segments = [segments[i] for i in sorted(rng.choice(len(segments), max_segments, replace=False))]
     if mismatched is not None and len(segments) < 2:
-        raise ConfigError("--mismatched: needs at least two segments to swap their speech; give more or longer speech")
+        raise ConfigError("`mismatched`: needs at least two segments to swap their speech; give more or longer speech")
     request = {
         "systems": {n: str(f) for n, f in systems.items()},
         "speech": str(speech_dir),

@@ -32,7 +32,7 @@ def question(name: str) -> dict:
         return {"id": name, **QUESTIONS[name]}
     if name.strip().endswith("?"):
         return {"id": "custom", "text": name.strip(), "low": "worst", "high": "best"}
-    raise ConfigError(f"--question {name!r}: use {' or '.join(QUESTIONS)}, or your own question ending in '?'")
+    raise ConfigError(f"`question_name={name}`: use {' or '.join(QUESTIONS)}, or your own question ending in '?'")
 
 
 def load_manifest(study_dir: str | Path) -> dict:

@@ -55,7 +55,7 @@ def check_weights(path, model_config: MoGlowConfig, state_dict) -> None:
     if bad:
         raise CheckpointError(
             f"{path}: {len(bad)} weight tensor(s) hold NaN or infinite values (the first: {bad[0]}); the training "
-            "that saved it diverged: use an earlier checkpoint of the run (best.pt) or retrain with a lower --set lr"
+            "that saved it diverged: use an earlier checkpoint of the run (best.pt) or retrain with a lower `lr`"
         )
 
 

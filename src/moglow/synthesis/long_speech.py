@@ -63,14 +63,14 @@ def check_request(samples: int, frames: int, bytes_per_frame: int) -> None:
     per sample and frame, from the poses to the BVH text) larger than this machine's memory."""
     if samples > MAX_SAMPLES:
         raise ConfigError(
-            f"--samples {samples}: at most {MAX_SAMPLES} per call, since each sample is a sequence of the batch "
-            "sampled frame by frame and written as its own BVH; for more, run several calls with other --seed values "
+            f"`samples={samples}`: at most {MAX_SAMPLES} per call, since each sample is a sequence of the batch "
+            "sampled frame by frame and written as its own BVH; for more, run several calls with other `seed` values "
             "(sample i of seed s equals sample 0 of seed s + i)"
         )
     memory, needed = memory_bytes(), samples * frames * bytes_per_frame
     if memory and needed > memory // 2:
         raise ConfigError(
-            f"--samples {samples}: {samples} samples of {frames} frames need about {needed / 2**30:.1f} GiB for their "
+            f"`samples={samples}`: {samples} samples of {frames} frames need about {needed / 2**30:.1f} GiB for their "
             f"motions, more than half of this machine's {memory / 2**30:.1f} GiB; ask for fewer samples per call "
             "(or shorter speech)"
         )

@@ -26,13 +26,13 @@ def check_output_dir(out_dir: str | Path) -> Path:
     """The output folder, after checking it is new or empty (ConfigError otherwise)."""
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
-        raise ConfigError(f"--out {out_dir}: is a file, not a folder; give a folder for the samples")
+        raise ConfigError(f"`out={out_dir}`: is a file, not a folder; give a folder for the samples")
     if out_dir.is_dir():
         held = sorted(p.name for p in out_dir.iterdir())
         if held:
             listed = ", ".join(held[:3]) + (f" and {len(held) - 3} more" if len(held) > 3 else "")
             raise ConfigError(
-                f"--out {out_dir}: the folder already holds {listed}; give a new or empty folder "
+                f"`out={out_dir}`: the folder already holds {listed}; give a new or empty folder "
                 "(moglow never overwrites earlier takes)"
             )
     return out_dir

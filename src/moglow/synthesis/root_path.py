@@ -115,4 +115,4 @@ def read_root_path(path: str | Path, pipeline: MotionPipeline) -> RootPath:
         return read_root_bvh(path, pipeline)
     if suffix in (".csv", ".txt"):
         return read_root_csv(path, pipeline.config.fps)
-    raise ConfigError(f"root={path}: give a .csv of {','.join(ROOT_COLUMNS)} rows or a reference .bvh", field="root")
+    raise ConfigError(f"`root={path}`: give a .csv of {','.join(ROOT_COLUMNS)} rows or a reference .bvh", field="root")

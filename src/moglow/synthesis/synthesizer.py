@@ -86,8 +86,8 @@ class Synthesizer:
         self.baseline = self.checkpoint.kind != "moglow"
         if self.baseline and quantize:
             raise ConfigError(
-                f"quantize=True: the checkpoint {self.source} is the {self.checkpoint.kind} baseline, "
-                "which has no quantised sampler; omit --quantize"
+                f"`quantize=True`: the checkpoint {self.source} is the {self.checkpoint.kind} baseline, "
+                "which has no quantised sampler; omit `quantize`"
             )
         self.frame_step = None if self.baseline else FrameStep(self.model, quantize=quantize)
         self.pipeline = self.checkpoint.pipeline
@@ -147,22 +147,21 @@ class Synthesizer:
         if root is None:
             if self.given_root:
                 raise ConfigError(
-                    f"the checkpoint {self.source} follows a given root path (FB-C): give one as root, a CSV of "
+                    f"the checkpoint {self.source} follows a given root path (FB-C): give one as `root`, a CSV of "
                     "time,x,z,heading rows or a reference BVH",
                     field="root",
                 )
             return None
         if not self.full_body:
             raise ConfigError(
-                f"root={root}: the checkpoint {self.source} is an upper-body (hip-centric) model without root motion; "
-                "a given root path needs a model trained on a full-body corpus (prepare --preset full-body)",
+                f"`root={root}`: the checkpoint {self.source} is an upper-body (hip-centric) model without root motion; "
+                "a given root path needs a model trained on a full-body corpus",
                 field="root",
             )
         if not self.given_root:
             raise ConfigError(
-                f"root={root}: the checkpoint {self.source} generates its own root motion (FB-U) and cannot follow "
-                "a path; train a model that takes the root as an input (moglow train CORPUS --root-control), "
-                "or give no root path",
+                f"`root={root}`: the checkpoint {self.source} generates its own root motion (FB-U) and cannot follow "
+                "a path; train a model that takes the root as an input (`root_control=True`), or give no root path",
                 field="root",
             )
         if isinstance(root, RootPath):
@@ -173,7 +172,7 @@ class Synthesizer:
                 )
             return root
         if not isinstance(root, (str, Path)):
-            raise ConfigError(f"root={type(root).__name__}: give a CSV or BVH path, or a RootPath")
+            raise ConfigError(f"`root={type(root).__name__}`: give a CSV or BVH path, or a RootPath")
         return read_root_path(root, self.pipeline)
 
     def root_features(self, path: RootPath):
@@ -429,23 +428,19 @@ def _torch_device(device: str | torch.device) -> torch.device:
     try:
         parsed = torch.device(device)
     except (RuntimeError, TypeError, ValueError):
-        raise ConfigError(
-            f"device {device!r} is not a torch device; use e.g. cpu, cuda, cuda:1 or mps (moglow synthesize --device)"
-        ) from None
+        raise ConfigError(f"`device={device}`: not a torch device; use e.g. cpu, cuda, cuda:1 or mps") from None
     if parsed.type == "cuda":
         if not torch.cuda.is_available():
             raise ConfigError(
-                f"device {device!r}: no CUDA GPU is available to this torch ({torch.__version__}); "
-                "use --device cpu (Python: device='cpu')"
+                f"`device={device}`: no CUDA GPU is available to this torch ({torch.__version__}); use `device=cpu`"
             )
         count = torch.cuda.device_count()
         if parsed.index is not None and parsed.index >= count:
             gpus = "1 CUDA GPU (cuda:0)" if count == 1 else f"{count} CUDA GPUs (cuda:0 to cuda:{count - 1})"
-            raise ConfigError(f"device {device!r}: this machine has {gpus}; use one of them or --device cpu")
+            raise ConfigError(f"`device={device}`: this machine has {gpus}; use one of them or `device=cpu`")
     if parsed.type == "mps" and not torch.backends.mps.is_available():
         raise ConfigError(
-            f"device {device!r}: no Apple MPS GPU is available to this torch ({torch.__version__}); "
-            "use --device cpu (Python: device='cpu')"
+            f"`device={device}`: no Apple MPS GPU is available to this torch ({torch.__version__}); use `device=cpu`"
         )
     return parsed
 

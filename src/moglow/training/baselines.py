@@ -36,13 +36,13 @@ def check_baseline_run(config: TrainConfig, root_control: bool) -> None:
     """ConfigError for what a baseline run cannot take: style channels, a given root."""
     if config.style:
         raise ConfigError(
-            f"--style {','.join(config.style)}: the {config.model} baseline takes speech only (the paper's "
-            "baselines have no style input); omit --style, or train MoGlow (--model moglow) for style control"
+            f"`style={','.join(config.style)}`: the {config.model} baseline takes speech only (the paper's "
+            "baselines have no style input); omit `style`, or train MoGlow (`model=moglow`) for style control"
         )
     if root_control or config.root_control:
         raise ConfigError(
-            f"--root-control: the {config.model} baseline cannot follow a given root path; omit "
-            "--root-control (on a full-body corpus it predicts the root motion with the body)"
+            f"`root_control=True`: the {config.model} baseline cannot follow a given root path; omit "
+            "`root_control` (on a full-body corpus it predicts the root motion with the body)"
         )
 
 
@@ -70,7 +70,7 @@ class BaselineModule(MoGlowModule):
         if self.trainer.strategy.reduce_boolean_decision(not bool(torch.isfinite(loss)), all=False):
             raise TrainingDiverged(
                 f"training diverged at step {self.global_step}: the loss is {loss.item()} (NaN or infinite). "
-                "The last checkpoint in the run folder is intact: lower --set lr=..., and restart or --resume from it"
+                "The last checkpoint in the run folder is intact: lower `lr`, and restart or `resume` from it"
             )
         self.log("loss", loss, prog_bar=True)
         for name, value in logs.items():

@@ -117,8 +117,8 @@ class MoGlowModule(pl.LightningModule):
         if self.trainer.strategy.reduce_boolean_decision(not bool(torch.isfinite(loss)), all=False):
             raise TrainingDiverged(
                 f"training diverged at step {self.global_step}: the loss is {loss.item()} (NaN or infinite). "
-                "The last checkpoint in the run folder is intact: lower --set lr=..., tighten "
-                "--set grad_clip_norm=..., and restart or --resume from it"
+                "The last checkpoint in the run folder is intact: lower `lr`, tighten `grad_clip_norm`, "
+                "and restart or `resume` from it"
             )
         self.log("loss", loss, prog_bar=True)
         self.log("train/nll_frame", nll_frame)
@@ -135,7 +135,7 @@ class MoGlowModule(pl.LightningModule):
         if not torch.isfinite(norm):
             raise TrainingDiverged(
                 f"training diverged at step {self.global_step}: a gradient is NaN or infinite. The last "
-                "checkpoint in the run folder is intact: lower --set lr=... and restart or --resume from it"
+                "checkpoint in the run folder is intact: lower `lr` and restart or `resume` from it"
             )
         self.log("train/grad_norm", norm)
 

@@ -27,11 +27,7 @@ PRECISIONS = (
     "bf16",
     "64",
 )
-FLAG_FIELDS = {
-    "preset": "--preset",
-    "style": "--style",
-    "model": "--model",
-}  # fields set by their own flag, not by --set
+FLAG_FIELDS = ("preset", "style", "model")  # fields given as train's own arguments, not as overrides
 MODELS = ("moglow", "lstm", "cvae", "arp")  # --model: MoGlow and the paper's baselines
 MODEL_FIELDS = tuple(f.name for f in fields(MoGlowConfig) if f.name not in SIZES)  # flat keys of `moglow`
 DEVICES = re.compile(r"\s*(auto|-1|0*[1-9]\d*|(\d+\s*,\s*)+(\d+)?)\s*")  # auto, all, a count or GPU ids
@@ -148,15 +144,15 @@ class TrainConfig:
             if not getattr(self, name) > 0:
                 raise ConfigError(
                     f"train config field {name!r} = {getattr(self, name)}: must be > 0 (a learning rate, "
-                    f"e.g. --set {name}={'2e-3' if name == 'lr' else '2e-4'})"
+                    f"e.g. `{name}={'2e-3' if name == 'lr' else '2e-4'}`)"
                 )
         if self.lr_floor > self.lr:
             raise ConfigError(
                 f"train config: lr_floor = {self.lr_floor} (the floor of the decay) must not exceed "
-                f"lr = {self.lr} (the peak); raise --set lr or lower --set lr_floor"
+                f"lr = {self.lr} (the peak); raise `lr` or lower `lr_floor`"
             )
         if self.model not in MODELS:
-            raise ConfigError(f"--model {self.model}: use one of {', '.join(MODELS)}")
+            raise ConfigError(f"`model={self.model}`: use one of {', '.join(MODELS)}")
         if self.model != "moglow":
             self.baseline_config(1, 1)  # checks the baseline fields
             if self.dae_steps < 0 or (self.model == "arp" and self.dae_steps >= self.max_steps):
@@ -243,11 +239,15 @@ class TrainConfig:
         )
 
 
+CONFIG_KEYS = tuple(f.name for f in fields(TrainConfig) if f.name != "moglow") + MODEL_FIELDS  # flat keys
+
+
 def _check_keys(d: dict, source: str) -> None:
-    valid = [f.name for f in fields(TrainConfig) if f.name != "moglow"] + list(MODEL_FIELDS)
-    unknown = sorted(set(d) - set(valid))
+    unknown = sorted(set(d) - set(CONFIG_KEYS))
     if unknown:
-        raise ConfigError(f"{source}: unknown train config field(s) {', '.join(unknown)}; valid: {', '.join(valid)}")
+        raise ConfigError(
+            f"{source}: unknown train config field(s) {', '.join(unknown)}; valid: {', '.join(CONFIG_KEYS)}"
+        )
 
 
 def _preset(**flat) -> TrainConfig:
@@ -315,7 +315,7 @@ def preset_config(name: str) -> TrainConfig:
 
 
 def apply_overrides(config: TrainConfig, overrides: list[str]) -> TrainConfig:
-    """Apply `key=value` strings (as given to --set), each value parsed as the field's type;
+    """Apply `key=value` strings (the command line's --set), each value parsed as the field's type;
     the model's fields are flat keys too (`hidden=512`)."""
     hints = {**typing.get_type_hints(TrainConfig), **typing.get_type_hints(MoGlowConfig)}
     changes = {}
@@ -323,11 +323,11 @@ def apply_overrides(config: TrainConfig, overrides: list[str]) -> TrainConfig:
         key, sep, text = item.partition("=")
         key = key.strip()
         if not sep:
-            raise ConfigError(f"--set {item!r}: expected key=value, e.g. --set batch_size=32")
-        _check_keys({key: None}, f"--set {item!r}")
+            raise ConfigError(f"override {item!r}: expected key=value, e.g. `batch_size=32`")
+        _check_keys({key: None}, f"override {item!r}")
         if key in FLAG_FIELDS:
             raise ConfigError(
-                f"--set {key}: {key} has its own flag: use {FLAG_FIELDS[key]} {text.strip() or '...'} "
+                f"override {item!r}: {key} is an argument of its own: give `{key}={text.strip() or '...'}` "
                 "instead (a resumed run keeps the one it was started with)"
             )
         changes[key] = _parse(text.strip(), hints[key], key)
@@ -342,7 +342,7 @@ def parse_style(text: str | list[str] | tuple[str, ...] | None) -> tuple[str, ..
     items = text.split(",") if isinstance(text, str) else list(text)
     names = tuple(n.strip() for n in items if n.strip())
     if len(set(names)) != len(names):
-        raise ConfigError(f"--style {','.join(names)}: a style channel is named twice")
+        raise ConfigError(f"`style={','.join(names)}`: a style channel is named twice")
     return names
 
 
@@ -354,15 +354,15 @@ def _parse(text: str, kind: type, key: str):
             return True
         if lowered in ("0", "false", "no", "off"):
             return False
-        raise ConfigError(f"--set {key}={text}: expected true or false")
+        raise ConfigError(f"`{key}={text}`: expected true or false")
     if kind in (int, float):
         try:
             value = float(text)
         except ValueError:
-            raise ConfigError(f"--set {key}={text}: expected a number") from None
+            raise ConfigError(f"`{key}={text}`: expected a number") from None
         if kind is int:
             if not value.is_integer():
-                raise ConfigError(f"--set {key}={text}: expected a whole number")
+                raise ConfigError(f"`{key}={text}`: expected a whole number")
             return int(value)
         return value
     if kind is str:

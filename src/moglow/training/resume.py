@@ -37,7 +37,7 @@ def load_resume_state(path, map_location=None, mmap: bool = False) -> dict:
             raise _unreadable(path, "not a resume state written by moglow") from None
         raise CheckpointError(
             f"{path}: holds Python objects other than tensors and plain values, which moglow never saves; it was "
-            "not written by moglow and is not loaded, for safety. To train again, start a new run with another --out"
+            "not written by moglow and is not loaded, for safety. To train again, start a new run with another `out`"
         ) from None
     except (RuntimeError, EOFError, OSError, zipfile.BadZipFile) as e:
         raise _unreadable(path, str(e).splitlines()[0]) from None
@@ -46,5 +46,5 @@ def load_resume_state(path, map_location=None, mmap: bool = False) -> dict:
 def _unreadable(path, why: str) -> CheckpointError:
     return CheckpointError(
         f"{path}: unreadable resume state ({why}); this run cannot be resumed. "
-        "Its best.pt and last.pt remain usable for synthesis; to train again, start a new run with another --out"
+        "Its best.pt and last.pt remain usable for synthesis; to train again, start a new run with another `out`"
     )

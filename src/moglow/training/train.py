@@ -51,8 +51,8 @@ DEFAULT_PRESET = "cpu-small"
 FINGERPRINT = "corpus_sha256"  # config.json's fingerprint of the corpus (corpus_fingerprint)
 STARTED = {CONFIG, LOGS}  # what a run holds before its first checkpoint
 FIELD_SOURCES = {
-    "given_dim": "given_dim (--root-control)",
-    "style_dim": "style_dim (--style)",
+    "given_dim": "given_dim (`root_control`)",
+    "style_dim": "style_dim (`style`)",
     "motion_dim": "motion_dim (the corpus)",
     "speech_dim": "speech_dim (the corpus)",
 }
@@ -80,18 +80,14 @@ def train(
     """
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out} is a file; give a folder for the run")
+        raise ConfigError(f"`out={out}`: is a file; give a folder for the run")
     with folder_lock(out, "train"):
         try:
             return _train(corpus_dir, out, preset, style, overrides, resume, root_control, model)
         except WriteError as e:
             raise WriteError(
                 f"{e}. The run's other files in {out} are intact: free some space, then "
-                + (
-                    f"continue with `moglow train CORPUS --out {out} --resume`"
-                    if (out / RESUME).is_file()
-                    else "start the run again"
-                )
+                + ("continue it (`resume=True`)" if (out / RESUME).is_file() else "start the run again")
             ) from None
 
 
@@ -105,7 +101,7 @@ def _train(
     if root_control:
         if resume and not config.root_control:
             raise ConfigError(
-                f"--root-control: the run in {out} samples its root (FB-U); omit --root-control "
+                f"`root_control=True`: the run in {out} samples its root (FB-U); omit `root_control` "
                 "when resuming, or start a new run"
             )
         config = replace(config, root_control=True)
@@ -131,8 +127,8 @@ def _fit(
     roots = corpus.pipeline.num_root_features
     if config.root_control and not roots:
         raise ConfigError(
-            f"--root-control: the corpus {corpus_dir} is upper-body (hip-centric) and has no root motion to "
-            "give the model; prepare a full-body corpus (moglow prepare --preset full-body)"
+            f"`root_control=True`: the corpus {corpus_dir} is upper-body (hip-centric) and has no root motion to "
+            "give the model; prepare a full-body corpus (moglow prepare's `preset=full-body`)"
         )
     norm = corpus.manifest["normalisation"]
     baseline = config.model != "moglow"
@@ -214,7 +210,7 @@ def _check_fits(model_config: MoGlowConfig, out: Path, resume: bool) -> None:
     """ConfigError, before anything is allocated, if training a model of these sizes needs more
     memory than this machine has."""
     memory, needed = memory_bytes(), min_parameters(model_config) * TRAIN_BYTES_PER_PARAMETER
-    where = f"{out / CONFIG} (edited?)" if resume else "--preset / --set"
+    where = f"{out / CONFIG} (edited?)" if resume else "`preset` / `overrides`"
     layers = model_config.num_steps * model_config.lstm_layers
     if layers > MAX_LAYERS:
         raise ConfigError(
@@ -241,24 +237,24 @@ def _run_config(
         return baselines.resolved(apply_overrides(config, overrides))
     path = out / CONFIG
     if not path.is_file():
-        raise ConfigError(f"{path} is missing: {out} holds no run to resume; start it without --resume")
+        raise ConfigError(f"{path} is missing: {out} holds no run to resume; start it without `resume`")
     if not (out / RESUME).is_file():
         raise _no_resume_state(out)
     try:
         saved = TrainConfig.from_dict(json.loads(path.read_text())["train"], source=str(path))
     except (json.JSONDecodeError, KeyError, TypeError) as e:
-        raise ConfigError(f"{path}: unreadable run config ({e}); start a new run with another --out") from None
+        raise ConfigError(f"{path}: unreadable run config ({e}); start a new run with another `out`") from None
     if preset is not None and preset != saved.preset:
         raise ConfigError(
-            f"--preset {preset}: the run in {out} was trained with preset {saved.preset!r}; omit --preset when resuming"
+            f"`preset={preset}`: the run in {out} was trained with preset {saved.preset!r}; omit `preset` when resuming"
         )
     if model is not None and model != saved.model:
-        raise ConfigError(f"--model {model}: the run in {out} trains {saved.model!r}; omit --model when resuming")
+        raise ConfigError(f"`model={model}`: the run in {out} trains {saved.model!r}; omit `model` when resuming")
     asked = parse_style(style)
     if asked and asked != saved.style:  # empty: not given
         raise ConfigError(
-            f"--style {','.join(asked)}: the run in {out} was trained with style "
-            f"{','.join(saved.style) or '(none)'}; omit --style when resuming"
+            f"`style={','.join(asked)}`: the run in {out} was trained with style "
+            f"{','.join(saved.style) or '(none)'}; omit `style` when resuming"
         )
     return apply_overrides(saved, overrides)
 
@@ -268,14 +264,14 @@ def _check_new_run(out: Path) -> None:
     if (out / RESUME).exists():
         existing = [name for name in RUN_FILES if (out / name).exists()]
         raise ConfigError(
-            f"{out} already holds a training run ({', '.join(existing)}); continue it with --resume, "
-            "or choose another --out folder"
+            f"`out={out}`: already holds a training run ({', '.join(existing)}); continue it with `resume=True`, "
+            "or choose another `out` folder"
         )
     saved = [name for name in (BEST, LAST) if (out / name).exists()]
     if saved and not _first_checkpoint(out):
         raise ConfigError(
             f"{out} holds {', '.join(saved)} of a run that saved no {RESUME}, so it cannot be resumed: "
-            f"synthesize from {out / saved[0]}, or start a new run with another --out"
+            f"synthesize from {out / saved[0]}, or start a new run with another `out`"
         )
     if (out / CONFIG).exists():
         others = sorted(
@@ -286,7 +282,7 @@ def _check_new_run(out: Path) -> None:
         if others:
             raise ConfigError(
                 f"{out} holds the {CONFIG} of a run that saved no checkpoint, and {', '.join(others)}; "
-                "choose another --out, or remove the folder"
+                "choose another `out`, or remove the folder"
             )
 
 
@@ -314,15 +310,15 @@ def _no_resume_state(out: Path) -> CheckpointError:
     if saved and _first_checkpoint(out):
         return CheckpointError(
             f"{out / RESUME} is missing: the run stopped while saving its first checkpoint "
-            f"({', '.join(saved)}); start it again without --resume"
+            f"({', '.join(saved)}); start it again without `resume`"
         )
     if saved:
         return CheckpointError(
             f"{out / RESUME} is missing: the run saved {', '.join(saved)} but no resume state, so it cannot be "
-            f"resumed: synthesize from {out / saved[0]}, or start a new run with another --out"
+            f"resumed: synthesize from {out / saved[0]}, or start a new run with another `out`"
         )
     return CheckpointError(
-        f"{out / RESUME} is missing: the run stopped before its first checkpoint; start it again without --resume"
+        f"{out / RESUME} is missing: the run stopped before its first checkpoint; start it again without `resume`"
     )
 
 
@@ -331,34 +327,34 @@ def _check_hardware(config: TrainConfig) -> None:
     precision that `config` asks for (Lightning would stop with a traceback)."""
     accelerator, devices = config.accelerator, config.devices.strip()
     cuda, mps = torch.cuda.is_available(), MPSAccelerator.is_available()
-    fix = "use --set accelerator=cpu or auto"
+    fix = "use `accelerator=cpu` or `accelerator=auto`"
     if accelerator in ("gpu", "cuda") and not cuda and not (accelerator == "gpu" and mps):
         raise ConfigError(
-            f"--set accelerator={accelerator}: no CUDA GPU is available (torch.cuda.is_available() is False); {fix}"
+            f"`accelerator={accelerator}`: no CUDA GPU is available (torch.cuda.is_available() is False); {fix}"
         )
     if accelerator == "mps" and not mps:
-        raise ConfigError(f"--set accelerator=mps: no Apple GPU (MPS) is available; {fix}")
+        raise ConfigError(f"`accelerator=mps`: no Apple GPU (MPS) is available; {fix}")
     tpu = accelerator in ("auto", "tpu") and XLAAccelerator.is_available()
     if accelerator == "tpu" and not tpu:
-        raise ConfigError(f"--set accelerator=tpu: no TPU is available (it needs torch_xla); {fix}")
+        raise ConfigError(f"`accelerator=tpu`: no TPU is available (it needs torch_xla); {fix}")
     if accelerator == "auto":  # Lightning's choice
         accelerator = "tpu" if tpu else "mps" if mps else "cuda" if cuda else "cpu"
     elif accelerator == "gpu":
         accelerator = "mps" if mps else "cuda"
     if accelerator == "cpu" and devices != "auto" and not devices.isdigit():
-        raise ConfigError(f"--set devices={devices}: on CPU, devices is a number of processes (e.g. 1) or auto")
+        raise ConfigError(f"`devices={devices}`: on CPU, devices is a number of processes (e.g. 1) or auto")
     if accelerator == "cuda" and devices not in ("auto", "-1"):
         count = torch.cuda.device_count()
         ids = [int(i) for i in devices.split(",") if i.strip()]
         if (max(ids) >= count) if "," in devices else ids[0] > count:
             have = "id 0" if count == 1 else f"ids 0-{count - 1}"
             raise ConfigError(
-                f"--set devices={devices}: this machine has {count} CUDA GPU{'s' * (count != 1)} "
+                f"`devices={devices}`: this machine has {count} CUDA GPU{'s' * (count != 1)} "
                 f"({have}); ask for fewer, or auto"
             )
     if config.precision.startswith("transformer-engine") and importlib.util.find_spec("transformer_engine") is None:
         raise ConfigError(
-            f"--set precision={config.precision}: needs NVIDIA Transformer Engine (the "
+            f"`precision={config.precision}`: needs NVIDIA Transformer Engine (the "
             "transformer_engine package), which is not installed; use auto, 32-true or bf16-mixed"
         )
 
@@ -381,7 +377,7 @@ def _check_resumable(out: Path, corpus_dir: Path, fingerprint: str, model_config
     if config.get(FINGERPRINT, fingerprint) != fingerprint:
         raise ConfigError(
             f"the corpus at {corpus_dir} changed since the run in {out} started (re-prepared?); resume on the "
-            "corpus it was trained on, or start a new run with another --out"
+            "corpus it was trained on, or start a new run with another `out`"
         )
     saved = type(model_config).from_dict(config["model"], source=str(out / CONFIG))
     if saved != model_config:
@@ -389,7 +385,7 @@ def _check_resumable(out: Path, corpus_dir: Path, fingerprint: str, model_config
         changed = [FIELD_SOURCES.get(k, k) for k in sorted(old) if old[k] != new[k]]
         raise ConfigError(
             f"{out / CONFIG}: the resumed model differs from the saved one in {', '.join(changed)}; "
-            "resume on the same corpus and without --set changes to the model"
+            "resume on the same corpus and without `overrides` of the model"
         )
     return config.get(FINGERPRINT), int(load_resume_state(path, mmap=True)["global_step"])
 
@@ -399,7 +395,7 @@ def _style_columns(names: tuple[str, ...], corpus: Corpus) -> list[int]:
     unknown = [n for n in names if n not in channels]
     if unknown:
         raise ConfigError(
-            f"--style {','.join(names)}: {', '.join(unknown)} not in the corpus {corpus.directory}; "
+            f"`style={','.join(names)}`: {', '.join(unknown)} not in the corpus {corpus.directory}; "
             f"its style channels are: {', '.join(channels) or 'none'}"
         )
     return [channels.index(n) for n in names]
