@@ -17,7 +17,7 @@ from moglow.motion.root import integrate_root, yaw_quat
 from moglow.motion.rotations import quat_conjugate, quat_multiply, quat_rotate, quat_to_matrix
 from moglow.motion.skeleton import Motion
 
-PRESETS = {  # the corpus presets: joint selection and root handling
+CORPUS_PRESETS = {  # moglow.data.prepare.CORPUS_PRESETS: joint selection and root handling
     "upper-body": dict(joints="upper-body", root="hip-centric"),
     "full-body": dict(joints="full-body", root="full-body"),
 }
@@ -57,11 +57,11 @@ def fitted(skeleton, motions, **config):
     return MotionPipeline(PipelineConfig(**config), skeleton).fit(motions)
 
 
-@pytest.mark.parametrize("preset", PRESETS)
+@pytest.mark.parametrize("preset", CORPUS_PRESETS)
 @pytest.mark.parametrize("take", ["zeggs-9j", "zeggs-067"])
 def test_transform_then_inverse_gives_the_selected_joints_back(takes, take, preset):
     motion = takes[take]
-    pipe = MotionPipeline(PipelineConfig(**PRESETS[preset]), motion.skeleton)
+    pipe = MotionPipeline(PipelineConfig(**CORPUS_PRESETS[preset]), motion.skeleton)
     phases = pipe.to_target_rate(motion)
     assert len(phases) == (3 if take == "zeggs-9j" else 1)  # 60 fps -> 3 phases; 30 fps -> 1
     pipe.fit(phases[:2])
@@ -86,7 +86,7 @@ def test_transform_then_inverse_gives_the_selected_joints_back(takes, take, pres
 
 def test_integrated_root_features_give_the_smoothed_trajectory(takes):
     motion = takes["zeggs-067"]
-    pipe = MotionPipeline(PipelineConfig(**PRESETS["full-body"]), motion.skeleton)
+    pipe = MotionPipeline(PipelineConfig(**CORPUS_PRESETS["full-body"]), motion.skeleton)
     source = pipe.to_target_rate(motion)[0]
     pipe.fit([source])
     xz, heading = pipe.root_trajectory(source)
@@ -206,7 +206,7 @@ def test_hip_centric_positions(synthetic):
 
 def test_to_dict_round_trips_exactly_through_json(takes):
     motion = takes["zeggs-067"]
-    for preset in PRESETS.values():
+    for preset in CORPUS_PRESETS.values():
         pipe = MotionPipeline(PipelineConfig(**preset), motion.skeleton)
         source = pipe.to_target_rate(motion)[0]
         pipe.fit([source])
@@ -243,10 +243,10 @@ def test_user_errors(synthetic, takes):
         full.inverse(np.zeros((4, full.num_features)), root_trajectory=(np.zeros((3, 2)), np.zeros(3)))
 
 
-@pytest.mark.parametrize("preset", PRESETS)
+@pytest.mark.parametrize("preset", CORPUS_PRESETS)
 def test_a_take_without_frames_transforms_and_inverts_to_no_frames(synthetic, preset):
     skeleton, take = synthetic
-    pipe = fitted(skeleton, MotionPipeline(PipelineConfig(), skeleton).to_target_rate(take), **PRESETS[preset])
+    pipe = fitted(skeleton, MotionPipeline(PipelineConfig(), skeleton).to_target_rate(take), **CORPUS_PRESETS[preset])
     empty = take.slice(0, 0)
     empty.fps = pipe.config.fps
     assert pipe.transform(empty).shape == (0, pipe.num_features)

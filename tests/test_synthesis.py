@@ -640,7 +640,7 @@ def test_root_requests_from_python_are_checked(root_control, tmp_path):
     at_60 = RootPath("mine", 60.0, np.zeros((120, 2)), np.zeros(120))
     with pytest.raises(ConfigError, match="root path mine: at 60 fps; give it at the model's 20 fps"):
         root_control.generate(clip, root=at_60)
-    with pytest.raises(ConfigError, match="root=ndarray: give a CSV or BVH path"):
+    with pytest.raises(ConfigError, match="`root=ndarray`: give a CSV or BVH path"):
         root_control.generate(clip, root=np.zeros((10, 4)))
     late = write(tmp_path / "late.csv", "1,0,0,0\n9,10,0,0\n")
     with pytest.raises(ConfigError, match="late.csv: the path starts at 1.00 s; its rows must start at 0 s"):

@@ -58,15 +58,15 @@ from moglow.style.channels import (
 from moglow.style.percentiles import DEFAULT_PERCENTILES, style_percentiles
 from moglow.writes import writing
 
-PRESETS = {"upper-body": ("upper-body", "hip-centric"), "full-body": ("full-body", "full-body")}
+CORPUS_PRESETS = {"upper-body": ("upper-body", "hip-centric"), "full-body": ("full-body", "full-body")}  # (joints, root)
 CORPUS_ENTRIES = {MANIFEST, PIPELINE, ARRAYS}
 
 
-def preset_config(preset: str, fps: float) -> PipelineConfig:
-    """The PipelineConfig of a preset: upper-body (hip-centric) or full-body (root deltas)."""
-    if preset not in PRESETS:
-        raise ConfigError(f"`preset={preset}`: unknown joint preset; use one of {', '.join(PRESETS)}")
-    joints, root = PRESETS[preset]
+def corpus_preset(preset: str, fps: float) -> PipelineConfig:
+    """The PipelineConfig of a corpus preset: upper-body (hip-centric) or full-body (root deltas)."""
+    if preset not in CORPUS_PRESETS:
+        raise ConfigError(f"`preset={preset}`: unknown corpus preset; use one of {', '.join(CORPUS_PRESETS)}")
+    joints, root = CORPUS_PRESETS[preset]
     return PipelineConfig(fps=fps, joints=joints, root=root)
 
 
@@ -372,7 +372,7 @@ def prepare_corpus(
     speech = speech or SpeechFeatureConfig(fps=fps)
     if abs(speech.fps - fps) > 1e-9 * fps:
         raise ConfigError(f"speech feature config: fps={speech.fps:g} must equal the corpus fps {fps:g}")
-    config = preset_config(preset, fps)
+    config = corpus_preset(preset, fps)
     channels = parse_channels(style)
     with folder_lock(out_dir, "prepare"):
         try:
