@@ -23,7 +23,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from moglow.motion.bvh import read_bvh, write_bvh  # noqa: E402
-from moglow.motion.pipeline import MotionPipeline, PipelineConfig  # noqa: E402
+from moglow.motion.pipeline import ROOT_MODES, MotionPipeline, PipelineConfig  # noqa: E402
 from moglow.motion.resample import resample  # noqa: E402
 from moglow.motion.skeleton import Motion  # noqa: E402
 
@@ -65,7 +65,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--minutes", type=float, default=10.0)
     parser.add_argument("--joints", default="full-body")
-    parser.add_argument("--root", choices=("hip-centric", "full-body"), default="full-body")
+    parser.add_argument("--root", choices=ROOT_MODES, default="deltas")
     parser.add_argument("--repeat", type=int, default=3, help="passes; the table shows each step's fastest")
     args = parser.parse_args()
 

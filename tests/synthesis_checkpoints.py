@@ -44,7 +44,7 @@ def fitted_pipeline(kind: str) -> MotionPipeline:
     config = PipelineConfig(
         fps=20.0,
         joints="upper-body" if kind == "upper" else "full-body",
-        root="hip-centric" if kind == "upper" else "full-body",
+        root="hip-centric" if kind == "upper" else "deltas",
     )
     pipeline = MotionPipeline(config, motion.skeleton)
     return pipeline.fit(pipeline.to_target_rate(motion))

@@ -138,7 +138,7 @@ def test_a_reference_root_with_a_space_matches_the_written_name(data_dir, tmp_pa
 
     take = read_bvh(ZEGGS_9J / "001_Neutral_0_x_1_0.bvh").slice(0, 200)
     take.skeleton.names[0] = "My Hips"
-    pipeline = MotionPipeline(PipelineConfig(fps=20.0, root="full-body"), take.skeleton)
+    pipeline = MotionPipeline(PipelineConfig(fps=20.0, root="deltas"), take.skeleton)
     with pytest.warns(UserWarning, match="'My Hips' -> 'My_Hips'"):
         write_bvh(take, tmp_path / "written.bvh")
     assert read_root_bvh(tmp_path / "written.bvh", pipeline).num_frames > 60

@@ -19,7 +19,7 @@ from moglow.motion.skeleton import Motion
 
 CORPUS_PRESETS = {  # moglow.data.prepare.CORPUS_PRESETS: joint selection and root handling
     "upper-body": dict(joints="upper-body", root="hip-centric"),
-    "full-body": dict(joints="full-body", root="full-body"),
+    "full-body": dict(joints="full-body", root="deltas"),
 }
 
 
@@ -101,7 +101,7 @@ def test_feature_names_and_layout(synthetic):
     upper = MotionPipeline(PipelineConfig(), skeleton)
     assert upper.num_features == len(upper.feature_names) == 3 * 12  # 13 upper-body joints, root excluded
     assert "RightHand.expmap.x" in upper.feature_names and not any(n.startswith("Hips.") for n in upper.feature_names)
-    full = MotionPipeline(PipelineConfig(joints="full-body", root="full-body"), skeleton)
+    full = MotionPipeline(PipelineConfig(joints="full-body", root="deltas"), skeleton)
     assert full.feature_names[:9] == ["root.dx", "root.dz", "root.dyaw", "Hips.position.x", "Hips.position.y",
                                       "Hips.position.z", "Hips.expmap.x", "Hips.expmap.y", "Hips.expmap.z"]  # fmt: skip
     assert full.num_features == 9 + 3 * 18 and len(set(full.feature_names)) == full.num_features
@@ -129,7 +129,7 @@ def test_standardised_on_the_fitted_data_and_constant_channels_stay_finite(synth
 def test_mirrored_copies_are_in_the_statistics(synthetic):
     skeleton, take = synthetic
     phases = MotionPipeline(PipelineConfig(), skeleton).to_target_rate(take)
-    pipe = fitted(skeleton, phases, joints="full-body", root="full-body", mirror=True)
+    pipe = fitted(skeleton, phases, joints="full-body", root="deltas", mirror=True)
     mean = dict(zip(pipe.feature_names, pipe.feature_mean))
     # Reflecting across x keeps a rotation's x component and negates y and z; dx and dyaw flip.
     assert np.isclose(mean["RightHand.expmap.x"], mean["LeftHand.expmap.x"])
@@ -162,7 +162,7 @@ def test_unselected_joints_are_held_at_the_corpus_mean_pose(takes):
 
 def test_inverse_resamples_to_a_given_rate(synthetic):
     skeleton, take = synthetic
-    pipe = MotionPipeline(PipelineConfig(joints="full-body", root="full-body"), skeleton)
+    pipe = MotionPipeline(PipelineConfig(joints="full-body", root="deltas"), skeleton)
     phases = pipe.to_target_rate(take)
     pipe.fit(phases)
     features = pipe.transform(phases[0])
@@ -220,6 +220,19 @@ def test_to_dict_round_trips_exactly_through_json(takes):
         assert np.array_equal(a.rotations, b.rotations) and np.array_equal(a.positions, b.positions)
 
 
+def test_pipelines_saved_with_the_old_root_mode_name_load(takes):
+    # pipeline.json of corpora (and checkpoints) prepared before the root mode "full-body" was named "deltas"
+    motion = takes["zeggs-067"]
+    pipe = MotionPipeline(PipelineConfig(joints="full-body", root="deltas"), motion.skeleton)
+    source = pipe.to_target_rate(motion)[0]
+    pipe.fit([source])
+    old = json.loads(json.dumps(pipe.to_dict()).replace('"root": "deltas"', '"root": "full-body"'))
+    assert old["config"]["root"] == "full-body"
+    again = MotionPipeline.from_dict(old)
+    assert again.config.root == "deltas" and again.to_dict() == pipe.to_dict()
+    assert np.array_equal(again.transform(source), pipe.transform(source)) and again.num_root_features == 3
+
+
 def test_user_errors(synthetic, takes):
     skeleton, take = synthetic
     pipe = MotionPipeline(PipelineConfig(), skeleton)
@@ -238,7 +251,7 @@ def test_user_errors(synthetic, takes):
         PipelineConfig.from_dict({"colour": "red"})
     with pytest.raises(ConfigError, match="format_version"):
         MotionPipeline.from_dict({**pipe.to_dict(), "format_version": 99})
-    full = fitted(skeleton, pipe.to_target_rate(take), joints="full-body", root="full-body")
+    full = fitted(skeleton, pipe.to_target_rate(take), joints="full-body", root="deltas")
     with pytest.raises(ConfigError, match="root_trajectory has shapes"):
         full.inverse(np.zeros((4, full.num_features)), root_trajectory=(np.zeros((3, 2)), np.zeros(3)))
 

@@ -58,7 +58,7 @@ from moglow.style.channels import (
 from moglow.style.percentiles import DEFAULT_PERCENTILES, style_percentiles
 from moglow.writes import writing
 
-CORPUS_PRESETS = {"upper-body": ("upper-body", "hip-centric"), "full-body": ("full-body", "full-body")}  # (joints, root)
+CORPUS_PRESETS = {"upper-body": ("upper-body", "hip-centric"), "full-body": ("full-body", "deltas")}  # (joints, root)
 CORPUS_ENTRIES = {MANIFEST, PIPELINE, ARRAYS}
 
 

@@ -194,7 +194,7 @@ def run_experiment(
     from moglow.training.train import corpus_fingerprint
 
     fingerprint = corpus_fingerprint(corpus_dir)
-    full_body = corpus.pipeline.config.root == "full-body"
+    full_body = corpus.pipeline.config.root == "deltas"
     chosen = select_systems(full_body, systems)
     out.mkdir(parents=True, exist_ok=True)
     state_path = out / STATE

@@ -1,7 +1,7 @@
 """The invertible motion feature pipeline: Motion at the target rate <-> standardised features.
 
 Features per frame, in order (names in `MotionPipeline.feature_names`):
-- full-body root (`root="full-body"`): `root.dx`, `root.dz`, `root.dyaw` (see `root.py`),
+- root as deltas (`root="deltas"`, full-body corpora): `root.dx`, `root.dz`, `root.dyaw` (see `root.py`),
   then the hips relative to the smoothed root frame: `<root>.position.x/y/z` (y = hip height,
   BVH units) and `<root>.expmap.x/y/z` (the hips' rotation with the heading removed);
 - every selected joint but the root: `<joint>.expmap.x/y/z`, its local rotation as an
@@ -41,13 +41,15 @@ from moglow.motion.rotations import expmap_to_quat, quat_multiply, quat_to_expma
 from moglow.motion.skeleton import Motion, Skeleton
 
 FORMAT_VERSION = 1
-ROOT_MODES = ("hip-centric", "full-body")
+ROOT_MODES = ("hip-centric", "deltas")
+OLD_ROOT_MODES = {"full-body": "deltas"}  # old name -> name, as corpora and checkpoints saved before the rename hold it
 
 
 @dataclass
 class PipelineConfig:
-    """fps: target frame rate; joints: preset name or joint names; root: "hip-centric" or
-    "full-body"; mirror: mirrored copies are used (fit includes them); mirror_overrides: extra
+    """fps: target frame rate; joints: preset name or joint names; root: "hip-centric" (the
+    root's translation and heading removed) or "deltas" (the root moves by per-frame floor
+    deltas); mirror: mirrored copies are used (fit includes them); mirror_overrides: extra
     {name: partner} mirror pairs; std_floor: the smallest std used to standardise."""
 
     fps: float = 20.0
@@ -70,10 +72,12 @@ class PipelineConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> PipelineConfig:
+        """Inverse of to_dict; also reads the old root mode names (OLD_ROOT_MODES)."""
         unknown = set(d) - set(cls.__dataclass_fields__)
         if unknown:
             raise ConfigError(f"pipeline config: unknown fields {', '.join(sorted(unknown))}; remove them.")
-        return cls(**d)
+        root = d.get("root", cls.root)
+        return cls(**{**d, "root": OLD_ROOT_MODES.get(root, root)})
 
 
 def _quat_scatter(quats: np.ndarray) -> np.ndarray:
@@ -115,7 +119,7 @@ class MotionPipeline:
 
     @property
     def _full_body(self) -> bool:
-        return self.config.root == "full-body"
+        return self.config.root == "deltas"
 
     @property
     def feature_names(self) -> list[str]:

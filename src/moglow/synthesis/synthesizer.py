@@ -97,7 +97,7 @@ class Synthesizer:
         self.style_names = list(style.get("names", []))
         self.percentiles = dict(style.get("percentiles", {}))
         self.initial_pose = torch.from_numpy(start_pose(self.pipeline)).to(self.device)
-        self.full_body = self.pipeline.config.root == "full-body"
+        self.full_body = self.pipeline.config.root == "deltas"
         self.given_root = self.model.config.given_dim > 0  # FB-C: the root is an input
         roots = self.pipeline.num_root_features
         self._root_mean = self.pipeline.feature_mean[:roots].astype(np.float32)
