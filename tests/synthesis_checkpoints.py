@@ -66,7 +66,7 @@ def tiny_checkpoint(
         lookahead=lookahead,
         num_steps=2,
         hidden=16,
-        lstm_layers=1,
+        conditioner_layers=1,
     )
     model = MoGlow(config, generator=seed)
     generator = torch.Generator().manual_seed(seed)

@@ -111,7 +111,7 @@ def _model(style_dim=S, conditioner="lstm", prior="gaussian", seed=0, given_dim=
         lookahead=R,
         num_steps=3,
         hidden=8,
-        lstm_layers=2,
+        conditioner_layers=2,
         conditioner=conditioner,
         prior=prior,
         linear_dynamics=linear_dynamics,

@@ -34,7 +34,7 @@ def _initialised(corpus: Corpus, linear_dynamics: bool) -> MoGlow:
         style_dim=1,
         num_steps=8,
         hidden=64,
-        lstm_layers=1,
+        conditioner_layers=1,
         linear_dynamics=linear_dynamics,
     )
     model = MoGlow(config, generator=0)

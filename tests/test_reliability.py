@@ -243,7 +243,7 @@ def test_sizes_that_cannot_fit_are_refused_before_allocating(corpus, tmp_path, c
     assert main(["train", str(corpus), "--out", str(run), "--preset", "tiny", "--set", "hidden=10000000"]) == 2
     err = capsys.readouterr().err
     assert (
-        "moglow train: error: --preset / --set: num_steps=2, hidden=10000000, lstm_layers=1 make a model of at least"
+        "moglow train: error: --preset / --set: num_steps=2, hidden=10000000, conditioner_layers=1 make a model of at least"
         in err
         and "GiB to train (weights, gradients, Adam), more than this machine's" in err
     )
@@ -251,12 +251,12 @@ def test_sizes_that_cannot_fit_are_refused_before_allocating(corpus, tmp_path, c
     # the same sizes edited into a run's config.json
     train(corpus, run, preset="tiny", overrides=QUIET + ["max_steps=10"])
     saved = json.loads((run / "config.json").read_text())
-    saved["train"]["lstm_layers"] = 1_000_000
+    saved["train"]["lstm_layers"] = 1_000_000  # the old name of conditioner_layers, as older runs saved it
     (run / "config.json").write_text(json.dumps(saved))
     with pytest.raises(
         ConfigError,
         match=rf"{run / 'config.json'} \(edited\?\): num_steps=2, hidden=16, "
-        r"lstm_layers=1000000 make 2,000,000 conditioner layers, more than the "
+        r"conditioner_layers=1000000 make 2,000,000 conditioner layers, more than the "
         r"10,000 moglow builds",
     ):
         train(corpus, run, resume=True, overrides=["max_steps=20"])
@@ -265,7 +265,7 @@ def test_sizes_that_cannot_fit_are_refused_before_allocating(corpus, tmp_path, c
     with pytest.raises(
         ConfigError,
         match=rf"{run / 'config.json'} \(edited\?\): num_steps=2, hidden=2000000, "
-        r"lstm_layers=1 make a model of at least",
+        r"conditioner_layers=1 make a model of at least",
     ):
         train(corpus, run, resume=True, overrides=["max_steps=20"])
 
@@ -283,7 +283,9 @@ def saved_checkpoint(tmp_path):
     return tmp_path / "model.pt", d
 
 
-@pytest.mark.parametrize("field, value", [("lstm_layers", 1_000_000), ("num_steps", 10_000_000), ("hidden", 100_000)])
+@pytest.mark.parametrize(
+    "field, value", [("conditioner_layers", 1_000_000), ("num_steps", 10_000_000), ("hidden", 100_000)]
+)
 def test_a_checkpoint_asking_for_more_weights_than_it_holds_is_refused_at_once(saved_checkpoint, capsys, field, value):
     path, d = saved_checkpoint
     d["model_config"][field] = value
@@ -375,7 +377,7 @@ def test_the_size_bound_never_exceeds_a_real_model(conditioner, layers):
         lookahead=3,
         num_steps=3,
         hidden=24,
-        lstm_layers=layers,
+        conditioner_layers=layers,
         conditioner=conditioner,
     )
     actual = sum(p.numel() for p in MoGlow(config).parameters())

@@ -465,7 +465,7 @@ def _random_model(
         lookahead=2,
         num_steps=3,
         hidden=12,
-        lstm_layers=layers,
+        conditioner_layers=layers,
         conditioner=conditioner,
         linear_dynamics=linear_dynamics,
         prior=prior,

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from moglow.describe import describe_path
 from moglow.errors import CheckpointError, ConfigError
 from moglow.formats.checkpoint import FORMAT_VERSION
 from moglow.model.moglow import MoGlow
@@ -27,7 +28,7 @@ from moglow.training.train import train
 def test_presets_match_the_paper_sizes():
     paper, preferred = PRESETS["paper"], PRESETS["preferred"]
     m = paper.moglow
-    assert (m.num_steps, m.hidden, m.lstm_layers, paper.tau, paper.lookahead) == (16, 800, 2, 5, 20)
+    assert (m.num_steps, m.hidden, m.conditioner_layers, paper.tau, paper.lookahead) == (16, 800, 2, 5, 20)
     assert (m.data_dropout, paper.lr, paper.lr_floor, paper.batch_size, paper.max_steps) == (
         0.4,
         1.5e-3,
@@ -76,6 +77,12 @@ def test_overrides_are_typed_and_checked():
     with pytest.raises(ConfigError, match=r"style is an argument of its own: give `style=height,speed` instead"):
         apply_overrides(cfg, ["style=height,speed"])
     assert TrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+    # lstm_layers, the old name of conditioner_layers (it sizes GRU and MLP conditioners too), still works
+    assert apply_overrides(cfg, ["lstm_layers=3"]).moglow.conditioner_layers == 3
+    old = {**cfg.to_dict(), "moglow": {**cfg.moglow.choices(), "lstm_layers": 4}}
+    del old["moglow"]["conditioner_layers"]
+    assert TrainConfig.from_dict(old).moglow.conditioner_layers == 4
+    assert TrainConfig.from_dict({"preset": "x", "lstm_layers": 5}).moglow.conditioner_layers == 5
     # The model's fields are flat keys too, student_t_dof included; the model config gets them.
     student = apply_overrides(cfg, ["prior=student-t", "student_t_dof=3", "hidden=24", "tau=3"])
     model = student.model_config(motion_dim=10, speech_dim=4, style_dim=1, root_dim=3)
@@ -409,7 +416,7 @@ def test_resume_continues_exactly(corpus, tmp_path):
 
 def test_resume_a_run_saved_before_root_control(tiny_run, corpus, tmp_path):
     """A config.json of the old shape (written before given_dim existed, its model fields flat
-    beside the others, without student_t_dof) still resumes."""
+    beside the others, without student_t_dof, conditioner_layers named lstm_layers) still resumes."""
     import shutil
 
     run = shutil.copytree(tiny_run[0], tmp_path / "old")
@@ -417,9 +424,12 @@ def test_resume_a_run_saved_before_root_control(tiny_run, corpus, tmp_path):
     del saved["model"]["given_dim"], saved["train"]["root_control"], saved["corpus_sha256"]
     model = saved["train"].pop("moglow")
     del model["student_t_dof"]
+    model["lstm_layers"] = model.pop("conditioner_layers")
+    saved["model"]["lstm_layers"] = saved["model"].pop("conditioner_layers")
     saved["train"].update(model)  # the old flat form: hidden, tau, ... beside batch_size
     (run / "config.json").write_text(json.dumps(saved))
     assert TrainConfig.from_dict(saved["train"]).moglow.hidden == 16
+    assert "model K=2, LSTM 1 x 16" in describe_path(run)  # moglow inspect reads the old name too
     train(corpus, run, overrides=["max_steps=42"], resume=True)
     assert load_checkpoint(run / "last.pt").step == 42
     resumed = json.loads((run / "config.json").read_text())["train"]

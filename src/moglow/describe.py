@@ -76,6 +76,7 @@ def describe_run(run: Path) -> str:
     from moglow.errors import CheckpointError
     from moglow.formats.checkpoint import read_checkpoint_dict
     from moglow.formats.layout import RUN_CHECKPOINTS, RUN_CONFIG
+    from moglow.model.config import renamed
 
     config = _read_json(run / RUN_CONFIG) if (run / RUN_CONFIG).is_file() else {}
     t, m = config.get("train", {}), config.get("model", {})
@@ -87,7 +88,7 @@ def describe_run(run: Path) -> str:
     if config:
         network = (
             f"model K={m.get('num_steps', '?')}, {str(m.get('conditioner', '?')).upper()} "
-            f"{m.get('lstm_layers', '?')} x {m.get('hidden', '?')}"
+            f"{renamed(m).get('conditioner_layers', '?')} x {m.get('hidden', '?')}"
             if kind == "moglow"
             else f"model {kind} baseline, {m.get('hidden', '?')} units, smoothing {m.get('smoothing', '?')}"
         )

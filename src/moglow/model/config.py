@@ -10,6 +10,7 @@ CONDITIONERS = ("lstm", "gru", "mlp")
 LINEARS = ("lu", "plain")
 PRIORS = ("gaussian", "student-t")
 SIZES = ("motion_dim", "speech_dim", "style_dim", "given_dim")  # set from the corpus (`sized`)
+OLD_NAMES = {"lstm_layers": "conditioner_layers"}  # old field name -> name (runs and checkpoints saved before)
 
 
 @dataclass
@@ -22,8 +23,8 @@ class MoGlowConfig:
     features; 0: every channel is sampled). tau: past poses in the control (frames); lookahead:
     future speech frames r; data_dropout: probability p that a past pose frame is zeroed in
     training; speech_dropout: probability that a frame of the speech window is zeroed in
-    training. num_steps: flow steps K; hidden: conditioner width H; lstm_layers: recurrent layers
-    per conditioner. student_t_dof: degrees of freedom of the Student-t prior (used when
+    training. num_steps: flow steps K; hidden: conditioner width H; conditioner_layers: layers
+    per conditioner (recurrent layers of an LSTM or GRU; an MLP's hidden layers). student_t_dof: degrees of freedom of the Student-t prior (used when
     prior="student-t"). linear_dynamics: the flow models the residual of a linear prediction of
     the pose from the tau past poses and the style (`moglow.model.dynamics`; for small corpora).
 
@@ -41,7 +42,7 @@ class MoGlowConfig:
     speech_dropout: float = 0.0
     num_steps: int = 16
     hidden: int = 800
-    lstm_layers: int = 2
+    conditioner_layers: int = 2
     conditioner: str = "lstm"
     linear: str = "lu"
     prior: str = "gaussian"
@@ -50,7 +51,9 @@ class MoGlowConfig:
 
     def __post_init__(self) -> None:
         sized = self.is_sized
-        for name in ("tau", "num_steps", "hidden", "lstm_layers") + (("motion_dim", "speech_dim") if sized else ()):
+        for name in ("tau", "num_steps", "hidden", "conditioner_layers") + (
+            ("motion_dim", "speech_dim") if sized else ()
+        ):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"model config field {name!r} = {getattr(self, name)}: must be >= 1")
         for name in ("style_dim", "given_dim", "lookahead"):
@@ -111,8 +114,14 @@ class MoGlowConfig:
 
     @classmethod
     def from_dict(cls, d: dict, source: str = "model config") -> MoGlowConfig:
-        """Inverse of to_dict; unknown fields raise ConfigError naming `source`."""
-        return dataclass_from_dict(cls, d, source, "model config")
+        """Inverse of to_dict (old field names read as their new ones); unknown fields raise
+        ConfigError naming `source`."""
+        return dataclass_from_dict(cls, renamed(d), source, "model config")
+
+
+def renamed(d: dict) -> dict:
+    """`d` with old field names (OLD_NAMES) as their current ones."""
+    return {OLD_NAMES.get(k, k): v for k, v in d.items()}
 
 
 def dataclass_from_dict(cls, d: dict, source: str, what: str):

@@ -42,7 +42,7 @@ class MoGlow(nn.Module):
             c.num_steps,
             conditioner=c.conditioner,
             hidden=c.hidden,
-            layers=c.lstm_layers,
+            layers=c.conditioner_layers,
             linear=c.linear,
             generator=generator,
         )
@@ -155,7 +155,7 @@ class MoGlow(nn.Module):
         device = torch.device(device)
 
         def zeros():
-            return torch.zeros(c.lstm_layers, batch_size, c.hidden, device=device)
+            return torch.zeros(c.conditioner_layers, batch_size, c.hidden, device=device)
 
         if c.conditioner == "lstm":
             return tuple((zeros(), zeros()) for _ in range(c.num_steps))

@@ -137,7 +137,7 @@ def describe_checkpoint(path: str | os.PathLike) -> str:
         f"{path}: moglow checkpoint (format {FORMAT_VERSION})",
         training,
         f"  validation: {metrics}",
-        f"  model: MoGlow, K={m.num_steps} flow steps, {m.conditioner.upper()} {m.lstm_layers} x {m.hidden}, "
+        f"  model: MoGlow, K={m.num_steps} flow steps, {m.conditioner.upper()} {m.conditioner_layers} x {m.hidden}, "
         f"{m.linear} linear, {m.prior} prior, {parameters:,} parameters",
         f"  control: tau={m.tau} past poses (data dropout {m.data_dropout:g}), speech t-{m.tau}..t+{m.lookahead}, "
         f"{m.style_dim} style channel(s){given}; {m.control_dim} channels",

@@ -7,7 +7,7 @@ import typing
 from dataclasses import asdict, dataclass, field, fields, replace
 
 from moglow.errors import ConfigError
-from moglow.model.config import SIZES, MoGlowConfig
+from moglow.model.config import OLD_NAMES, SIZES, MoGlowConfig, renamed
 
 CPU_MICRO_BATCH = 40  # on 2 CPU cores, passes of 40 windows run as fast per window as of 80
 # The values Lightning's Trainer takes (lightning 2.x); "auto" precision is resolved by moglow.
@@ -37,7 +37,7 @@ DEVICES = re.compile(r"\s*(auto|-1|0*[1-9]\d*|(\d+\s*,\s*)+(\d+)?)\s*")  # auto,
 class TrainConfig:
     """A training run's settings. Steps count optimiser steps; times are in frames of the corpus.
 
-    Model: `moglow`, a MoGlowConfig without feature sizes (num_steps K, hidden H, lstm_layers,
+    Model: `moglow`, a MoGlowConfig without feature sizes (num_steps K, hidden H, conditioner_layers,
     conditioner, linear, prior, student_t_dof, tau, lookahead r, data_dropout p, speech_dropout,
     linear_dynamics; see there), its fields set by flat keys (`--set hidden=512`, `from_dict`);
     root_control: on a full-body corpus, take the root motion as an input instead of sampling
@@ -225,10 +225,10 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, d: dict, source: str = "train config") -> TrainConfig:
         """Inverse of to_dict; also reads the flat form (model fields beside the others, as
-        `--set` takes them and as runs before the nested form saved them). Unknown fields raise
-        ConfigError listing the valid ones."""
-        d = dict(d)
-        model = {**d.pop("moglow", {}), **{k: d.pop(k) for k in MODEL_FIELDS if k in d}}
+        `--set` takes them and as runs before the nested form saved them) and old field names
+        (`model.config.OLD_NAMES`). Unknown fields raise ConfigError listing the valid ones."""
+        d = renamed(d)
+        model = {**renamed(d.pop("moglow", {})), **{k: d.pop(k) for k in MODEL_FIELDS if k in d}}
         _check_keys({**d, **model}, source)
         return cls(
             **{
@@ -263,7 +263,7 @@ PRESETS: dict[str, TrainConfig] = {
         preset="cpu-small",
         num_steps=8,
         hidden=256,
-        lstm_layers=1,
+        conditioner_layers=1,
         batch_size=40,
         max_steps=600,
         linear_dynamics=True,
@@ -283,7 +283,7 @@ PRESETS: dict[str, TrainConfig] = {
         preset="tiny",
         num_steps=2,
         hidden=16,
-        lstm_layers=1,
+        conditioner_layers=1,
         tau=2,
         lookahead=2,
         batch_size=4,
@@ -316,12 +316,12 @@ def preset_config(name: str) -> TrainConfig:
 
 def apply_overrides(config: TrainConfig, overrides: list[str]) -> TrainConfig:
     """Apply `key=value` strings (the command line's --set), each value parsed as the field's type;
-    the model's fields are flat keys too (`hidden=512`)."""
+    the model's fields are flat keys too (`hidden=512`), old names read as new (`lstm_layers`)."""
     hints = {**typing.get_type_hints(TrainConfig), **typing.get_type_hints(MoGlowConfig)}
     changes = {}
     for item in overrides:
         key, sep, text = item.partition("=")
-        key = key.strip()
+        key = OLD_NAMES.get(key.strip(), key.strip())
         if not sep:
             raise ConfigError(f"override {item!r}: expected key=value, e.g. `batch_size=32`")
         _check_keys({key: None}, f"override {item!r}")

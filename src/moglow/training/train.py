@@ -211,18 +211,18 @@ def _check_fits(model_config: MoGlowConfig, out: Path, resume: bool) -> None:
     memory than this machine has."""
     memory, needed = memory_bytes(), min_parameters(model_config) * TRAIN_BYTES_PER_PARAMETER
     where = f"{out / CONFIG} (edited?)" if resume else "`preset` / `overrides`"
-    layers = model_config.num_steps * model_config.lstm_layers
+    layers = model_config.num_steps * model_config.conditioner_layers
     if layers > MAX_LAYERS:
         raise ConfigError(
             f"{where}: {sizes(model_config)} make {layers:,} conditioner layers, more than the "
-            f"{MAX_LAYERS:,} moglow builds (the paper: 16 x 2); use smaller num_steps or lstm_layers"
+            f"{MAX_LAYERS:,} moglow builds (the paper: 16 x 2); use smaller num_steps or conditioner_layers"
         )
     if memory and needed > memory:
         raise ConfigError(
             f"{where}: {sizes(model_config)} make a model of at least {needed / TRAIN_BYTES_PER_PARAMETER:.3g} "
             f"parameters, which needs at least {needed / 2**30:.3g} GiB to train (weights, gradients, Adam), more "
             f"than this machine's {memory / 2**30:.3g} GiB; use smaller sizes (cpu-small: num_steps=8, hidden=256, "
-            "lstm_layers=1)"
+            "conditioner_layers=1)"
         )
 
 
