@@ -1,7 +1,6 @@
 """Training: presets and overrides, the Noam schedule, tiny runs, checkpoints, resume, NaN stop."""
 
 import csv
-import importlib.util
 import json
 import math
 
@@ -324,11 +323,6 @@ def test_a_run_without_an_available_accelerator_writes_nothing(corpus, tmp_path,
             r"use `accelerator=cpu` or `accelerator=auto`",
         ):
             train(corpus, out, preset="tiny", overrides=[f"accelerator={accelerator}"])
-    with pytest.raises(ConfigError, match=r"`devices=0,1`: on CPU, devices is a number of processes"):
-        train(corpus, out, preset="tiny", overrides=["devices=0,1"])
-    if importlib.util.find_spec("transformer_engine") is None:
-        with pytest.raises(ConfigError, match=r"`precision=transformer-engine`: needs NVIDIA Transformer Engine"):
-            train(corpus, out, preset="tiny", overrides=["precision=transformer-engine"])
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
     monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
     for devices in ("2", "0,1"):

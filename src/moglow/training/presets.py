@@ -53,7 +53,7 @@ class TrainConfig:
     dev_sample_seconds at each validation (0 disables). System: seed; num_workers data-loader
     processes; threads torch CPU threads (0: torch's default); accelerator (ACCELERATORS), devices
     (auto, -1 for all, a count, or GPU ids "0,1"), num_nodes, precision (PRECISIONS; "auto":
-    bf16-mixed on GPU, 32-true on CPU) as Lightning takes them (train checks this machine has them).
+    bf16-mixed on GPU, 32-true on CPU) as Lightning takes them (and checks; train checks CUDA GPUs first).
 
     Baselines (model: moglow, or lstm, cvae, arp: see `moglow.model.baselines` and
     docs/training.md): baseline_hidden units (or dense width for arp), latent_dim and kl_weight

@@ -24,7 +24,7 @@ from pathlib import Path
 import lightning.pytorch as pl
 import numpy as np
 import torch
-from lightning.pytorch.accelerators import MPSAccelerator, XLAAccelerator
+from lightning.pytorch.accelerators import MPSAccelerator
 from lightning.pytorch.loggers import TensorBoardLogger
 from torch.utils.data import Subset, default_collate
 
@@ -323,40 +323,28 @@ def _no_resume_state(out: Path) -> CheckpointError:
 
 
 def _check_hardware(config: TrainConfig) -> None:
-    """ConfigError, before anything is written, if this machine lacks the accelerator, devices or
-    precision that `config` asks for (Lightning would stop with a traceback)."""
-    accelerator, devices = config.accelerator, config.devices.strip()
-    cuda, mps = torch.cuda.is_available(), MPSAccelerator.is_available()
-    fix = "use `accelerator=cpu` or `accelerator=auto`"
-    if accelerator in ("gpu", "cuda") and not cuda and not (accelerator == "gpu" and mps):
+    """ConfigError, before anything is written, for CUDA GPUs this machine does not have: a GPU
+    asked of a machine without one, or more GPUs than it has. Lightning checks the rest itself
+    (other accelerators, devices on CPU, precision plugins) when the Trainer is made."""
+    cuda, devices = torch.cuda.is_available(), config.devices.strip()
+    if (
+        config.accelerator in ("gpu", "cuda")
+        and not cuda
+        and not (config.accelerator == "gpu" and MPSAccelerator.is_available())
+    ):
         raise ConfigError(
-            f"`accelerator={accelerator}`: no CUDA GPU is available (torch.cuda.is_available() is False); {fix}"
+            f"`accelerator={config.accelerator}`: no CUDA GPU is available (torch.cuda.is_available() is False); "
+            "use `accelerator=cpu` or `accelerator=auto`"
         )
-    if accelerator == "mps" and not mps:
-        raise ConfigError(f"`accelerator=mps`: no Apple GPU (MPS) is available; {fix}")
-    tpu = accelerator in ("auto", "tpu") and XLAAccelerator.is_available()
-    if accelerator == "tpu" and not tpu:
-        raise ConfigError(f"`accelerator=tpu`: no TPU is available (it needs torch_xla); {fix}")
-    if accelerator == "auto":  # Lightning's choice
-        accelerator = "tpu" if tpu else "mps" if mps else "cuda" if cuda else "cpu"
-    elif accelerator == "gpu":
-        accelerator = "mps" if mps else "cuda"
-    if accelerator == "cpu" and devices != "auto" and not devices.isdigit():
-        raise ConfigError(f"`devices={devices}`: on CPU, devices is a number of processes (e.g. 1) or auto")
-    if accelerator == "cuda" and devices not in ("auto", "-1"):
+    if cuda and config.accelerator in ("auto", "gpu", "cuda") and devices not in ("auto", "-1"):
         count = torch.cuda.device_count()
         ids = [int(i) for i in devices.split(",") if i.strip()]
         if (max(ids) >= count) if "," in devices else ids[0] > count:
             have = "id 0" if count == 1 else f"ids 0-{count - 1}"
             raise ConfigError(
-                f"`devices={devices}`: this machine has {count} CUDA GPU{'s' * (count != 1)} "
-                f"({have}); ask for fewer, or auto"
+                f"`devices={devices}`: this machine has {count} CUDA GPU{'s' * (count != 1)} ({have}); "
+                "ask for fewer, or auto"
             )
-    if config.precision.startswith("transformer-engine") and importlib.util.find_spec("transformer_engine") is None:
-        raise ConfigError(
-            f"`precision={config.precision}`: needs NVIDIA Transformer Engine (the "
-            "transformer_engine package), which is not installed; use auto, 32-true or bf16-mixed"
-        )
 
 
 def corpus_fingerprint(corpus_dir: Path) -> str:
