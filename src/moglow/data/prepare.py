@@ -42,6 +42,7 @@ from moglow.data.splits import check_takes, default_split, parse_split, take_tim
 from moglow.data.takes import Take, find_takes
 from moglow.errors import ConfigError, CorpusError, WriteError
 from moglow.folderlock import folder_lock
+from moglow.formats.atomic import writing
 from moglow.motion.bvh import read_bvh
 from moglow.motion.describe import check_y_up
 from moglow.motion.pipeline import MotionPipeline, PipelineConfig
@@ -56,7 +57,6 @@ from moglow.style.channels import (
     read_style_csv,
 )
 from moglow.style.percentiles import DEFAULT_PERCENTILES, style_percentiles
-from moglow.writes import writing
 
 CORPUS_PRESETS = {"upper-body": ("upper-body", "hip-centric"), "full-body": ("full-body", "deltas")}  # (joints, root)
 CORPUS_ENTRIES = {MANIFEST, PIPELINE, ARRAYS}

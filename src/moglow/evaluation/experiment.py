@@ -38,7 +38,7 @@ from moglow.evaluation.evaluate import evaluate
 from moglow.evaluation.nll import flow_nll
 from moglow.evaluation.report import REPORT_JSON, fmt, table
 from moglow.evaluation.systems import System, select_systems
-from moglow.formats.atomic import write_json, write_text
+from moglow.formats.atomic import atomic_folder, write_json, write_text
 from moglow.motion.bvh import read_bvh, write_bvh
 from moglow.motion.skeleton import Motion
 
@@ -85,26 +85,24 @@ def _conditions(corpus: Corpus, data_dir: Path, folder: Path) -> tuple[str, floa
         for name, t in takes.items()
         if name != take and corpus.manifest["takes"].get(name, {}).get("duration_seconds", 0) >= seconds
     ]
-    staging = folder.with_name(f".{folder.name}.partial")
-    shutil.rmtree(staging, ignore_errors=True)
-    stem = f"{take}_{start:g}-{end:g}"
-    (staging / "GT").mkdir(parents=True)
-    write_bvh(truth, staging / "GT" / f"{stem}.bvh")
-    sf.write(staging / "GT" / f"{stem}.wav", samples[round(start * rate) : round(end * rate)], rate)
-    if others:  # MM: the truth with the first seconds of another take's speech
-        (staging / "MM").mkdir()
-        write_bvh(truth, staging / "MM" / f"{stem}.bvh")
-        other, other_rate = load_wav(others[0].wav)
-        sf.write(staging / "MM" / f"{stem}.wav", other[: round(seconds * other_rate)], other_rate)
-        (staging / "MM" / "source.txt").write_text(f"speech: the first {seconds:g} s of {others[0].wav}\n")
-    mean = corpus.pipeline.mean_pose()
-    hold = np.zeros(round(seconds * mean.fps), dtype=np.int64)
-    (staging / "mean-pose").mkdir()
-    write_bvh(
-        Motion(mean.skeleton, mean.fps, mean.rotations[hold], mean.positions[hold]),
-        staging / "mean-pose" / f"{stem}.bvh",
-    )
-    os.replace(staging, folder)
+    with atomic_folder(folder) as staging:
+        stem = f"{take}_{start:g}-{end:g}"
+        (staging / "GT").mkdir(parents=True)
+        write_bvh(truth, staging / "GT" / f"{stem}.bvh")
+        sf.write(staging / "GT" / f"{stem}.wav", samples[round(start * rate) : round(end * rate)], rate)
+        if others:  # MM: the truth with the first seconds of another take's speech
+            (staging / "MM").mkdir()
+            write_bvh(truth, staging / "MM" / f"{stem}.bvh")
+            other, other_rate = load_wav(others[0].wav)
+            sf.write(staging / "MM" / f"{stem}.wav", other[: round(seconds * other_rate)], other_rate)
+            (staging / "MM" / "source.txt").write_text(f"speech: the first {seconds:g} s of {others[0].wav}\n")
+        mean = corpus.pipeline.mean_pose()
+        hold = np.zeros(round(seconds * mean.fps), dtype=np.int64)
+        (staging / "mean-pose").mkdir()
+        write_bvh(
+            Motion(mean.skeleton, mean.fps, mean.rotations[hold], mean.positions[hold]),
+            staging / "mean-pose" / f"{stem}.bvh",
+        )
     return take, start, end
 
 

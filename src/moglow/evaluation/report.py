@@ -8,14 +8,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import shutil
-import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from moglow.errors import ConfigError
+from moglow.formats.atomic import atomic_folder
 
 REPORT_JSON, REPORT_MD = "report.json", "report.md"
 
@@ -42,20 +40,12 @@ def check_report_dir(out: Path) -> Path:
 def write_report(out: Path, report: dict, plots: list[Plot]) -> Path:
     """Write report.json, report.md and the plots into the new or empty folder `out`."""
     out = check_report_dir(Path(out))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    staging = out.parent / f".{out.name}.partial-{os.getpid()}-{uuid.uuid4().hex[:8]}"
-    staging.mkdir()
-    try:
+    with atomic_folder(out) as staging:
         for plot in plots:
             plot.draw(staging / plot.name)
         report = {**report, "plots": [p.name for p in plots]}
         (staging / REPORT_JSON).write_text(json.dumps(_finite(report), indent=2) + "\n")
         (staging / REPORT_MD).write_text(markdown(report))
-        if out.is_dir():
-            out.rmdir()
-        os.replace(staging, out)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
     return out
 
 

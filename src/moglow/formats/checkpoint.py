@@ -21,8 +21,7 @@ import torch
 
 import moglow
 from moglow.errors import CheckpointError
-from moglow.formats.atomic import atomic_path
-from moglow.writes import writing
+from moglow.formats.atomic import atomic_path, writing
 
 FORMAT_VERSION = 1
 KEYS = (

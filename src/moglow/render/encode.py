@@ -2,8 +2,8 @@
 
 Raw RGBA frames are piped to ffmpeg: H.264 (libx264), yuv420p and +faststart so browsers and
 common players play the file; AAC audio from a WAV, padded with silence or trimmed so that
-both streams last exactly num_frames / fps seconds. The file is written under a temporary
-name in the output folder and renamed when complete.
+both streams last exactly num_frames / fps seconds. The file is written atomically
+(`formats.atomic`): under a temporary name in the output folder, renamed when complete.
 """
 
 from __future__ import annotations
@@ -11,13 +11,15 @@ from __future__ import annotations
 import os
 import subprocess
 import tempfile
+from contextlib import ExitStack
 from fractions import Fraction
 from pathlib import Path
 
 import imageio_ffmpeg
 
 from moglow.errors import WriteError
-from moglow.render.output import KEPT, temporary_sibling
+from moglow.formats.atomic import atomic_path, writing
+from moglow.render.output import KEPT
 
 AUDIO_RATE = 48000  # AAC frames of 1024 samples are then ~21 ms, well under a video frame
 
@@ -108,8 +110,10 @@ class VideoEncoder:
         return cmd
 
     def __enter__(self) -> VideoEncoder:
-        self._tmp = temporary_sibling(self.out_path, ".mp4.tmp")
-        self._log = tempfile.TemporaryFile()
+        self._files = ExitStack()
+        self._files.enter_context(writing(self.out_path, KEPT.format(name=self.out_path.name)))
+        self._tmp = self._files.enter_context(atomic_path(self.out_path))
+        self._log = self._files.enter_context(tempfile.TemporaryFile())
         self._process = subprocess.Popen(
             self._command(self._tmp), stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._log
         )
@@ -135,20 +139,26 @@ class VideoEncoder:
         return self._log.read().decode(errors="replace").strip()[-2000:]
 
     def __exit__(self, exc_type, exc, tb) -> None:
+        """Finish the video; its files (`_files`) close with the outcome: the video renamed into
+        place when the block and ffmpeg succeeded, removed otherwise."""
         try:
             if exc_type is None:
                 self._process.stdin.close()
                 if self._process.wait() != 0:
                     raise self._failed()
-                os.replace(self._tmp, self.out_path)
             else:
                 self._process.kill()
                 self._process.wait()
-        finally:
-            if self._process.stdin and not self._process.stdin.closed:
-                try:
-                    self._process.stdin.close()
-                except BrokenPipeError:
-                    pass
-            self._log.close()
-            self._tmp.unlink(missing_ok=True)
+        except BaseException as error:
+            self._close_stdin()
+            self._files.__exit__(type(error), error, error.__traceback__)
+            raise
+        self._close_stdin()
+        self._files.__exit__(exc_type, exc, tb)
+
+    def _close_stdin(self) -> None:
+        if self._process.stdin and not self._process.stdin.closed:
+            try:
+                self._process.stdin.close()
+            except BrokenPipeError:
+                pass

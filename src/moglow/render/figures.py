@@ -21,13 +21,13 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from moglow.errors import ConfigError
+from moglow.formats.atomic import atomic_path, writing
 from moglow.motion.kinematics import derivative_magnitudes
 from moglow.motion.skeleton import Motion
 from moglow.render.body import COLOURS, body_keypoints, body_model, facing
-from moglow.render.output import KEPT, check_output, temporary_sibling
+from moglow.render.output import KEPT, check_output
 from moglow.render.panel import DPI, LABEL_BAND, Panel
 from moglow.render.scene import BACKGROUND, frame_cameras, make_stage, panel_layers
-from moglow.writes import writing
 
 LEVEL_COLOURS = ((0.17, 0.54, 0.62), (0.49, 0.45, 0.70), (0.88, 0.40, 0.31), (0.35, 0.60, 0.30), (0.85, 0.60, 0.15))
 REFERENCE_COLOUR = COLOURS[0]
@@ -193,11 +193,6 @@ def _pooled(series: Sequence[np.ndarray], fps: float) -> tuple[np.ndarray, np.nd
 def _save(fig: Figure, out_path: Path) -> Path:
     """Write `fig` as PNG at its own pixel size, atomically."""
     FigureCanvasAgg(fig)
-    tmp = temporary_sibling(out_path, ".png.tmp")
-    try:
-        with writing(out_path, KEPT.format(name=out_path.name)):
-            fig.savefig(tmp, format="png", dpi=DPI, facecolor=fig.get_facecolor())
-            os.replace(tmp, out_path)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
+    with writing(out_path, KEPT.format(name=out_path.name)), atomic_path(out_path) as tmp:
+        fig.savefig(tmp, format="png", dpi=DPI, facecolor=fig.get_facecolor())
     return out_path

@@ -1,9 +1,8 @@
-"""Output paths of videos and figures: checked before any work is done, written atomically."""
+"""Output paths of videos and figures, checked before any work is done (written by `formats.atomic`)."""
 
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 from moglow.errors import ConfigError
@@ -27,14 +26,3 @@ def check_output(path: Path, suffix: str) -> Path:
     if not os.access(path.parent, os.W_OK):
         raise ConfigError(f"{path}: the folder {path.parent} is not writable; choose another output path")
     return path
-
-
-def temporary_sibling(path: Path, suffix: str) -> Path:
-    """A new empty file next to `path` to write into and then `os.replace` onto it, with the
-    permissions a plainly created file gets (mkstemp alone would leave it private, 0600)."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=suffix, dir=path.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    return Path(tmp)

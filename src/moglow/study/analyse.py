@@ -4,14 +4,13 @@ report.md, analysis.json and figure3.png (written atomically)."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from moglow.errors import ConfigError
 from moglow.evaluation.report import fmt, table
-from moglow.formats.atomic import write_json
+from moglow.formats.atomic import atomic_path, write_json, write_text, writing
 from moglow.study.answers import ANSWERS, Answers
 from moglow.study.manifest import load_manifest
 from moglow.study.stats import letters, mean_ci, one_way_anova, tukey_hsd
@@ -117,10 +116,7 @@ def analyse_study(study_dir: str | Path, threshold: int = 3) -> Path:
     out.mkdir(exist_ok=True)
     write_json(out / "analysis.json", result)
     _plot(result, manifest["question"]["text"], out / "figure3.png")
-    tmp = out / ".report.md.tmp"
-    tmp.write_text(_markdown(result, manifest))
-    os.replace(tmp, out / "report.md")
-    return out / "report.md"
+    return write_text(out / "report.md", _markdown(result, manifest))
 
 
 def _plot(result: dict, title: str, path: Path) -> None:
@@ -143,9 +139,8 @@ def _plot(result: dict, title: str, path: Path) -> None:
     ax.set_ylabel("mean rating (95 % CI)")
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    fig.savefig(tmp)
-    os.replace(tmp, path)
+    with writing(path), atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
 
 
 def _markdown(result: dict, manifest: dict) -> str:

@@ -8,15 +8,13 @@ are never overwritten or removed.
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import uuid
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from moglow.errors import ConfigError
+from moglow.formats.atomic import atomic_folder
 from moglow.formats.layout import SYNTHESIS_FEATURES, SYNTHESIS_SETTINGS, sample_name
 from moglow.motion.bvh import write_bvh
 from moglow.motion.skeleton import Motion
@@ -44,19 +42,11 @@ def write_outputs(
     """Write one BVH per motion, `arrays` as features.npz and `settings` as settings.json into
     the new or empty folder `out_dir`. Returns the written paths, settings.json last."""
     out_dir = check_output_dir(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    staging = out_dir.parent / f".{out_dir.name}.partial-{os.getpid()}-{uuid.uuid4().hex[:8]}"
-    staging.mkdir()  # with the user's umask, as the folder it may become
-    try:
+    with atomic_folder(out_dir) as staging:  # out_dir is absent or empty (checked above)
         names = [sample_name(i) for i in range(len(motions))]
         for name, motion in zip(names, motions):
             write_bvh(motion, staging / name)
         np.savez(staging / SYNTHESIS_FEATURES, **{k: np.asarray(v) for k, v in arrays.items()})
         (staging / SYNTHESIS_SETTINGS).write_text(json.dumps(settings, indent=2) + "\n")
         names += [SYNTHESIS_FEATURES, SYNTHESIS_SETTINGS]
-        if out_dir.is_dir():
-            out_dir.rmdir()  # empty (checked above): the complete folder takes its place
-        os.replace(staging, out_dir)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
     return [out_dir / name for name in names]

@@ -16,7 +16,7 @@ from pathlib import Path
 from lightning.pytorch.loggers import Logger
 from lightning.pytorch.utilities import rank_zero_only
 
-from moglow.writes import writing
+from moglow.formats.atomic import writing
 
 COLUMNS = ("step", "loss", "train/nll_frame", "train/grad_norm", "lr", "val/nll_frame", "val/nll_dim")
 
