@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 import moglow
-from moglow.cli import error_message, main
+from moglow.cli import FLAGS, error_message, main
 from moglow.errors import ConfigError
 
 PACKAGE = Path(moglow.__file__).parent
@@ -73,3 +73,12 @@ def test_the_command_line_names_the_flag_of_a_bad_value(tmp_path, capsys):
     args = ["evaluate", str(tmp_path), "--reference", str(tmp_path), "--out", str(tmp_path / "r"), "--fps", "0"]
     assert main(args) == 2
     assert "moglow evaluate: error: --fps 0.0: give a positive frame rate" in capsys.readouterr().err
+
+
+def test_every_flag_the_table_names_is_an_option_of_the_command_line():
+    source = (PACKAGE / "cli.py").read_text()
+    assert [
+        flag
+        for flag in FLAGS.values()
+        if f'add_argument(\n        "{flag}"' not in source and f'add_argument("{flag}"' not in source
+    ] == []

@@ -392,19 +392,19 @@ def _one_line_warning(message, category, filename, lineno, line=None) -> str:
 FLAGS = {
     name: "--" + name.replace("_", "-")
     for name in (
-        "bottom_line_count clip_seconds checkpoint corpus device fgd_encoder fps host joints labels "
-        "metadata mismatched model out port preset question reference resume root root_control samples "
-        "seed speech split style systems training wav workdir"
+        "bottom_line_count clip_seconds checkpoint corpus device fgd_encoder fps host joints labels metadata "
+        "mismatched model out port preset quantize question reference resume root root_control samples seed "
+        "speech split style systems training wav workdir"
     ).split()
-}
-FLAGS |= {"max_mismatch_seconds": "--max-mismatch", "data_dir": "--data", "bottom_lines": "--bottom-line"}
-FLAGS |= {
+} | {
+    "bottom_lines": "--bottom-line",
+    "data_dir": "--data",
+    "max_mismatch_seconds": "--max-mismatch",
     "max_segments": "--segments",
-    "quantize": "--quantize",
+    "overrides": "--set",
     "question_name": "--question",
     "speech_dir": "--speech",
 }
-FLAGS |= {"overrides": "--set"}
 SWITCHES = {"resume", "root_control", "quantize"}  # flags that take no value
 REFERENCE = re.compile(r"`([a-z_]+)(?:=([^`]*))?`")
 
