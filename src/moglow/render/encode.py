@@ -114,9 +114,11 @@ class VideoEncoder:
         self._files.enter_context(writing(self.out_path, KEPT.format(name=self.out_path.name)))
         self._tmp = self._files.enter_context(atomic_path(self.out_path))
         self._log = self._files.enter_context(tempfile.TemporaryFile())
-        self._process = subprocess.Popen(
-            self._command(self._tmp), stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._log
-        )
+        with self._files.pop_all() as files:  # closed here if ffmpeg does not start
+            self._process = subprocess.Popen(
+                self._command(self._tmp), stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._log
+            )
+            self._files = files.pop_all()
         return self
 
     def write(self, rgba) -> None:
