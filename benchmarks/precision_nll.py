@@ -63,7 +63,9 @@ def main() -> None:
             start = time.perf_counter()
             run = train(corpus, Path(tmp) / precision, preset=args.preset, overrides=overrides).parent
             seconds = time.perf_counter() - start
-            scores = {split: flow_nll(run / "last.pt", corpus, split)["flow"]["nll_channel"] for split in ("val", "test")}
+            scores = {
+                split: flow_nll(run / "last.pt", corpus, split)["flow"]["nll_channel"] for split in ("val", "test")
+            }
             rows.append({"precision": precision, "seconds_per_step": seconds / args.steps, **scores})
     print(json.dumps(rows))
     print(f"\n{args.preset}, {args.steps} steps, {args.threads} threads, torch {torch.__version__}\n")

@@ -44,7 +44,7 @@ def fitted_pipeline(kind: str) -> MotionPipeline:
     config = PipelineConfig(
         fps=20.0,
         joints="upper-body" if kind == "upper" else "full-body",
-        root="hip-centric" if kind == "upper" else "full-body",
+        root="hip-centric" if kind == "upper" else "deltas",
     )
     pipeline = MotionPipeline(config, motion.skeleton)
     return pipeline.fit(pipeline.to_target_rate(motion))
@@ -66,7 +66,7 @@ def tiny_checkpoint(
         lookahead=lookahead,
         num_steps=2,
         hidden=16,
-        lstm_layers=1,
+        conditioner_layers=1,
     )
     model = MoGlow(config, generator=seed)
     generator = torch.Generator().manual_seed(seed)

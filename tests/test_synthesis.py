@@ -218,7 +218,7 @@ def test_user_errors(checkpoint_path, synth, tmp_path):
             synth.synthesize(speech_clip(seconds=1.0), **bad)
     taken = tmp_path / "taken"
     taken.write_text("mine")
-    with pytest.raises(ConfigError, match="taken: is a file"):
+    with pytest.raises(ConfigError, match="taken`: is a file"):
         synth.synthesize_to_dir(speech_clip(seconds=1.0), taken)
     assert taken.read_text() == "mine"
     old = read_checkpoint_dict(checkpoint_path)
@@ -260,14 +260,14 @@ def test_integer_and_channels_first_speech_arrays_are_refused(synth, speech, mat
 @pytest.mark.parametrize(
     "device, available, match",
     [
-        ("gpu", {}, "device 'gpu' is not a torch device; use e.g. cpu, cuda, cuda:1 or mps"),
-        ("cuda", {"cuda": False}, "device 'cuda': no CUDA GPU is available to this torch"),
+        ("gpu", {}, "`device=gpu`: not a torch device; use e.g. cpu, cuda, cuda:1 or mps"),
+        ("cuda", {"cuda": False}, "`device=cuda`: no CUDA GPU is available to this torch"),
         (
             "cuda:1",
             {"cuda": True},
-            "device 'cuda:1': this machine has 1 CUDA GPU (cuda:0); use one of them or --device cpu",
+            "`device=cuda:1`: this machine has 1 CUDA GPU (cuda:0); use one of them or `device=cpu`",
         ),
-        ("mps", {"mps": False}, "device 'mps': no Apple MPS GPU is available to this torch"),
+        ("mps", {"mps": False}, "`device=mps`: no Apple MPS GPU is available to this torch"),
     ],
     ids=["unparsable", "no-cuda", "cuda-index", "no-mps"],
 )
@@ -279,7 +279,7 @@ def test_unusable_devices_are_config_errors_naming_the_fix(checkpoint_path, monk
         monkeypatch.setattr(torch.backends.mps, "is_available", lambda: available["mps"])
     with pytest.raises(ConfigError, match=re.escape(match)) as error:
         Synthesizer(checkpoint_path, device=device)
-    assert "gpu" in device or "--device cpu" in str(error.value)
+    assert "gpu" in device or "`device=cpu`" in str(error.value)
 
 
 def test_8khz_speech_warns_once_naming_the_file(synth, tmp_path):
@@ -416,13 +416,13 @@ def test_root_paths_go_with_root_control_models_only(full_body, root_control, tm
     from moglow.cli import error_message
 
     path = write(tmp_path / "walk.csv", "0,0,0,0\n3,10,0,0\n")
-    with pytest.raises(ConfigError, match=r"^root=\S*walk.csv: .*FB-U.*--root-control") as info:
+    with pytest.raises(ConfigError, match=r"^`root=\S*walk.csv`: .*FB-U.*`root_control=True`") as info:
         full_body.generate(speech_clip("full", seconds=1.0), root=str(path))
     # the library names its argument; the command line says it by its flag
     assert info.value.field == "root" and error_message(info.value).startswith(f"--root {path}: ")
-    with pytest.raises(ConfigError, match="FB-C.*give one as root") as info:
+    with pytest.raises(ConfigError, match="FB-C.*give one as `root`") as info:
         root_control.generate(speech_clip("full", seconds=1.0))
-    assert error_message(info.value).endswith("a reference BVH (--root)")
+    assert "give one as --root, a CSV" in error_message(info.value)
     with pytest.raises(ConfigError, match="short.csv"):  # a stream longer than the path
         stream = root_control.stream(root=str(write(tmp_path / "short.csv", "0,0,0,0\n1,10,0,0\n")), sample_rate=16000)
         stream.push(np.zeros(16000 * 2, np.float32))
@@ -465,7 +465,7 @@ def _random_model(
         lookahead=2,
         num_steps=3,
         hidden=12,
-        lstm_layers=layers,
+        conditioner_layers=layers,
         conditioner=conditioner,
         linear_dynamics=linear_dynamics,
         prior=prior,
@@ -549,7 +549,9 @@ def test_rollout_equals_the_models_step_loop_per_sample(
         )
         torch.testing.assert_close(got[i], expected, rtol=0, atol=1e-5)
     whole = sample(FrameStep(model), speech, style, start, [9, 10, 11], given if given_dim else None)
-    torch.testing.assert_close(whole, got, rtol=0, atol=0)
+    # the speech inputs of a chunk are projected in one product, whose rounding depends on the
+    # chunk's length on some CPUs (MKL): chunked and whole pushes agree to float32 rounding
+    torch.testing.assert_close(whole, got, rtol=0, atol=1e-5)
     assert not torch.allclose(got[0], got[1])
 
 
@@ -595,7 +597,7 @@ def test_rollout_checks_its_given_source_and_survives_a_failed_push():
     assert loop.frames_received == 8
     got = torch.cat([first, loop.push(speech[8:10]), loop.flush()])
     fresh = rollout(covered)
-    torch.testing.assert_close(got, torch.cat([fresh.push(speech[:10]), fresh.flush()]), rtol=0, atol=0)
+    torch.testing.assert_close(got, torch.cat([fresh.push(speech[:10]), fresh.flush()]), rtol=0, atol=1e-5)
 
 
 def test_a_checkpoint_whose_given_channels_are_not_root_motion_is_refused(tmp_path):
@@ -640,7 +642,7 @@ def test_root_requests_from_python_are_checked(root_control, tmp_path):
     at_60 = RootPath("mine", 60.0, np.zeros((120, 2)), np.zeros(120))
     with pytest.raises(ConfigError, match="root path mine: at 60 fps; give it at the model's 20 fps"):
         root_control.generate(clip, root=at_60)
-    with pytest.raises(ConfigError, match="root=ndarray: give a CSV or BVH path"):
+    with pytest.raises(ConfigError, match="`root=ndarray`: give a CSV or BVH path"):
         root_control.generate(clip, root=np.zeros((10, 4)))
     late = write(tmp_path / "late.csv", "1,0,0,0\n9,10,0,0\n")
     with pytest.raises(ConfigError, match="late.csv: the path starts at 1.00 s; its rows must start at 0 s"):

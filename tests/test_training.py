@@ -1,7 +1,6 @@
 """Training: presets and overrides, the Noam schedule, tiny runs, checkpoints, resume, NaN stop."""
 
 import csv
-import importlib.util
 import json
 import math
 
@@ -9,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from moglow.describe import describe_path
 from moglow.errors import CheckpointError, ConfigError
 from moglow.formats.checkpoint import FORMAT_VERSION
 from moglow.model.moglow import MoGlow
@@ -27,7 +27,7 @@ from moglow.training.train import train
 def test_presets_match_the_paper_sizes():
     paper, preferred = PRESETS["paper"], PRESETS["preferred"]
     m = paper.moglow
-    assert (m.num_steps, m.hidden, m.lstm_layers, paper.tau, paper.lookahead) == (16, 800, 2, 5, 20)
+    assert (m.num_steps, m.hidden, m.conditioner_layers, paper.tau, paper.lookahead) == (16, 800, 2, 5, 20)
     assert (m.data_dropout, paper.lr, paper.lr_floor, paper.batch_size, paper.max_steps) == (
         0.4,
         1.5e-3,
@@ -71,11 +71,17 @@ def test_overrides_are_typed_and_checked():
         apply_overrides(cfg, ["window_frames=4"])
     with pytest.raises(ConfigError, match=r"'seed' = -3: must be >= 0"):
         apply_overrides(cfg, ["seed=-3"])
-    with pytest.raises(ConfigError, match=r"--set preset: preset has its own flag: use --preset paper instead"):
+    with pytest.raises(ConfigError, match=r"'preset=paper': preset is an argument of its own: give `preset=paper`"):
         apply_overrides(cfg, ["preset=paper"])
-    with pytest.raises(ConfigError, match=r"--set style: style has its own flag: use --style height,speed instead"):
+    with pytest.raises(ConfigError, match=r"style is an argument of its own: give `style=height,speed` instead"):
         apply_overrides(cfg, ["style=height,speed"])
     assert TrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+    # lstm_layers, the old name of conditioner_layers (it sizes GRU and MLP conditioners too), still works
+    assert apply_overrides(cfg, ["lstm_layers=3"]).moglow.conditioner_layers == 3
+    old = {**cfg.to_dict(), "moglow": {**cfg.moglow.choices(), "lstm_layers": 4}}
+    del old["moglow"]["conditioner_layers"]
+    assert TrainConfig.from_dict(old).moglow.conditioner_layers == 4
+    assert TrainConfig.from_dict({"preset": "x", "lstm_layers": 5}).moglow.conditioner_layers == 5
     # The model's fields are flat keys too, student_t_dof included; the model config gets them.
     student = apply_overrides(cfg, ["prior=student-t", "student_t_dof=3", "hidden=24", "tau=3"])
     model = student.model_config(motion_dim=10, speech_dim=4, style_dim=1, root_dim=3)
@@ -268,7 +274,7 @@ def test_run_errors(tiny_run, corpus, tmp_path):
     with pytest.raises(ConfigError, match="no run to resume"):
         train(corpus, tmp_path / "none", preset="tiny", resume=True)
     for resume in (False, True):
-        with pytest.raises(ConfigError, match=rf"--out {run / 'best.pt'} is a file; give a folder for the run"):
+        with pytest.raises(ConfigError, match=rf"`out={run / 'best.pt'}`: is a file; give a folder for the run"):
             train(corpus, run / "best.pt", preset="tiny", resume=resume)
 
 
@@ -313,19 +319,14 @@ def test_a_run_without_an_available_accelerator_writes_nothing(corpus, tmp_path,
     for accelerator in ("gpu", "cuda"):
         with pytest.raises(
             ConfigError,
-            match=rf"--set accelerator={accelerator}: no CUDA GPU is available .*"
-            r"use --set accelerator=cpu or auto",
+            match=rf"`accelerator={accelerator}`: no CUDA GPU is available .*"
+            r"use `accelerator=cpu` or `accelerator=auto`",
         ):
             train(corpus, out, preset="tiny", overrides=[f"accelerator={accelerator}"])
-    with pytest.raises(ConfigError, match=r"--set devices=0,1: on CPU, devices is a number of processes"):
-        train(corpus, out, preset="tiny", overrides=["devices=0,1"])
-    if importlib.util.find_spec("transformer_engine") is None:
-        with pytest.raises(ConfigError, match=r"--set precision=transformer-engine: needs NVIDIA Transformer Engine"):
-            train(corpus, out, preset="tiny", overrides=["precision=transformer-engine"])
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
     monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
     for devices in ("2", "0,1"):
-        with pytest.raises(ConfigError, match=rf"--set devices={devices}: this machine has 1 CUDA GPU \(id 0\)"):
+        with pytest.raises(ConfigError, match=rf"`devices={devices}`: this machine has 1 CUDA GPU \(id 0\)"):
             train(corpus, out, preset="tiny", overrides=["accelerator=gpu", f"devices={devices}"])
     assert not out.exists()
 
@@ -341,7 +342,7 @@ def test_a_run_that_saved_no_checkpoint_starts_again(corpus, tmp_path, monkeypat
     with pytest.raises(
         CheckpointError,
         match=r"resume\.pt is missing: the run stopped before its first checkpoint; "
-        "start it again without --resume",
+        "start it again without `resume`",
     ):
         train(corpus, run, resume=True)
     monkeypatch.undo()
@@ -358,7 +359,7 @@ def test_a_run_that_saved_no_checkpoint_starts_again(corpus, tmp_path, monkeypat
     with pytest.raises(
         CheckpointError,
         match=r"resume\.pt is missing: the run stopped while saving its first "
-        r"checkpoint \(best\.pt, last\.pt\); start it again without --resume",
+        r"checkpoint \(best\.pt, last\.pt\); start it again without `resume`",
     ):
         train(corpus, run, resume=True)
     (run / ".last.pt.999999999.tmp").write_bytes(b"cut short")  # what the killed save left
@@ -379,7 +380,7 @@ def test_a_run_that_saved_no_checkpoint_starts_again(corpus, tmp_path, monkeypat
         ConfigError,
         match=rf"{run} holds best\.pt of a run that saved no resume\.pt, so it cannot be "
         rf"resumed: synthesize from {run / 'best.pt'}, or start a new run with "
-        "another --out",
+        "another `out`",
     ):
         train(corpus, run, preset="tiny")
     with pytest.raises(
@@ -409,7 +410,7 @@ def test_resume_continues_exactly(corpus, tmp_path):
 
 def test_resume_a_run_saved_before_root_control(tiny_run, corpus, tmp_path):
     """A config.json of the old shape (written before given_dim existed, its model fields flat
-    beside the others, without student_t_dof) still resumes."""
+    beside the others, without student_t_dof, conditioner_layers named lstm_layers) still resumes."""
     import shutil
 
     run = shutil.copytree(tiny_run[0], tmp_path / "old")
@@ -417,9 +418,12 @@ def test_resume_a_run_saved_before_root_control(tiny_run, corpus, tmp_path):
     del saved["model"]["given_dim"], saved["train"]["root_control"], saved["corpus_sha256"]
     model = saved["train"].pop("moglow")
     del model["student_t_dof"]
+    model["lstm_layers"] = model.pop("conditioner_layers")
+    saved["model"]["lstm_layers"] = saved["model"].pop("conditioner_layers")
     saved["train"].update(model)  # the old flat form: hidden, tau, ... beside batch_size
     (run / "config.json").write_text(json.dumps(saved))
     assert TrainConfig.from_dict(saved["train"]).moglow.hidden == 16
+    assert "model K=2, LSTM 1 x 16" in describe_path(run)  # moglow inspect reads the old name too
     train(corpus, run, overrides=["max_steps=42"], resume=True)
     assert load_checkpoint(run / "last.pt").step == 42
     resumed = json.loads((run / "config.json").read_text())["train"]
@@ -501,7 +505,7 @@ def test_root_control_run_follows_a_given_root(full_body_corpus, corpus, data_di
     train(full_body_corpus, tmp_path / "fbu", preset="tiny", overrides=QUIET + ["max_steps=10"])
     with pytest.raises(ConfigError, match="FB-U"):
         train(full_body_corpus, tmp_path / "fbu", resume=True, root_control=True)
-    with pytest.raises(ConfigError, match=r"differs from the saved one in given_dim \(--root-control\)"):
+    with pytest.raises(ConfigError, match=r"differs from the saved one in given_dim \(`root_control`\)"):
         train(full_body_corpus, tmp_path / "fbu", resume=True, overrides=["root_control=true", "max_steps=20"])
 
 
@@ -554,7 +558,7 @@ def test_auto_precision_is_bf16_mixed_only_on_cpus_with_bf16_instructions(tmp_pa
         monkeypatch.setattr(precision, "fast_cpu_bf16", lambda fast=fast: fast)
         assert precision.resolve_precision("auto", gpu=False) == expected
         assert precision.resolve_precision("16-mixed", gpu=False) == "16-mixed"  # as given
-    with pytest.raises(ConfigError, match="bf16-mixed: this CPU has no bfloat16 instructions"):
+    with pytest.raises(ConfigError, match="`precision=bf16-mixed`: this CPU has no bfloat16 instructions"):
         precision.check_precision("bf16-mixed", gpu=False)
     monkeypatch.setattr(precision, "fast_cpu_bf16", lambda: True)
     precision.check_precision("bf16-mixed", gpu=False)  # an AMX CPU runs it
@@ -564,7 +568,7 @@ def test_auto_precision_is_bf16_mixed_only_on_cpus_with_bf16_instructions(tmp_pa
 def test_under_autocast_the_linear_dynamics_and_likelihood_stay_float32():
     from moglow.model.config import MoGlowConfig
 
-    config = MoGlowConfig(num_steps=2, hidden=8, lstm_layers=1, tau=2, lookahead=2, conditioner="mlp")
+    config = MoGlowConfig(num_steps=2, hidden=8, conditioner_layers=1, tau=2, lookahead=2, conditioner="mlp")
     model = MoGlow(replace_sized(config, linear_dynamics=True), generator=0)
     generator = torch.Generator().manual_seed(1)
     for parameter in [model.dynamics.weight] + [
@@ -587,3 +591,15 @@ def replace_sized(config, **changes):
     from dataclasses import replace
 
     return replace(config, **changes).sized(6, 4, 0, 0)
+
+
+@pytest.mark.parametrize(
+    "setting, says",
+    [("devices=0,1", "should be an int > 0"), ("precision=transformer-engine", "transformer_engine")],
+)
+def test_hardware_settings_lightning_refuses_are_a_config_error_naming_them(corpus, tmp_path, setting, says):
+    from moglow.cli import error_message
+
+    with pytest.raises(ConfigError, match=says) as refused:
+        train(corpus, tmp_path / "run", preset="tiny", overrides=QUIET + ["accelerator=cpu", setting])
+    assert f"--set {setting}" in error_message(refused.value)

@@ -38,7 +38,7 @@ from moglow.evaluation.evaluate import evaluate
 from moglow.evaluation.nll import flow_nll
 from moglow.evaluation.report import REPORT_JSON, fmt, table
 from moglow.evaluation.systems import System, select_systems
-from moglow.formats.atomic import write_json, write_text
+from moglow.formats.atomic import atomic_folder, write_json, write_text
 from moglow.motion.bvh import read_bvh, write_bvh
 from moglow.motion.skeleton import Motion
 
@@ -59,7 +59,7 @@ def _test_interval(corpus: Corpus) -> tuple[str, float, float]:
     ]
     if not intervals:
         raise CorpusError(
-            f"{corpus.directory}: no test split; prepare it with one (moglow prepare --split test=TAKE:START-END)"
+            f"{corpus.directory}: no test split; prepare it with one (moglow prepare's `split=test=TAKE:START-END`)"
         )
     return max(intervals, key=lambda i: i[2] - i[1])
 
@@ -73,7 +73,7 @@ def _conditions(corpus: Corpus, data_dir: Path, folder: Path) -> tuple[str, floa
     takes = {t.name: t for t in find_takes(data_dir)}
     if take not in takes:
         raise CorpusError(
-            f"--data {data_dir}: no take {take} (the corpus's test take); give the takes folder the "
+            f"`data_dir={data_dir}`: no take {take} (the corpus's test take); give the takes folder the "
             "corpus was prepared from"
         )
     motion = read_bvh(takes[take].bvh)
@@ -85,26 +85,24 @@ def _conditions(corpus: Corpus, data_dir: Path, folder: Path) -> tuple[str, floa
         for name, t in takes.items()
         if name != take and corpus.manifest["takes"].get(name, {}).get("duration_seconds", 0) >= seconds
     ]
-    staging = folder.with_name(f".{folder.name}.partial")
-    shutil.rmtree(staging, ignore_errors=True)
-    stem = f"{take}_{start:g}-{end:g}"
-    (staging / "GT").mkdir(parents=True)
-    write_bvh(truth, staging / "GT" / f"{stem}.bvh")
-    sf.write(staging / "GT" / f"{stem}.wav", samples[round(start * rate) : round(end * rate)], rate)
-    if others:  # MM: the truth with the first seconds of another take's speech
-        (staging / "MM").mkdir()
-        write_bvh(truth, staging / "MM" / f"{stem}.bvh")
-        other, other_rate = load_wav(others[0].wav)
-        sf.write(staging / "MM" / f"{stem}.wav", other[: round(seconds * other_rate)], other_rate)
-        (staging / "MM" / "source.txt").write_text(f"speech: the first {seconds:g} s of {others[0].wav}\n")
-    mean = corpus.pipeline.mean_pose()
-    hold = np.zeros(round(seconds * mean.fps), dtype=np.int64)
-    (staging / "mean-pose").mkdir()
-    write_bvh(
-        Motion(mean.skeleton, mean.fps, mean.rotations[hold], mean.positions[hold]),
-        staging / "mean-pose" / f"{stem}.bvh",
-    )
-    os.replace(staging, folder)
+    with atomic_folder(folder) as staging:
+        stem = f"{take}_{start:g}-{end:g}"
+        (staging / "GT").mkdir(parents=True)
+        write_bvh(truth, staging / "GT" / f"{stem}.bvh")
+        sf.write(staging / "GT" / f"{stem}.wav", samples[round(start * rate) : round(end * rate)], rate)
+        if others:  # MM: the truth with the first seconds of another take's speech
+            (staging / "MM").mkdir()
+            write_bvh(truth, staging / "MM" / f"{stem}.bvh")
+            other, other_rate = load_wav(others[0].wav)
+            sf.write(staging / "MM" / f"{stem}.wav", other[: round(seconds * other_rate)], other_rate)
+            (staging / "MM" / "source.txt").write_text(f"speech: the first {seconds:g} s of {others[0].wav}\n")
+        mean = corpus.pipeline.mean_pose()
+        hold = np.zeros(round(seconds * mean.fps), dtype=np.int64)
+        (staging / "mean-pose").mkdir()
+        write_bvh(
+            Motion(mean.skeleton, mean.fps, mean.rotations[hold], mean.positions[hold]),
+            staging / "mean-pose" / f"{stem}.bvh",
+        )
     return take, start, end
 
 
@@ -194,7 +192,7 @@ def run_experiment(
     from moglow.training.train import corpus_fingerprint
 
     fingerprint = corpus_fingerprint(corpus_dir)
-    full_body = corpus.pipeline.config.root == "full-body"
+    full_body = corpus.pipeline.config.root == "deltas"
     chosen = select_systems(full_body, systems)
     out.mkdir(parents=True, exist_ok=True)
     state_path = out / STATE
@@ -202,7 +200,7 @@ def run_experiment(
     if state and (state.get("corpus_sha256") != fingerprint or state.get("preset") != preset):
         raise ConfigError(
             f"{out}: holds an experiment on another corpus or preset ({state.get('corpus')}, "
-            f"{state.get('preset')}); give a new --out folder"
+            f"{state.get('preset')}); give a new `out` folder"
         )
     state.update({"corpus": str(corpus_dir), "corpus_sha256": fingerprint, "preset": preset, "notes": []})
     notes = state["notes"]

@@ -21,8 +21,7 @@ import torch
 
 import moglow
 from moglow.errors import CheckpointError
-from moglow.formats.atomic import atomic_path
-from moglow.writes import writing
+from moglow.formats.atomic import atomic_path, writing
 
 FORMAT_VERSION = 1
 KEYS = (
@@ -114,7 +113,7 @@ def read_checkpoint_dict(path: str | os.PathLike) -> dict:
         raise CheckpointError(f"{path}: {NOT_READABLE}") from None
     if isinstance(d, dict) and "pytorch-lightning_version" in d:
         raise CheckpointError(
-            f"{path}: a run's resume state (for `moglow train --resume`), not a model checkpoint; "
+            f"{path}: a run's resume state (for resuming training, `resume=True`), not a model checkpoint; "
             "give the run's best.pt or last.pt"
         )
     if not isinstance(d, dict) or "format_version" not in d:

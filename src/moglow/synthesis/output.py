@@ -8,15 +8,13 @@ are never overwritten or removed.
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import uuid
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from moglow.errors import ConfigError
+from moglow.formats.atomic import atomic_folder
 from moglow.formats.layout import SYNTHESIS_FEATURES, SYNTHESIS_SETTINGS, sample_name
 from moglow.motion.bvh import write_bvh
 from moglow.motion.skeleton import Motion
@@ -26,13 +24,13 @@ def check_output_dir(out_dir: str | Path) -> Path:
     """The output folder, after checking it is new or empty (ConfigError otherwise)."""
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
-        raise ConfigError(f"--out {out_dir}: is a file, not a folder; give a folder for the samples")
+        raise ConfigError(f"`out={out_dir}`: is a file, not a folder; give a folder for the samples")
     if out_dir.is_dir():
         held = sorted(p.name for p in out_dir.iterdir())
         if held:
             listed = ", ".join(held[:3]) + (f" and {len(held) - 3} more" if len(held) > 3 else "")
             raise ConfigError(
-                f"--out {out_dir}: the folder already holds {listed}; give a new or empty folder "
+                f"`out={out_dir}`: the folder already holds {listed}; give a new or empty folder "
                 "(moglow never overwrites earlier takes)"
             )
     return out_dir
@@ -44,19 +42,11 @@ def write_outputs(
     """Write one BVH per motion, `arrays` as features.npz and `settings` as settings.json into
     the new or empty folder `out_dir`. Returns the written paths, settings.json last."""
     out_dir = check_output_dir(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    staging = out_dir.parent / f".{out_dir.name}.partial-{os.getpid()}-{uuid.uuid4().hex[:8]}"
-    staging.mkdir()  # with the user's umask, as the folder it may become
-    try:
+    with atomic_folder(out_dir) as staging:  # out_dir is absent or empty (checked above)
         names = [sample_name(i) for i in range(len(motions))]
         for name, motion in zip(names, motions):
             write_bvh(motion, staging / name)
         np.savez(staging / SYNTHESIS_FEATURES, **{k: np.asarray(v) for k, v in arrays.items()})
         (staging / SYNTHESIS_SETTINGS).write_text(json.dumps(settings, indent=2) + "\n")
         names += [SYNTHESIS_FEATURES, SYNTHESIS_SETTINGS]
-        if out_dir.is_dir():
-            out_dir.rmdir()  # empty (checked above): the complete folder takes its place
-        os.replace(staging, out_dir)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
     return [out_dir / name for name in names]

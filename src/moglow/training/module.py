@@ -126,8 +126,8 @@ class MoGlowModule(pl.LightningModule):
         if self.trainer.strategy.reduce_boolean_decision(not bool(torch.isfinite(loss)), all=False):
             raise TrainingDiverged(
                 f"training diverged at step {self.global_step}: the loss is {loss.item()} (NaN or infinite). "
-                "The last checkpoint in the run folder is intact: lower --set lr=..., tighten "
-                "--set grad_clip_norm=..., and restart or --resume from it"
+                "The last checkpoint in the run folder is intact: lower `lr`, tighten `grad_clip_norm`, "
+                "and restart or `resume` from it"
             )
         self.log_step_mean(batch_idx, nll_frame.detach())
         return loss
@@ -153,7 +153,7 @@ class MoGlowModule(pl.LightningModule):
         if not torch.isfinite(norm):
             raise TrainingDiverged(
                 f"training diverged at step {self.global_step}: a gradient is NaN or infinite. The last "
-                "checkpoint in the run folder is intact: lower --set lr=... and restart or --resume from it"
+                "checkpoint in the run folder is intact: lower `lr` and restart or `resume` from it"
             )
         self.log("train/grad_norm", norm)
 

@@ -54,6 +54,6 @@ def check_precision(precision: str, gpu: bool) -> None:
     other product is emulated."""
     if not gpu and precision.startswith("bf16") and not fast_cpu_bf16():
         raise ConfigError(
-            f"precision {precision}: this CPU has no bfloat16 instructions (AMX-BF16, AVX512-BF16 or Arm BF16), "
-            "so bf16 training cannot run fast here; use 32-true or auto"
+            f"`precision={precision}`: this CPU has no bfloat16 instructions (AMX-BF16, AVX512-BF16 or Arm BF16), "
+            "so bf16 training cannot run here; use 32-true or auto"
         )
