@@ -25,7 +25,9 @@ class MoGlowConfig:
     training. num_steps: flow steps K; hidden: conditioner width H; lstm_layers: recurrent layers
     per conditioner. student_t_dof: degrees of freedom of the Student-t prior (used when
     prior="student-t"). linear_dynamics: the flow models the residual of a linear prediction of
-    the pose from the tau past poses and the style (`moglow.model.dynamics`; for small corpora).
+    the pose from the tau past poses and the style (`moglow.model.dynamics`; for small corpora);
+    dynamics_style_interaction: that prediction also takes the products of the style and the past
+    poses, so the style modulates the dynamics (docs/motion-quality.md, section 5).
 
     A training run's config holds one without motion_dim and speech_dim (None): the choices,
     given their feature sizes by `sized` once the corpus is known.
@@ -47,6 +49,7 @@ class MoGlowConfig:
     prior: str = "gaussian"
     student_t_dof: float = 5.0
     linear_dynamics: bool = False
+    dynamics_style_interaction: bool = False
 
     def __post_init__(self) -> None:
         sized = self.is_sized
@@ -64,6 +67,11 @@ class MoGlowConfig:
         for name in ("data_dropout", "speech_dropout"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"model config field {name!r} = {getattr(self, name)}: use a value in [0, 1]")
+        if self.dynamics_style_interaction and not self.linear_dynamics:
+            raise ConfigError(
+                "model config field 'dynamics_style_interaction' = True needs linear_dynamics = True "
+                "(the interaction is part of the linear prediction)"
+            )
         if self.student_t_dof <= 0:
             raise ConfigError(f"model config field 'student_t_dof' = {self.student_t_dof}: must be > 0")
         for name, choices in (("conditioner", CONDITIONERS), ("linear", LINEARS), ("prior", PRIORS)):

@@ -11,7 +11,8 @@ Dm - g channels (the pose) are sampled. Methods still take and return whole moti
 
 With config.linear_dynamics, the flow models the residual x_t - m_t of a linear prediction
 m_t = W [x_{t-tau..t-1}, s_t] + b from the (never dropped-out) past poses and the standardised
-style (`moglow.model.dynamics`; fitted by `fit_dynamics` before training, then trained).
+style (`moglow.model.dynamics`; fitted by `fit_dynamics` before training, then trained); with
+config.dynamics_style_interaction the style also scales the past poses' weights.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from torch import nn
 from moglow.flows import FlowStack, GaussianPrior, StudentTPrior, cached_weights, data_init
 from moglow.model.config import MoGlowConfig
 from moglow.model.control import assemble, drop_frames, window_blocks
-from moglow.model.dynamics import fit_least_squares, predict
+from moglow.model.dynamics import LinearDynamics, fit_least_squares, predict
 
 
 class MoGlow(nn.Module):
@@ -47,10 +48,9 @@ class MoGlow(nn.Module):
             generator=generator,
         )
         self.prior = GaussianPrior(c.pose_dim) if c.prior == "gaussian" else StudentTPrior(c.pose_dim, c.student_t_dof)
-        self.dynamics = nn.Linear(c.tau * c.pose_dim + c.style_dim, c.pose_dim) if c.linear_dynamics else None
-        if self.dynamics is not None:  # zero: no prediction until fit_dynamics
-            nn.init.zeros_(self.dynamics.weight)
-            nn.init.zeros_(self.dynamics.bias)
+        self.dynamics = (  # zero: no prediction until fit_dynamics
+            LinearDynamics(c.tau, c.pose_dim, c.style_dim, c.dynamics_style_interaction) if c.linear_dynamics else None
+        )
         self.register_buffer("speech_mean", torch.zeros(c.speech_dim))
         self.register_buffer("speech_std", torch.ones(c.speech_dim))
         self.register_buffer("style_mean", torch.zeros(c.style_dim))
@@ -126,7 +126,7 @@ class MoGlow(nn.Module):
         if self.dynamics is None:
             return
         pairs = [(self.split(m)[1], None if s is None else self._style(s)) for m, s in sequences]
-        weight, bias = fit_least_squares(pairs, self.config.tau, ridge)
+        weight, bias = fit_least_squares(pairs, self.config.tau, ridge, self.dynamics.interaction)
         self.dynamics.weight.copy_(weight)
         self.dynamics.bias.copy_(bias)
 
