@@ -5,8 +5,8 @@ import torch
 
 from moglow.errors import ConfigError
 from moglow.model.config import MoGlowConfig
-from moglow.model.control import assemble, window_blocks
-from moglow.model.dynamics import fit_least_squares
+from moglow.model.control import assemble, centre_windows, window_blocks
+from moglow.model.dynamics import LinearDynamics, fit_least_squares, predict
 
 B, W, DM, DA, S, TAU, R = 2, 30, 4, 3, 2, 5, 4
 N = W - TAU - R
@@ -100,7 +100,7 @@ def test_short_windows_are_rejected():
 from moglow.model.moglow import MoGlow  # noqa: E402
 
 
-def _model(style_dim=S, conditioner="lstm", prior="gaussian", seed=0, given_dim=0, linear_dynamics=False):
+def _model(style_dim=S, conditioner="lstm", prior="gaussian", seed=0, given_dim=0, linear_dynamics=False, **choices):
     """A small MoGlow sampling DM channels (after `given_dim` given ones)."""
     cfg = MoGlowConfig(
         motion_dim=given_dim + DM,
@@ -115,6 +115,7 @@ def _model(style_dim=S, conditioner="lstm", prior="gaussian", seed=0, given_dim=
         conditioner=conditioner,
         prior=prior,
         linear_dynamics=linear_dynamics,
+        **choices,
     )
     model = MoGlow(cfg, generator=seed)
     motion, speech, style = _windows(seed=1, style_dim=style_dim, given_dim=given_dim)
@@ -257,6 +258,42 @@ def test_least_squares_recovers_a_linear_process():
         fit_least_squares([(x[:2], None)], tau=2)
 
 
+def test_least_squares_recovers_a_style_modulated_process():
+    """x_t = A2 x_{t-2} + A1 x_{t-1} + B s_t + C s_t (x_{t-2} - x_{t-1}) + b + noise: with the
+    interaction, C (how the style changes the continuation) is recovered, and the prediction
+    `predict` makes from the fit is that process's."""
+    rng = torch.Generator().manual_seed(0)
+    a1, a2 = torch.tensor([[1.2, 0.1], [-0.1, 1.1]]), torch.tensor([[-0.4, 0.0], [0.1, -0.3]])
+    b_style, c_style, bias = torch.tensor([[0.3], [-0.2]]), torch.tensor([[0.3, -0.2], [0.25, 0.1]]), torch.tensor([0.05, -0.1])
+    sequences = []
+    for _ in range(4):
+        style = torch.rand(3000, 1, generator=rng) * 2 - 1
+        x = torch.zeros(3000, 2)
+        for t in range(2, 3000):
+            move = x[t - 2] - x[t - 1]
+            x[t] = a2 @ x[t - 2] + a1 @ x[t - 1] + b_style @ style[t] + style[t] * (c_style @ move) + bias
+            x[t] += 0.1 * torch.randn(2, generator=rng)
+        sequences.append((x, style))
+    weight, fitted_bias = fit_least_squares(sequences, tau=2, interaction=True)
+    torch.testing.assert_close(weight, torch.cat([a2, a1, b_style, c_style], dim=1), rtol=0, atol=0.03)
+    torch.testing.assert_close(fitted_bias, bias, rtol=0, atol=0.01)
+    x, style = sequences[0]
+    past = x.unfold(0, 2, 1)[:-1].transpose(-1, -2)  # (T - 2, 2 frames, 2 channels)
+    errors = {}
+    for interaction in (True, False):
+        dynamics = LinearDynamics(tau=2, pose_dim=2, style_dim=1, interaction=interaction)
+        with torch.no_grad():
+            dynamics.weight.copy_(fit_least_squares(sequences, tau=2, interaction=interaction)[0])
+            dynamics.bias.copy_(fit_least_squares(sequences, tau=2, interaction=interaction)[1])
+            errors[interaction] = float(((predict(dynamics, past, style[2:]) - x[2:]) ** 2).mean())
+    assert errors[True] < 0.011 and errors[False] > 1.15 * errors[True]  # noise variance 0.01; C unexplained
+
+
+def test_style_interaction_needs_linear_dynamics():
+    with pytest.raises(ConfigError, match="dynamics_style_interaction"):
+        MoGlowConfig(dynamics_style_interaction=True)
+
+
 def test_linear_dynamics_density_is_the_flow_of_the_residual():
     """log p(x_t) = flow log-density of x_t - W [past, style] - b (a shift: unit Jacobian)."""
     model = _model(linear_dynamics=True)
@@ -275,6 +312,32 @@ def test_linear_dynamics_density_is_the_flow_of_the_residual():
     torch.testing.assert_close(torch.cat(stepwise, 1), ll, rtol=0, atol=1e-4)
     plain = _model(linear_dynamics=False)
     assert plain.dynamics is None and plain.predicted(motion[:, :TAU], None) == 0.0
+
+
+def test_centred_speech_windows_ignore_a_constant_offset_per_band():
+    """With speech_window_centred, a per-band offset of the speech (another microphone or
+    loudness) leaves the likelihood and the frame step's control unchanged; without, it does not."""
+    from moglow.synthesis.frame_step import FrameStep
+
+    offset = torch.linspace(-3.0, 5.0, DA)
+    motion, speech, style = _windows(seed=4, given_dim=2)
+    for centred in (True, False):
+        model = _model(given_dim=2, speech_window_centred=centred)
+        with torch.no_grad():
+            same = model.log_likelihood(motion, speech, style)
+            shifted = model.log_likelihood(motion, speech + offset, style)
+            stepped = FrameStep(model).log_likelihood(motion, speech + offset, style)
+            controls = [
+                model.frame_control(motion[:, :TAU, 2:], a[:, : TAU + R + 1], style[:, TAU], motion[:, : TAU + R + 1, :2])
+                for a in (speech, speech + offset)
+            ]
+        torch.testing.assert_close(stepped, shifted, rtol=0, atol=1e-4)  # the frame step agrees
+        assert torch.allclose(same, shifted, atol=1e-4) == centred
+        assert torch.allclose(*controls, atol=1e-5) == centred
+    windows = torch.randn(2, 3, 7, DA + 2)
+    centred = centre_windows(windows, DA)
+    torch.testing.assert_close(centred[..., :DA].mean(-2), torch.zeros(2, 3, DA), rtol=0, atol=1e-6)
+    torch.testing.assert_close(centred[..., DA:], windows[..., DA:])  # the given channels are kept
 
 
 def test_speech_dropout_zeroes_whole_speech_frames():

@@ -28,6 +28,9 @@ class MoGlowConfig:
     the pose from the tau past poses and the style (`moglow.model.dynamics`; for small corpora);
     dynamics_style_interaction: that prediction also takes the products of the style and the past
     poses, so the style modulates the dynamics (docs/motion-quality.md, section 5).
+    speech_window_centred: each frame's standardised speech window (tau + r + 1 frames) enters the
+    control minus its own mean per channel, so a constant per-band offset of the speech (another
+    speaker, microphone or loudness) does not move the control off the training distribution.
 
     A training run's config holds one without motion_dim and speech_dim (None): the choices,
     given their feature sizes by `sized` once the corpus is known.
@@ -50,6 +53,7 @@ class MoGlowConfig:
     student_t_dof: float = 5.0
     linear_dynamics: bool = False
     dynamics_style_interaction: bool = False
+    speech_window_centred: bool = False
 
     def __post_init__(self) -> None:
         sized = self.is_sized

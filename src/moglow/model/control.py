@@ -27,6 +27,15 @@ def drop_frames(frames: torch.Tensor, p: float, generator: torch.Generator | Non
     return frames * keep.to(device=frames.device, dtype=frames.dtype)
 
 
+def centre_windows(windows: torch.Tensor, channels: int) -> torch.Tensor:
+    """Speech windows (..., L, A) with each of their first `channels` channels (the speech, not
+    the given ones) minus its mean over the window's L frames: a constant offset of a channel
+    (in log-mel: another microphone, room or loudness) leaves the result unchanged."""
+    speech = windows[..., :channels]
+    centred = speech - speech.mean(dim=-2, keepdim=True)
+    return torch.cat([centred, windows[..., channels:]], dim=-1) if channels < windows.shape[-1] else centred
+
+
 def assemble(
     past: torch.Tensor,
     speech: torch.Tensor,

@@ -13,6 +13,9 @@ With config.linear_dynamics, the flow models the residual x_t - m_t of a linear 
 m_t = W [x_{t-tau..t-1}, s_t] + b from the (never dropped-out) past poses and the standardised
 style (`moglow.model.dynamics`; fitted by `fit_dynamics` before training, then trained); with
 config.dynamics_style_interaction the style also scales the past poses' weights.
+
+With config.speech_window_centred, each frame's standardised speech window enters the control
+minus its own mean per channel (`moglow.model.control.centre_windows`).
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from torch import nn
 
 from moglow.flows import FlowStack, GaussianPrior, StudentTPrior, cached_weights, data_init
 from moglow.model.config import MoGlowConfig
-from moglow.model.control import assemble, drop_frames, window_blocks
+from moglow.model.control import assemble, centre_windows, drop_frames, window_blocks
 from moglow.model.dynamics import LinearDynamics, fit_least_squares, predict
 
 
@@ -109,10 +112,16 @@ class MoGlow(nn.Module):
         given, pose = self.split(motion)
         style = self._style(style)
         past, windows, style_t = window_blocks(pose, self._external(speech, given), style, c.tau, c.lookahead)
+        windows = self._centred(windows)
         if dropout:
             windows = drop_frames(windows, c.speech_dropout, generator)
         cond = assemble(past, windows, style_t, dropout=c.data_dropout if dropout else 0.0, generator=generator)
         return cond, self.predicted(past, style_t)
+
+    def _centred(self, windows: torch.Tensor) -> torch.Tensor:
+        """Standardised external windows (..., tau+r+1, A), their speech centred per window when
+        config.speech_window_centred."""
+        return centre_windows(windows, self.config.speech_dim) if self.config.speech_window_centred else windows
 
     def predicted(self, past: torch.Tensor, style: torch.Tensor | None) -> torch.Tensor | float:
         """The linear prediction m_t (..., P) of the next pose from past poses (..., tau, P) and
@@ -168,7 +177,7 @@ class MoGlow(nn.Module):
         speech_window (B, tau+r+1, Da) and the standardised given_window (B, tau+r+1, g) (None
         when g = 0) of frames t-tau .. t+r, raw style_t (B, S) (or None)."""
         style = self._style(None if style_t is None else style_t[:, None])
-        return assemble(past[:, None], self._external(speech_window, given_window)[:, None], style)
+        return assemble(past[:, None], self._centred(self._external(speech_window, given_window))[:, None], style)
 
     def step(
         self,

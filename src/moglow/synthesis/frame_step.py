@@ -17,6 +17,7 @@ import torch
 from torch import nn
 
 from moglow.flows import FrameFlow
+from moglow.model.control import centre_windows
 from moglow.model.dynamics import predict
 from moglow.model.moglow import MoGlow
 
@@ -59,6 +60,8 @@ class FrameStep(nn.Module):
         followed by the given standardised channels."""
         da = self.config.speech_dim
         speech = (external_windows[..., :da] - self.speech_mean) / self.speech_std
+        if self.config.speech_window_centred:
+            speech = centre_windows(speech, da)
         windows = torch.cat([speech, external_windows[..., da:]], dim=-1) if self.config.given_dim else speech
         return self.flow.project(windows.flatten(1), 1)
 
