@@ -537,3 +537,41 @@ def test_the_progress_bar_counts_steps_of_the_run(corpus, tmp_path, capsys):
     out = capsys.readouterr().out.replace("\r", "\n")
     assert "train: 100%" in out and "12/12" in out
     assert "Epoch" not in out and "Training" not in out  # no per-epoch bars of Lightning's own
+
+
+def test_selection_by_motion_prefers_the_checkpoint_whose_motion_passes(corpus, tmp_path, monkeypatch):
+    """select_by=motion: best.pt is the lowest-NLL validation among those whose samples pass the
+    free-running check, not the lowest NLL; the check's figures are saved with the checkpoint."""
+    from moglow.training.callbacks import RunMonitor
+    from moglow.training.motion_check import MotionCheck, Validation
+
+    real = train(corpus, tmp_path / "real", preset="tiny", style="height", overrides=QUIET + ["select_by=motion"])
+    metrics = load_checkpoint(real).metrics
+    assert metrics["val_motion_worst_ratio"] >= 1.0 and metrics["val_motion_ordered"] in (0.0, 1.0)
+
+    def improving(self, trainer, pl_module):  # by NLL alone the last validation (step 40) is the best
+        return {"nll_frame": -float(trainer.global_step), "nll_dim": 0.0}
+
+    def passing_at_20_and_30(self, model, nll):  # the motion passes at steps 20 and 30 only
+        return Validation(nll, 1.2 if nll in (-20.0, -30.0) else 3.0, True)
+
+    monkeypatch.setattr(RunMonitor, "validate", improving)
+    monkeypatch.setattr(MotionCheck, "score", passing_at_20_and_30)
+    for select_by, step in (("motion", 30), ("nll", 40)):
+        run = tmp_path / select_by
+        train(corpus, run, preset="tiny", overrides=QUIET + ["max_steps=40", f"select_by={select_by}"])
+        assert load_checkpoint(run / "best.pt").step == step
+    with pytest.raises(ConfigError, match="select_by"):
+        train(corpus, tmp_path / "lstm", preset="tiny", model="lstm", overrides=["select_by=motion"])
+
+
+def test_validation_order_of_selection_by_motion():
+    from moglow.training.motion_check import Validation
+
+    passing, better_nll_failing = Validation(1.0, 1.4, True), Validation(0.5, 1.6, True)
+    assert passing.passes and not better_nll_failing.passes
+    assert passing.better_than(better_nll_failing) and not better_nll_failing.better_than(passing)
+    assert Validation(0.9, 1.1, True).better_than(passing)  # both pass: the lower NLL
+    assert Validation(2.0, 2.0, True).better_than(Validation(1.0, 1.2, False))  # both fail: ordered first
+    assert Validation(2.0, 1.55, True).better_than(better_nll_failing)  # then the smaller worst ratio
+    assert passing.better_than(None)

@@ -23,6 +23,7 @@ from moglow.synthesis.frame_step import FrameStep
 from moglow.synthesis.rollout import sample, start_pose
 from moglow.training.csvlog import COLUMNS, RunCSVLogger
 from moglow.training.module import MoGlowModule, step_seed
+from moglow.training.motion_check import Validation
 
 
 class RunMonitor(pl.Callback):
@@ -34,15 +35,19 @@ class RunMonitor(pl.Callback):
     payload: the JSON-able checkpoint companions (pipeline, speech_config, style, train_config);
     val_windows: dataset of fixed validation windows; dev_inputs: [(name, speech (T, Da),
     style (T, S_corpus), motion (T, Dm))] numpy arrays for the development samples (the motion
-    gives an FB-C model its root); pipeline: the MotionPipeline. Subclasses (the baselines')
+    gives an FB-C model its root); pipeline: the MotionPipeline; motion_check: a
+    `motion_check.MotionCheck` (select_by=motion: best.pt is the best `Validation`, the
+    validation NLL and the sampled motion together) or None (the lowest NLL). Subclasses (the baselines')
     change `validate`, the figure that picks the best (`score_key`, named `score_name`) and which
     validations count (`counts`).
     """
 
     score_key, score_name = "nll_frame", "NLL"
 
-    def __init__(self, run_dir: Path, payload: dict, val_windows, dev_inputs: list, pipeline):
+    def __init__(self, run_dir: Path, payload: dict, val_windows, dev_inputs: list, pipeline, motion_check=None):
         self.run_dir = Path(run_dir)
+        self.motion_check = motion_check
+        self.best_motion: dict | None = None  # the best validation's {worst_ratio, ordered} (select_by=motion)
         self.payload = payload
         self.val_windows = val_windows
         self.dev_inputs = dev_inputs
@@ -75,6 +80,7 @@ class RunMonitor(pl.Callback):
         return {
             "best_nll": self.best_nll,
             "best_step": self.best_step,
+            "best_motion": self.best_motion,
             "stale": self.stale,
             "last_metrics": self.last_metrics,
             "pending_row": self.pending_row,
@@ -82,6 +88,7 @@ class RunMonitor(pl.Callback):
 
     def load_state_dict(self, state: dict) -> None:
         self.best_nll, self.best_step = float(state["best_nll"]), int(state["best_step"])
+        self.best_motion = state.get("best_motion")
         self.last_metrics = dict(state["last_metrics"])
         self.stale = int(state.get("stale", -1))  # -1: a resume.pt saved before the count (on_train_start)
         self.pending_row = dict(state.get("pending_row", {}))
@@ -93,12 +100,15 @@ class RunMonitor(pl.Callback):
         final = step >= trainer.max_steps
         if step % config.val_every == 0 or final:
             self.last_metrics = self.validate(trainer, pl_module)
+            validation = self.check_motion(pl_module)
             for logger in trainer.loggers:  # once, at this step (self.log would repeat it on later rows)
                 logger.log_metrics({f"val/{k}": v for k, v in self.last_metrics.items()}, step=step - 1)
             counts = self.counts(pl_module, step)
             self.stale += counts
-            if counts and self.last_metrics[self.score_key] < self.best_nll:
+            if counts and self.improves(validation):
                 self.best_nll, self.best_step, self.stale = self.last_metrics[self.score_key], step, 0
+                if validation is not None:
+                    self.best_motion = {"worst_ratio": validation.worst_ratio, "ordered": validation.ordered}
                 self._save(trainer, pl_module, BEST)
             if config.dev_samples and trainer.is_global_zero:
                 self.write_samples(pl_module, step)
@@ -117,6 +127,26 @@ class RunMonitor(pl.Callback):
             self.pending_row = _train_row(trainer)
             trainer.save_checkpoint(self.run_dir / RESUME, weights_only=False)
             self.saved_step = step
+
+    def check_motion(self, pl_module) -> Validation | None:
+        """The free-running check of this validation (None without a motion_check); adds its
+        figures to last_metrics."""
+        if self.motion_check is None:
+            return None
+        model = pl_module.model
+        was_training = model.training
+        model.eval()
+        validation = self.motion_check.score(model, self.last_metrics[self.score_key])
+        model.train(was_training)
+        self.last_metrics |= {"motion_worst_ratio": validation.worst_ratio, "motion_ordered": float(validation.ordered)}
+        return validation
+
+    def improves(self, validation: Validation | None) -> bool:
+        """Whether this validation beats the best so far: a lower score, or by `Validation.better_than`."""
+        if validation is None:
+            return self.last_metrics[self.score_key] < self.best_nll
+        best = None if self.best_motion is None else Validation(self.best_nll, **self.best_motion)
+        return validation.better_than(best)
 
     def counts(self, pl_module, step: int) -> bool:
         """Whether the validation after `step` steps counts for best.pt and early stopping."""

@@ -32,6 +32,7 @@ FLAG_FIELDS = {
     "style": "--style",
     "model": "--model",
 }  # fields set by their own flag, not by --set
+SELECT_BY = ("nll", "motion")  # what picks best.pt: validation NLL, or free-running motion then NLL
 MODELS = ("moglow", "lstm", "cvae", "arp")  # --model: MoGlow and the paper's baselines
 MODEL_FIELDS = tuple(f.name for f in fields(MoGlowConfig) if f.name not in SIZES)  # flat keys of `moglow`
 DEVICES = re.compile(r"\s*(auto|-1|0*[1-9]\d*|(\d+\s*,\s*)+(\d+)?)\s*")  # auto, all, a count or GPU ids
@@ -52,8 +53,12 @@ class TrainConfig:
     decay, never below lr_floor) with decoupled weight_decay (AdamW; 0: plain Adam, as the paper),
     gradients clipped to +-grad_clip_value and then to norm grad_clip_norm (0 disables either).
     Monitoring: validation NLL every val_every steps on val_windows fixed windows; checkpoints
-    every checkpoint_every steps and on the best validation NLL; early stop after patience
-    validations without a better NLL (0: run all max_steps); dev_samples BVH samples of
+    every checkpoint_every steps and on the best validation; select_by: what makes a validation
+    the best, "nll" (the lowest NLL) or "motion" (MoGlow only: samples of the validation speech at
+    each style level must move within 1.5x of its truth's hand speed, acceleration and jerk and
+    order the realised style like the requests; the lowest NLL among those that do,
+    `moglow.training.motion_check`); early stop after patience validations without a better one
+    (0: run all max_steps); dev_samples BVH samples of
     dev_sample_seconds at each validation (0 disables). System: seed; num_workers data-loader
     processes; threads torch CPU threads (0: torch's default); accelerator (ACCELERATORS), devices
     (auto, -1 for all, a count, or GPU ids "0,1"), num_nodes, precision (PRECISIONS; "auto":
@@ -86,6 +91,7 @@ class TrainConfig:
     val_windows: int = 200
     checkpoint_every: int = 5000
     patience: int = 0
+    select_by: str = "nll"
     dev_samples: int = 2
     dev_sample_seconds: float = 10.0
     log_every: int = 50
@@ -134,7 +140,7 @@ class TrainConfig:
                 f"train config field 'micro_batch' = {self.micro_batch}: use 0 (auto) or a divisor of "
                 f"batch_size = {self.batch_size}"
             )
-        for name, valid in (("accelerator", ACCELERATORS), ("precision", PRECISIONS)):
+        for name, valid in (("accelerator", ACCELERATORS), ("precision", PRECISIONS), ("select_by", SELECT_BY)):
             if getattr(self, name) not in valid:
                 raise ConfigError(
                     f"train config field {name!r} = {getattr(self, name)!r}: use one of {', '.join(valid)}"
@@ -157,6 +163,11 @@ class TrainConfig:
             )
         if self.model not in MODELS:
             raise ConfigError(f"--model {self.model}: use one of {', '.join(MODELS)}")
+        if self.select_by == "motion" and (self.model != "moglow" or self.root_control):
+            raise ConfigError(
+                "train config field 'select_by' = 'motion': the free-running check samples MoGlow without a given "
+                "root; use select_by=nll for baselines and root_control runs"
+            )
         if self.model != "moglow":
             self.baseline_config(1, 1)  # checks the baseline fields
             if self.dae_steps < 0 or (self.model == "arp" and self.dae_steps >= self.max_steps):

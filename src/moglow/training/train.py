@@ -42,6 +42,7 @@ from moglow.model.size import MAX_LAYERS, TRAIN_BYTES_PER_PARAMETER, memory_byte
 from moglow.safenames import safe_stem
 from moglow.training import baselines
 from moglow.training.callbacks import RunMonitor, StepProgressBar
+from moglow.training.motion_check import LEVELS, MotionCheck
 from moglow.training.csvlog import COLUMNS, RunCSVLogger
 from moglow.training.module import EpochIndexed, MoGlowModule
 from moglow.training.presets import TrainConfig, apply_overrides, parse_style, preset_config
@@ -181,7 +182,7 @@ def _fit(
         "train_config": config.to_dict(),
     }
     monitor = (baselines.BaselineMonitor if baseline else RunMonitor)(
-        out, payload, val_windows, _dev_inputs(corpus, config), corpus.pipeline
+        out, payload, val_windows, _dev_inputs(corpus, config), corpus.pipeline, _motion_check(corpus, config)
     )
     gpu = config.accelerator in ("auto", "gpu", "cuda") and torch.cuda.is_available()
     module = (baselines.BaselineModule if baseline else MoGlowModule)(
@@ -421,6 +422,18 @@ def _validation_windows(corpus: Corpus, config: TrainConfig):
     windows = OrderedWindowDataset(corpus, "val", config.window_frames)
     picks = np.unique(np.linspace(0, len(windows) - 1, min(len(windows), config.val_windows)).round().astype(int))
     return Subset(windows, picks.tolist())
+
+
+def _motion_check(corpus: Corpus, config: TrainConfig) -> MotionCheck | None:
+    """select_by=motion: the free-running check on the first validation segment (its whole
+    speech and truth), at the corpus's 15/50/85 % levels of the run's style channels."""
+    if config.select_by != "motion":
+        return None
+    segment = corpus.segments("val")[0]
+    window = corpus.window(segment, 0, segment.length)
+    percentiles = corpus.manifest["style"]["percentiles"]
+    levels = {name: [percentiles[name][p] for p in LEVELS] for name in config.style}
+    return MotionCheck(corpus.pipeline, window["speech"], window["motion"], levels)
 
 
 def _dev_inputs(corpus: Corpus, config: TrainConfig) -> list:

@@ -1,0 +1,104 @@
+"""Free-running validation: does the checkpoint's sampled motion move like the validation truth
+and obey the style? The likelihood is teacher-forced (true past poses) and cannot see either;
+`--set select_by=motion` picks best.pt by this check as well (docs/motion-quality.md, section 5).
+
+At each validation the model samples the validation speech through the one rollout (seeded, so
+steps compare), at the 15, 50 and 85 % level of each of its style channels (once without style);
+the hands' and forearms' hip-centric mean speed, acceleration and jerk are compared with the
+truth's, and the 4 s style signal the samples realise with the requested levels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from moglow.synthesis.frame_step import FrameStep
+from moglow.synthesis.rollout import sample, start_pose
+
+LEVELS = ("15", "50", "85")  # percentiles of the style requests
+RATIO_LIMIT = 1.5  # kinematic ratios within [1 / limit, limit] pass (issue 11's 0.67-1.5x)
+QUANTITIES = ("speed", "acceleration", "jerk")
+
+
+@dataclass(frozen=True)
+class Validation:
+    """One validation's figures: NLL per frame (nats), the worst kinematic ratio (max of r and 1/r
+    over hands and arms, speed, acceleration, jerk; 1 is the truth's), whether every style
+    channel's realised medians are ordered like the requests (True without style)."""
+
+    nll: float
+    worst_ratio: float
+    ordered: bool
+
+    @property
+    def passes(self) -> bool:
+        """Whether the sampled motion passes: ratios within RATIO_LIMIT, style medians ordered."""
+        return self.worst_ratio <= RATIO_LIMIT and self.ordered
+
+    def better_than(self, other: Validation | None) -> bool:
+        """Selection by motion: a passing validation beats a failing one; between two that pass,
+        the lower NLL wins; between two that fail, the smaller worst ratio (ordered first)."""
+        if other is None:
+            return True
+        if self.passes != other.passes:
+            return self.passes
+        if self.passes:
+            return self.nll < other.nll
+        return (not self.ordered, self.worst_ratio) < (not other.ordered, other.worst_ratio)
+
+
+class MotionCheck:
+    """Samples of the validation speech (T, Da) raw, scored against its truth (T, Dm)
+    standardised features; style_levels: {channel: [raw value at 15, 50, 85 %]} of the model's
+    style channels in its order (empty: speech only); seeds: one sample per seed and level."""
+
+    def __init__(self, pipeline, speech: np.ndarray, truth: np.ndarray, style_levels: dict, seeds=(0,)):
+        from moglow.evaluation.kinematics import kinematic_stats  # here: moglow.evaluation imports training
+
+        self.pipeline = pipeline
+        self.speech = torch.from_numpy(np.asarray(speech, dtype=np.float32))
+        self.truth_stats = kinematic_stats([pipeline.inverse(np.asarray(truth, dtype=np.float32))], pipeline.config.fps)
+        self.style_levels = {name: [float(v) for v in values] for name, values in style_levels.items()}
+        self.seeds = [int(s) for s in seeds]
+        self.fps = float(pipeline.config.fps)
+
+    def requests(self) -> list[tuple[str | None, int, np.ndarray]]:
+        """(channel or None, level index, raw style (S,)) of each sampled condition: each channel at
+        each level, the others at their 50 % value."""
+        names = list(self.style_levels)
+        if not names:
+            return [(None, 0, np.zeros(0, dtype=np.float32))]
+        middle = np.array([self.style_levels[n][1] for n in names], dtype=np.float32)
+        out = []
+        for k, name in enumerate(names):
+            for level, value in enumerate(self.style_levels[name]):
+                style = middle.copy()
+                style[k] = value
+                out.append((name, level, style))
+        return out
+
+    @torch.no_grad()
+    def score(self, model, nll: float) -> Validation:
+        """The Validation of `model` (a MoGlow, in eval mode) whose validation NLL is `nll`."""
+        from moglow.evaluation.kinematics import kinematic_ratios, kinematic_stats
+        from moglow.evaluation.style_accuracy import realised_style
+
+        step = FrameStep(model)
+        start = torch.from_numpy(start_pose(self.pipeline)).to(self.speech)
+        motions, realised = [], {}
+        for name, level, style in self.requests():
+            curve = torch.from_numpy(style).expand(len(self.speech), -1)
+            features = sample(step, self.speech, curve, start, self.seeds)
+            takes = [self.pipeline.inverse(f.numpy()) for f in features]
+            motions += takes
+            if name is not None:
+                values = np.concatenate([realised_style(m, [name], self.fps)[:, 0] for m in takes])
+                realised.setdefault(name, [None] * len(LEVELS))[level] = float(np.median(values))
+        ratios = kinematic_ratios(kinematic_stats(motions, self.fps), self.truth_stats)["hip-centric"]
+        values = [ratios[g][q] for g in ("hands", "arms") for q in QUANTITIES]
+        worst = max(max(r, 1.0 / r) if r > 0 else float("inf") for r in values)
+        ordered = all(bool(np.all(np.diff(medians) > 0)) for medians in realised.values())
+        return Validation(float(nll), float(worst), ordered)
