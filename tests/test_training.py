@@ -575,3 +575,14 @@ def test_validation_order_of_selection_by_motion():
     assert Validation(2.0, 2.0, True).better_than(Validation(1.0, 1.2, False))  # both fail: ordered first
     assert Validation(2.0, 1.55, True).better_than(better_nll_failing)  # then the smaller worst ratio
     assert passing.better_than(None)
+
+
+def test_interaction_styles_choose_the_runs_with_style_modulated_dynamics():
+    from dataclasses import replace
+
+    config = apply_overrides(preset_config("cpu-small"), ["interaction_styles=symmetry,radius"])
+    assert config.interaction_styles == ("symmetry", "radius")
+    for style, expected in ((("symmetry",), True), (("speed",), False), ((), False)):
+        assert replace(config, style=style).model_config(45, 27, len(style)).dynamics_style_interaction is expected
+    paper = replace(preset_config("paper"), style=("symmetry",), interaction_styles=("symmetry",))
+    assert not paper.model_config(45, 27, 1).dynamics_style_interaction  # no linear dynamics: no interaction

@@ -44,7 +44,9 @@ class TrainConfig:
 
     Model: `moglow`, a MoGlowConfig without feature sizes (num_steps K, hidden H, lstm_layers,
     conditioner, linear, prior, student_t_dof, tau, lookahead r, data_dropout p, speech_dropout,
-    linear_dynamics; see there), its fields set by flat keys (`--set hidden=512`, `from_dict`);
+    linear_dynamics, dynamics_style_interaction, speech_window_centred; see there), its fields set by flat keys
+    (`--set hidden=512`, `from_dict`); interaction_styles: style channels whose runs (with
+    linear_dynamics) set dynamics_style_interaction, e.g. symmetry (docs/motion-quality.md);
     root_control: on a full-body corpus, take the root motion as an input instead of sampling
     it (the paper's FB-C; synthesis then follows a given path). Optimisation:
     batch_size windows of window_frames frames, max_steps, micro_batch windows per forward/backward
@@ -77,6 +79,7 @@ class TrainConfig:
     style: tuple[str, ...] = ()
     root_control: bool = False
     moglow: MoGlowConfig = field(default_factory=MoGlowConfig)
+    interaction_styles: tuple[str, ...] = ()
     batch_size: int = 60
     micro_batch: int = 0
     window_frames: int = 95
@@ -208,7 +211,10 @@ class TrainConfig:
     def model_config(self, motion_dim: int, speech_dim: int, style_dim: int, root_dim: int = 0) -> MoGlowConfig:
         """The MoGlowConfig of this run for a corpus with the given feature sizes (root_dim:
         its leading root-motion features, given to the model when root_control is set)."""
-        return self.moglow.sized(motion_dim, speech_dim, style_dim, root_dim if self.root_control else 0)
+        moglow = self.moglow
+        if moglow.linear_dynamics and any(name in self.interaction_styles for name in self.style):
+            moglow = replace(moglow, dynamics_style_interaction=True)
+        return moglow.sized(motion_dim, speech_dim, style_dim, root_dim if self.root_control else 0)
 
     def baseline_config(self, motion_dim: int, speech_dim: int):
         """The BaselineConfig of this run (model lstm, cvae or arp) for the corpus's feature sizes."""
