@@ -264,7 +264,11 @@ def test_least_squares_recovers_a_style_modulated_process():
     `predict` makes from the fit is that process's."""
     rng = torch.Generator().manual_seed(0)
     a1, a2 = torch.tensor([[1.2, 0.1], [-0.1, 1.1]]), torch.tensor([[-0.4, 0.0], [0.1, -0.3]])
-    b_style, c_style, bias = torch.tensor([[0.3], [-0.2]]), torch.tensor([[0.3, -0.2], [0.25, 0.1]]), torch.tensor([0.05, -0.1])
+    b_style, c_style, bias = (
+        torch.tensor([[0.3], [-0.2]]),
+        torch.tensor([[0.3, -0.2], [0.25, 0.1]]),
+        torch.tensor([0.05, -0.1]),
+    )
     sequences = []
     for _ in range(4):
         style = torch.rand(3000, 1, generator=rng) * 2 - 1
@@ -328,7 +332,9 @@ def test_centred_speech_windows_ignore_a_constant_offset_per_band():
             shifted = model.log_likelihood(motion, speech + offset, style)
             stepped = FrameStep(model).log_likelihood(motion, speech + offset, style)
             controls = [
-                model.frame_control(motion[:, :TAU, 2:], a[:, : TAU + R + 1], style[:, TAU], motion[:, : TAU + R + 1, :2])
+                model.frame_control(
+                    motion[:, :TAU, 2:], a[:, : TAU + R + 1], style[:, TAU], motion[:, : TAU + R + 1, :2]
+                )
                 for a in (speech, speech + offset)
             ]
         torch.testing.assert_close(stepped, shifted, rtol=0, atol=1e-4)  # the frame step agrees

@@ -42,9 +42,9 @@ from moglow.model.size import MAX_LAYERS, TRAIN_BYTES_PER_PARAMETER, memory_byte
 from moglow.safenames import safe_stem
 from moglow.training import baselines
 from moglow.training.callbacks import RunMonitor, StepProgressBar
-from moglow.training.motion_check import LEVELS, MotionCheck
 from moglow.training.csvlog import COLUMNS, RunCSVLogger
 from moglow.training.module import EpochIndexed, MoGlowModule
+from moglow.training.motion_check import LEVELS, MotionCheck
 from moglow.training.presets import TrainConfig, apply_overrides, parse_style, preset_config
 from moglow.training.resume import SafeCheckpointIO, load_resume_state
 
