@@ -18,7 +18,17 @@ from lightning.pytorch.utilities import rank_zero_only
 
 from moglow.writes import writing
 
-COLUMNS = ("step", "loss", "train/nll_frame", "train/grad_norm", "lr", "val/nll_frame", "val/nll_dim")
+COLUMNS = (
+    "step",
+    "loss",
+    "train/nll_frame",
+    "train/grad_norm",
+    "lr",
+    "val/nll_frame",
+    "val/nll_dim",
+    "val/motion_worst_ratio",  # select_by=motion (motion_check)
+    "val/motion_ordered",
+)
 
 
 class RunCSVLogger(Logger):

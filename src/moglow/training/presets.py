@@ -255,6 +255,7 @@ class TrainConfig:
             **{
                 **d,
                 "style": tuple(d.get("style", ())),
+                "interaction_styles": tuple(d.get("interaction_styles", ())),
                 "moglow": MoGlowConfig.from_dict(model, source=f"{source}: moglow"),
             }
         )
