@@ -47,6 +47,8 @@ class RunMonitor(pl.Callback):
     def __init__(self, run_dir: Path, payload: dict, val_windows, dev_inputs: list, pipeline, motion_check=None):
         self.run_dir = Path(run_dir)
         self.motion_check = motion_check
+        if motion_check is not None:
+            self.score_name = "NLL (of checkpoints whose samples pass the motion check)"
         self.best_motion: dict | None = None  # the best validation's {worst_ratio, ordered} (select_by=motion)
         self.payload = payload
         self.val_windows = val_windows
