@@ -561,8 +561,12 @@ def test_selection_by_motion_prefers_the_checkpoint_whose_motion_passes(corpus, 
         run = tmp_path / select_by
         train(corpus, run, preset="tiny", overrides=QUIET + ["max_steps=40", f"select_by={select_by}"])
         assert load_checkpoint(run / "best.pt").step == step
-    with pytest.raises(ConfigError, match="select_by"):
-        train(corpus, tmp_path / "lstm", preset="tiny", model="lstm", overrides=["select_by=motion"])
+    from moglow.data.corpus import Corpus
+    from moglow.training.train import _motion_check
+
+    for model, root_control in (("lstm", False), ("moglow", True)):  # they select by their own score
+        config = TrainConfig(model=model, root_control=root_control, select_by="motion")
+        assert _motion_check(Corpus.load(corpus), config) is None
 
 
 def test_validation_order_of_selection_by_motion():

@@ -59,7 +59,8 @@ class TrainConfig:
     the best, "nll" (the lowest NLL) or "motion" (MoGlow only: samples of the validation speech at
     each style level must move within 1.5x of its truth's hand speed, acceleration and jerk and
     order the realised style like the requests; the lowest NLL among those that do,
-    `moglow.training.motion_check`); early stop after patience validations without a better one
+    `moglow.training.motion_check`; baselines and root_control runs select by their score
+    alone); early stop after patience validations without a better one
     (0: run all max_steps); dev_samples BVH samples of
     dev_sample_seconds at each validation (0 disables). System: seed; num_workers data-loader
     processes; threads torch CPU threads (0: torch's default); accelerator (ACCELERATORS), devices
@@ -166,11 +167,6 @@ class TrainConfig:
             )
         if self.model not in MODELS:
             raise ConfigError(f"--model {self.model}: use one of {', '.join(MODELS)}")
-        if self.select_by == "motion" and (self.model != "moglow" or self.root_control):
-            raise ConfigError(
-                "train config field 'select_by' = 'motion': the free-running check samples MoGlow without a given "
-                "root; use select_by=nll for baselines and root_control runs"
-            )
         if self.model != "moglow":
             self.baseline_config(1, 1)  # checks the baseline fields
             if self.dae_steps < 0 or (self.model == "arp" and self.dae_steps >= self.max_steps):
