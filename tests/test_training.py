@@ -603,3 +603,56 @@ def test_hardware_settings_lightning_refuses_are_a_config_error_naming_them(corp
     with pytest.raises(ConfigError, match=says) as refused:
         train(corpus, tmp_path / "run", preset="tiny", overrides=QUIET + ["accelerator=cpu", setting])
     assert f"--set {setting}" in error_message(refused.value)
+
+
+def test_selection_by_motion_prefers_the_checkpoint_whose_motion_passes(corpus, tmp_path, monkeypatch):
+    """select_by=motion: best.pt is the lowest-NLL validation among those whose samples pass the
+    free-running check, not the lowest NLL; the check's figures are saved with the checkpoint."""
+    from moglow.training.callbacks import RunMonitor
+    from moglow.training.motion_check import MotionCheck, Validation
+
+    real = train(corpus, tmp_path / "real", preset="tiny", style="height", overrides=QUIET + ["select_by=motion"])
+    metrics = load_checkpoint(real).metrics
+    assert metrics["val_motion_worst_ratio"] >= 1.0 and metrics["val_motion_ordered"] in (0.0, 1.0)
+
+    def improving(self, trainer, pl_module):  # by NLL alone the last validation (step 40) is the best
+        return {"nll_frame": -float(trainer.global_step), "nll_dim": 0.0}
+
+    def passing_at_20_and_30(self, model, nll):  # the motion passes at steps 20 and 30 only
+        return Validation(nll, 1.2 if nll in (-20.0, -30.0) else 3.0, True)
+
+    monkeypatch.setattr(RunMonitor, "validate", improving)
+    monkeypatch.setattr(MotionCheck, "score", passing_at_20_and_30)
+    for select_by, step in (("motion", 30), ("nll", 40)):
+        run = tmp_path / select_by
+        train(corpus, run, preset="tiny", overrides=QUIET + ["max_steps=40", f"select_by={select_by}"])
+        assert load_checkpoint(run / "best.pt").step == step
+    from moglow.data.corpus import Corpus
+    from moglow.training.train import _motion_check
+
+    for model, root_control in (("lstm", False), ("moglow", True)):  # they select by their own score
+        config = TrainConfig(model=model, root_control=root_control, select_by="motion")
+        assert _motion_check(Corpus.load(corpus), config) is None
+
+
+def test_validation_order_of_selection_by_motion():
+    from moglow.training.motion_check import Validation
+
+    passing, better_nll_failing = Validation(1.0, 1.4, True), Validation(0.5, 1.6, True)
+    assert passing.passes and not better_nll_failing.passes
+    assert passing.better_than(better_nll_failing) and not better_nll_failing.better_than(passing)
+    assert Validation(0.9, 1.1, True).better_than(passing)  # both pass: the lower NLL
+    assert Validation(2.0, 2.0, True).better_than(Validation(1.0, 1.2, False))  # both fail: ordered first
+    assert Validation(2.0, 1.55, True).better_than(better_nll_failing)  # then the smaller worst ratio
+    assert passing.better_than(None)
+
+
+def test_interaction_styles_choose_the_runs_with_style_modulated_dynamics():
+    from dataclasses import replace
+
+    config = apply_overrides(preset_config("cpu-small"), ["interaction_styles=symmetry,radius"])
+    assert config.interaction_styles == ("symmetry", "radius")
+    for style, expected in ((("symmetry",), True), (("speed",), False), ((), False)):
+        assert replace(config, style=style).model_config(45, 27, len(style)).dynamics_style_interaction is expected
+    paper = replace(preset_config("paper"), style=("symmetry",), interaction_styles=("symmetry",))
+    assert not paper.model_config(45, 27, 1).dynamics_style_interaction  # no linear dynamics: no interaction

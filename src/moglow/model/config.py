@@ -26,7 +26,12 @@ class MoGlowConfig:
     training. num_steps: flow steps K; hidden: conditioner width H; conditioner_layers: layers
     per conditioner (recurrent layers of an LSTM or GRU; an MLP's hidden layers). student_t_dof: degrees of freedom of the Student-t prior (used when
     prior="student-t"). linear_dynamics: the flow models the residual of a linear prediction of
-    the pose from the tau past poses and the style (`moglow.model.dynamics`; for small corpora).
+    the pose from the tau past poses and the style (`moglow.model.dynamics`; for small corpora);
+    dynamics_style_interaction: that prediction also takes the products of the style and the past
+    poses, so the style modulates the dynamics (docs/motion-quality.md, section 5).
+    speech_window_centred: each frame's standardised speech window (tau + r + 1 frames) enters the
+    control minus its own mean per channel, so a constant per-band offset of the speech (another
+    speaker, microphone or loudness) does not move the control off the training distribution.
 
     A training run's config holds one without motion_dim and speech_dim (None): the choices,
     given their feature sizes by `sized` once the corpus is known.
@@ -48,6 +53,8 @@ class MoGlowConfig:
     prior: str = "gaussian"
     student_t_dof: float = 5.0
     linear_dynamics: bool = False
+    dynamics_style_interaction: bool = False
+    speech_window_centred: bool = False
 
     def __post_init__(self) -> None:
         sized = self.is_sized
@@ -67,6 +74,11 @@ class MoGlowConfig:
         for name in ("data_dropout", "speech_dropout"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"model config field {name!r} = {getattr(self, name)}: use a value in [0, 1]")
+        if self.dynamics_style_interaction and not self.linear_dynamics:
+            raise ConfigError(
+                "model config field 'dynamics_style_interaction' = True needs linear_dynamics = True "
+                "(the interaction is part of the linear prediction)"
+            )
         if self.student_t_dof <= 0:
             raise ConfigError(f"model config field 'student_t_dof' = {self.student_t_dof}: must be > 0")
         for name, choices in (("conditioner", CONDITIONERS), ("linear", LINEARS), ("prior", PRIORS)):

@@ -11,7 +11,11 @@ Dm - g channels (the pose) are sampled. Methods still take and return whole moti
 
 With config.linear_dynamics, the flow models the residual x_t - m_t of a linear prediction
 m_t = W [x_{t-tau..t-1}, s_t] + b from the (never dropped-out) past poses and the standardised
-style (`moglow.model.dynamics`; fitted by `fit_dynamics` before training, then trained).
+style (`moglow.model.dynamics`; fitted by `fit_dynamics` before training, then trained); with
+config.dynamics_style_interaction the style also scales the past poses' weights.
+
+With config.speech_window_centred, each frame's standardised speech window enters the control
+minus its own mean per channel (`moglow.model.control.centre_windows`).
 """
 
 from __future__ import annotations
@@ -23,8 +27,8 @@ from torch import nn
 
 from moglow.flows import FlowStack, GaussianPrior, StudentTPrior, cached_weights, data_init
 from moglow.model.config import MoGlowConfig
-from moglow.model.control import Generators, assemble, drop_frames, window_blocks
-from moglow.model.dynamics import fit_least_squares, predict
+from moglow.model.control import Generators, assemble, centre_windows, drop_frames, window_blocks
+from moglow.model.dynamics import LinearDynamics, fit_least_squares, predict
 
 
 class MoGlow(nn.Module):
@@ -47,10 +51,9 @@ class MoGlow(nn.Module):
             generator=generator,
         )
         self.prior = GaussianPrior(c.pose_dim) if c.prior == "gaussian" else StudentTPrior(c.pose_dim, c.student_t_dof)
-        self.dynamics = nn.Linear(c.tau * c.pose_dim + c.style_dim, c.pose_dim) if c.linear_dynamics else None
-        if self.dynamics is not None:  # zero: no prediction until fit_dynamics
-            nn.init.zeros_(self.dynamics.weight)
-            nn.init.zeros_(self.dynamics.bias)
+        self.dynamics = (  # zero: no prediction until fit_dynamics
+            LinearDynamics(c.tau, c.pose_dim, c.style_dim, c.dynamics_style_interaction) if c.linear_dynamics else None
+        )
         self.register_buffer("speech_mean", torch.zeros(c.speech_dim))
         self.register_buffer("speech_std", torch.ones(c.speech_dim))
         self.register_buffer("style_mean", torch.zeros(c.style_dim))
@@ -108,10 +111,16 @@ class MoGlow(nn.Module):
         given, pose = self.split(motion)
         style = self._style(style)
         past, windows, style_t = window_blocks(pose, self._external(speech, given), style, c.tau, c.lookahead)
+        windows = self._centred(windows)
         if dropout:
             windows = drop_frames(windows, c.speech_dropout, generator)
         cond = assemble(past, windows, style_t, dropout=c.data_dropout if dropout else 0.0, generator=generator)
         return cond, self.predicted(past, style_t)
+
+    def _centred(self, windows: torch.Tensor) -> torch.Tensor:
+        """Standardised external windows (..., tau+r+1, A), their speech centred per window when
+        config.speech_window_centred."""
+        return centre_windows(windows, self.config.speech_dim) if self.config.speech_window_centred else windows
 
     def predicted(self, past: torch.Tensor, style: torch.Tensor | None) -> torch.Tensor | float:
         """The linear prediction m_t (..., P) of the next pose from past poses (..., tau, P) and
@@ -125,7 +134,7 @@ class MoGlow(nn.Module):
         if self.dynamics is None:
             return
         pairs = [(self.split(m)[1], None if s is None else self._style(s)) for m, s in sequences]
-        weight, bias = fit_least_squares(pairs, self.config.tau, ridge)
+        weight, bias = fit_least_squares(pairs, self.config.tau, ridge, self.dynamics.interaction)
         self.dynamics.weight.copy_(weight)
         self.dynamics.bias.copy_(bias)
 
@@ -167,7 +176,7 @@ class MoGlow(nn.Module):
         speech_window (B, tau+r+1, Da) and the standardised given_window (B, tau+r+1, g) (None
         when g = 0) of frames t-tau .. t+r, raw style_t (B, S) (or None)."""
         style = self._style(None if style_t is None else style_t[:, None])
-        return assemble(past[:, None], self._external(speech_window, given_window)[:, None], style)
+        return assemble(past[:, None], self._centred(self._external(speech_window, given_window))[:, None], style)
 
     def step(
         self,

@@ -28,6 +28,7 @@ PRECISIONS = (
     "64",
 )
 FLAG_FIELDS = ("preset", "style", "model")  # fields given as train's own arguments, not as overrides
+SELECT_BY = ("nll", "motion")  # what picks best.pt: validation NLL, or free-running motion then NLL
 MODELS = ("moglow", "lstm", "cvae", "arp")  # --model: MoGlow and the paper's baselines
 MODEL_FIELDS = tuple(f.name for f in fields(MoGlowConfig) if f.name not in SIZES)  # flat keys of `moglow`
 DEVICES = re.compile(r"\s*(auto|-1|0*[1-9]\d*|(\d+\s*,\s*)+(\d+)?)\s*")  # auto, all, a count or GPU ids
@@ -39,7 +40,9 @@ class TrainConfig:
 
     Model: `moglow`, a MoGlowConfig without feature sizes (num_steps K, hidden H, conditioner_layers,
     conditioner, linear, prior, student_t_dof, tau, lookahead r, data_dropout p, speech_dropout,
-    linear_dynamics; see there), its fields set by flat keys (`--set hidden=512`, `from_dict`);
+    linear_dynamics, dynamics_style_interaction, speech_window_centred; see there), its fields set by flat keys
+    (`--set hidden=512`, `from_dict`); interaction_styles: style channels whose runs (with
+    linear_dynamics) set dynamics_style_interaction, e.g. symmetry (docs/motion-quality.md);
     root_control: on a full-body corpus, take the root motion as an input instead of sampling
     it (the paper's FB-C; synthesis then follows a given path). Optimisation:
     batch_size windows of window_frames frames, max_steps, micro_batch windows per forward/backward
@@ -48,8 +51,13 @@ class TrainConfig:
     decay, never below lr_floor) with decoupled weight_decay (AdamW; 0: plain Adam, as the paper),
     gradients clipped to +-grad_clip_value and then to norm grad_clip_norm (0 disables either).
     Monitoring: validation NLL every val_every steps on val_windows fixed windows; checkpoints
-    every checkpoint_every steps and on the best validation NLL; early stop after patience
-    validations without a better NLL (0: run all max_steps); dev_samples BVH samples of
+    every checkpoint_every steps and on the best validation; select_by: what makes a validation
+    the best, "nll" (the lowest NLL) or "motion" (MoGlow only: samples of the validation speech at
+    each style level must move within 1.5x of its truth's hand speed, acceleration and jerk and
+    order the realised style like the requests; the lowest NLL among those that do,
+    `moglow.training.motion_check`; baselines and root_control runs select by their score
+    alone); early stop after patience validations without a better one
+    (0: run all max_steps); dev_samples BVH samples of
     dev_sample_seconds at each validation (0 disables). System: seed; num_workers data-loader
     processes; threads torch CPU threads (0: torch's default); accelerator (ACCELERATORS), devices
     (auto, -1 for all, a count, or GPU ids "0,1"), num_nodes, precision (PRECISIONS; "auto":
@@ -68,6 +76,7 @@ class TrainConfig:
     style: tuple[str, ...] = ()
     root_control: bool = False
     moglow: MoGlowConfig = field(default_factory=MoGlowConfig)
+    interaction_styles: tuple[str, ...] = ()
     batch_size: int = 60
     micro_batch: int = 0
     window_frames: int = 95
@@ -82,6 +91,7 @@ class TrainConfig:
     val_windows: int = 200
     checkpoint_every: int = 5000
     patience: int = 0
+    select_by: str = "nll"
     dev_samples: int = 2
     dev_sample_seconds: float = 10.0
     log_every: int = 50
@@ -130,7 +140,7 @@ class TrainConfig:
                 f"train config field 'micro_batch' = {self.micro_batch}: use 0 (auto) or a divisor of "
                 f"batch_size = {self.batch_size}"
             )
-        for name, valid in (("accelerator", ACCELERATORS), ("precision", PRECISIONS)):
+        for name, valid in (("accelerator", ACCELERATORS), ("precision", PRECISIONS), ("select_by", SELECT_BY)):
             if getattr(self, name) not in valid:
                 raise ConfigError(
                     f"train config field {name!r} = {getattr(self, name)!r}: use one of {', '.join(valid)}"
@@ -193,7 +203,10 @@ class TrainConfig:
     def model_config(self, motion_dim: int, speech_dim: int, style_dim: int, root_dim: int = 0) -> MoGlowConfig:
         """The MoGlowConfig of this run for a corpus with the given feature sizes (root_dim:
         its leading root-motion features, given to the model when root_control is set)."""
-        return self.moglow.sized(motion_dim, speech_dim, style_dim, root_dim if self.root_control else 0)
+        moglow = self.moglow
+        if moglow.linear_dynamics and any(name in self.interaction_styles for name in self.style):
+            moglow = replace(moglow, dynamics_style_interaction=True)
+        return moglow.sized(motion_dim, speech_dim, style_dim, root_dim if self.root_control else 0)
 
     def baseline_config(self, motion_dim: int, speech_dim: int):
         """The BaselineConfig of this run (model lstm, cvae or arp) for the corpus's feature sizes."""
@@ -234,6 +247,7 @@ class TrainConfig:
             **{
                 **d,
                 "style": tuple(d.get("style", ())),
+                "interaction_styles": tuple(d.get("interaction_styles", ())),
                 "moglow": MoGlowConfig.from_dict(model, source=f"{source}: moglow"),
             }
         )
@@ -268,6 +282,9 @@ PRESETS: dict[str, TrainConfig] = {
         max_steps=600,
         linear_dynamics=True,
         speech_dropout=0.5,  # the small-corpus recipe: docs/motion-quality.md
+        speech_window_centred=True,  # ... section 5: speech of other speakers
+        interaction_styles=("symmetry",),
+        select_by="motion",
         lr=5e-4,
         lr_floor=5e-5,
         warmup_steps=50,

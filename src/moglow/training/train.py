@@ -45,6 +45,7 @@ from moglow.training import baselines
 from moglow.training.callbacks import RunMonitor, StepProgressBar
 from moglow.training.csvlog import COLUMNS, RunCSVLogger
 from moglow.training.module import EpochIndexed, MoGlowModule
+from moglow.training.motion_check import LEVELS, MotionCheck
 from moglow.training.precision import check_precision, resolve_precision
 from moglow.training.presets import TrainConfig, apply_overrides, parse_style, preset_config
 from moglow.training.resume import SafeCheckpointIO, load_resume_state
@@ -169,7 +170,7 @@ def _fit(
         "train_config": config.to_dict(),
     }
     monitor = (baselines.BaselineMonitor if baseline else RunMonitor)(
-        out, payload, val_windows, _dev_inputs(corpus, config), corpus.pipeline
+        out, payload, val_windows, _dev_inputs(corpus, config), corpus.pipeline, _motion_check(corpus, config)
     )
     gpu = _uses_cuda(config)
     module = (baselines.BaselineModule if baseline else MoGlowModule)(
@@ -427,6 +428,19 @@ def _validation_windows(corpus: Corpus, config: TrainConfig):
     windows = OrderedWindowDataset(corpus, "val", config.window_frames)
     picks = np.unique(np.linspace(0, len(windows) - 1, min(len(windows), config.val_windows)).round().astype(int))
     return Subset(windows, picks.tolist())
+
+
+def _motion_check(corpus: Corpus, config: TrainConfig) -> MotionCheck | None:
+    """select_by=motion: the free-running check on the first validation segment (its whole
+    speech and truth), at the corpus's 15/50/85 % levels of the run's style channels; None for
+    the other selection, baselines and root_control runs (their own score picks best.pt)."""
+    if config.select_by != "motion" or config.model != "moglow" or config.root_control:
+        return None
+    segment = corpus.segments("val")[0]
+    window = corpus.window(segment, 0, segment.length)
+    percentiles = corpus.manifest["style"]["percentiles"]
+    levels = {name: [percentiles[name][p] for p in LEVELS] for name in config.style}
+    return MotionCheck(corpus.pipeline, window["speech"], window["motion"], levels)
 
 
 def _dev_inputs(corpus: Corpus, config: TrainConfig) -> list:
