@@ -12,7 +12,7 @@ import soundfile
 from conftest import ZEGGS_067, ZEGGS_9J
 from media import probe
 
-from moglow.errors import AudioError, ConfigError
+from moglow.errors import AudioError, ConfigError, WriteError
 from moglow.motion.bvh import read_bvh, write_bvh
 from moglow.motion.kinematics import forward_kinematics
 from moglow.motion.rotations import euler_to_quat, quat_multiply, quat_rotate
@@ -219,6 +219,19 @@ def test_an_interrupted_encode_leaves_no_file(tmp_path):
         encoder.write(bytes(32 * 32 * 4))
         raise KeyboardInterrupt
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_failed_encode_is_a_write_error_and_leaves_no_file(tmp_path):
+    """ffmpeg stops with an error (its audio input is not a WAV): WriteError, nothing left behind."""
+    out, audio = tmp_path / "clip.mp4", tmp_path / "speech.wav"
+    audio.write_text("not a wav")
+    with (
+        pytest.raises(WriteError, match="clip.mp4: cannot be written"),
+        VideoEncoder(out, (32, 32), 20.0, 2, audio) as encoder,
+    ):
+        for _ in range(2):
+            encoder.write(bytes(32 * 32 * 4))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["speech.wav"]
 
 
 def test_the_floor_is_under_the_feet(take_067):

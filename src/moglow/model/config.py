@@ -24,11 +24,12 @@ class MoGlowConfig:
     future speech frames r; data_dropout: probability p that a past pose frame is zeroed in
     training; speech_dropout: probability that a frame of the speech window is zeroed in
     training. num_steps: flow steps K; hidden: conditioner width H; conditioner_layers: layers
-    per conditioner (recurrent layers of an LSTM or GRU; an MLP's hidden layers). student_t_dof: degrees of freedom of the Student-t prior (used when
-    prior="student-t"). linear_dynamics: the flow models the residual of a linear prediction of
-    the pose from the tau past poses and the style (`moglow.model.dynamics`; for small corpora);
-    dynamics_style_interaction: that prediction also takes the products of the style and the past
-    poses, so the style modulates the dynamics (docs/motion-quality.md, section 5).
+    per conditioner (recurrent layers of an LSTM or GRU; an MLP's hidden layers). student_t_dof:
+    degrees of freedom of the Student-t prior (used when prior="student-t"). linear_dynamics: the
+    flow models the residual of a linear prediction of the pose from the tau past poses and the
+    style (`moglow.model.dynamics`; for small corpora); dynamics_style_interaction: that
+    prediction also takes the products of the style and the past movements (x_{t-k} - x_{t-1}),
+    so the style modulates the dynamics (docs/motion-quality.md, section 5).
     speech_window_centred: each frame's standardised speech window (tau + r + 1 frames) enters the
     control minus its own mean per channel, so a constant per-band offset of the speech (another
     speaker, microphone or loudness) does not move the control off the training distribution.

@@ -12,7 +12,8 @@ Dm - g channels (the pose) are sampled. Methods still take and return whole moti
 With config.linear_dynamics, the flow models the residual x_t - m_t of a linear prediction
 m_t = W [x_{t-tau..t-1}, s_t] + b from the (never dropped-out) past poses and the standardised
 style (`moglow.model.dynamics`; fitted by `fit_dynamics` before training, then trained); with
-config.dynamics_style_interaction the style also scales the past poses' weights.
+config.dynamics_style_interaction it also takes the products of the style and the past
+movements, so the style changes how the motion continues.
 
 With config.speech_window_centred, each frame's standardised speech window enters the control
 minus its own mean per channel (`moglow.model.control.centre_windows`).

@@ -151,12 +151,12 @@ class VideoEncoder:
             else:
                 self._process.kill()
                 self._process.wait()
-        except BaseException as error:
-            self._close_stdin()
-            self._files.__exit__(type(error), error, error.__traceback__)
+        except BaseException as error:  # ffmpeg failed: the files close with this error
+            exc_type, exc, tb = type(error), error, error.__traceback__
             raise
-        self._close_stdin()
-        self._files.__exit__(exc_type, exc, tb)
+        finally:
+            self._close_stdin()
+            self._files.__exit__(exc_type, exc, tb)
 
     def _close_stdin(self) -> None:
         if self._process.stdin and not self._process.stdin.closed:

@@ -9,7 +9,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from moglow.errors import ConfigError
 from moglow.model.config import OLD_NAMES, SIZES, MoGlowConfig, renamed
 
-CPU_MICRO_BATCH = 40  # on 2 CPU cores, passes of 40 windows run as fast per window as of 80
+CPU_MICRO_BATCH = 40  # preferred at the paper's shapes: 4.0 GB, 9 % slower per window than 80 (docs/benchmarks.md)
 # The values Lightning's Trainer takes (lightning 2.x); "auto" precision is resolved by moglow.
 ACCELERATORS = ("auto", "cpu", "gpu", "cuda", "mps", "tpu")
 PRECISIONS = (
@@ -61,7 +61,8 @@ class TrainConfig:
     dev_sample_seconds at each validation (0 disables). System: seed; num_workers data-loader
     processes; threads torch CPU threads (0: torch's default); accelerator (ACCELERATORS), devices
     (auto, -1 for all, a count, or GPU ids "0,1"), num_nodes, precision (PRECISIONS; "auto":
-    bf16-mixed on GPU, 32-true on CPU) as Lightning takes them (and checks; train checks CUDA GPUs first).
+    bf16-mixed on GPUs and CPUs with bfloat16 instructions, else 32-true:
+    `moglow.training.precision`) as Lightning takes them (and checks; train checks CUDA GPUs first).
 
     Baselines (model: moglow, or lstm, cvae, arp: see `moglow.model.baselines` and
     docs/training.md): baseline_hidden units (or dense width for arp), latent_dim and kl_weight
