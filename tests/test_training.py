@@ -645,6 +645,39 @@ def test_validation_order_of_selection_by_motion():
     assert Validation(2.0, 2.0, True).better_than(Validation(1.0, 1.2, False))  # both fail: ordered first
     assert Validation(2.0, 1.55, True).better_than(better_nll_failing)  # then the smaller worst ratio
     assert passing.better_than(None)
+    narrow = Validation(1.2, 1.3, True, iqr_narrower=True)
+    wide = Validation(0.8, 1.1, True, iqr_narrower=False)
+    assert (narrow.grade, wide.grade, better_nll_failing.grade) == (2, 1, 0)
+    assert narrow.better_than(wide) and not wide.better_than(narrow)  # passing: narrow IQRs before NLL
+    assert not Validation(0.1, 1.6, True, iqr_narrower=True).better_than(wide)  # failing stays failing
+    assert Validation(0.7, 1.4, True, iqr_narrower=False).better_than(wide)  # same grade: the lower NLL
+    assert Validation(1.0, **narrow.figures()) == Validation(1.0, 1.3, True, True)
+
+
+def test_motion_check_scores_the_style_iqr_against_the_gaps_between_requests(corpus):
+    """The check's style verdicts come from the realised signal: ordered medians, and IQRs
+    narrower than the gaps between the requested levels (Figure 4's criterion): requests packed
+    closer than the signal's spread fail the IQR test."""
+    from moglow.data.corpus import Corpus
+    from moglow.model.config import MoGlowConfig
+    from moglow.model.moglow import MoGlow
+    from moglow.training.motion_check import MotionCheck
+
+    data = Corpus.load(corpus)
+    segment = data.segments("val")[0]
+    window = data.window(segment, 0, segment.length)
+    dims = data.dims()
+    model = MoGlow(
+        MoGlowConfig(
+            motion_dim=dims["motion"], speech_dim=dims["speech"], style_dim=1, num_steps=2, hidden=8, tau=2, lookahead=2
+        ),
+        generator=0,
+    ).eval()
+    percentiles = data.manifest["style"]["percentiles"]["height"]
+    packed = [percentiles["50"] - 1e-3, percentiles["50"], percentiles["50"] + 1e-3]
+    close = MotionCheck(data.pipeline, window["speech"], window["motion"], {"height": packed}, seeds=(0, 1))
+    scored = close.score(model, -1.0)
+    assert not scored.iqr_narrower and scored.nll == -1.0 and scored.grade < 2
 
 
 def test_interaction_styles_choose_the_runs_with_style_modulated_dynamics():

@@ -49,7 +49,7 @@ class RunMonitor(pl.Callback):
         self.motion_check = motion_check
         if motion_check is not None:
             self.score_name = "NLL (of checkpoints whose samples pass the motion check)"
-        self.best_motion: dict | None = None  # the best validation's {worst_ratio, ordered} (select_by=motion)
+        self.best_motion: dict | None = None  # the best validation's `Validation.figures()` (select_by=motion)
         self.payload = payload
         self.val_windows = val_windows
         self.dev_inputs = dev_inputs
@@ -110,7 +110,7 @@ class RunMonitor(pl.Callback):
             if counts and self.improves(validation):
                 self.best_nll, self.best_step, self.stale = self.last_metrics[self.score_key], step, 0
                 if validation is not None:
-                    self.best_motion = {"worst_ratio": validation.worst_ratio, "ordered": validation.ordered}
+                    self.best_motion = validation.figures()
                 self._save(trainer, pl_module, BEST)
             if config.dev_samples and trainer.is_global_zero:
                 self.write_samples(pl_module, step)
@@ -140,7 +140,7 @@ class RunMonitor(pl.Callback):
         model.eval()
         validation = self.motion_check.score(model, self.last_metrics[self.score_key])
         model.train(was_training)
-        self.last_metrics |= {"motion_worst_ratio": validation.worst_ratio, "motion_ordered": float(validation.ordered)}
+        self.last_metrics |= {f"motion_{k}": float(v) for k, v in validation.figures().items()}
         return validation
 
     def improves(self, validation: Validation | None) -> bool:

@@ -28,6 +28,7 @@ COLUMNS = (
     "val/nll_dim",
     "val/motion_worst_ratio",  # select_by=motion (motion_check)
     "val/motion_ordered",
+    "val/motion_iqr_narrower",
 )
 
 

@@ -5,7 +5,9 @@ and obey the style? The likelihood is teacher-forced (true past poses) and canno
 At each validation the model samples the validation speech through the one rollout (seeded, so
 steps compare), at the 15, 50 and 85 % level of each of its style channels (once without style);
 the hands' and forearms' hip-centric mean speed, acceleration and jerk are compared with the
-truth's, and the 4 s style signal the samples realise with the requested levels.
+truth's, and the 4 s style signal the samples realise with the requested levels: its medians
+(ordered like the requests?) and inter-quartile ranges (each narrower than the gaps to the
+neighbouring requests? the paper's Figure 4 criterion, `style_accuracy.channel_accuracy`).
 """
 
 from __future__ import annotations
@@ -27,24 +29,36 @@ QUANTITIES = ("speed", "acceleration", "jerk")
 class Validation:
     """One validation's figures: NLL per frame (nats), the worst kinematic ratio (max of r and 1/r
     over hands and arms, speed, acceleration, jerk; 1 is the truth's), whether every style
-    channel's realised medians are ordered like the requests (True without style)."""
+    channel's realised medians are ordered like the requests and whether its IQRs are narrower
+    than the gaps between the requests (both True without style)."""
 
     nll: float
     worst_ratio: float
     ordered: bool
+    iqr_narrower: bool = True  # a best.pt saved before the criterion: counted as meeting it
 
     @property
     def passes(self) -> bool:
         """Whether the sampled motion passes: ratios within RATIO_LIMIT, style medians ordered."""
         return self.worst_ratio <= RATIO_LIMIT and self.ordered
 
+    def figures(self) -> dict:
+        """{worst_ratio, ordered, iqr_narrower}: what `Validation(nll, **figures)` rebuilds."""
+        return {"worst_ratio": self.worst_ratio, "ordered": self.ordered, "iqr_narrower": self.iqr_narrower}
+
+    @property
+    def grade(self) -> int:
+        """0: fails; 1: passes; 2: passes with every realised IQR narrower than the gaps."""
+        return 0 if not self.passes else 1 + self.iqr_narrower
+
     def better_than(self, other: Validation | None) -> bool:
-        """Selection by motion: a passing validation beats a failing one; between two that pass,
-        the lower NLL wins; between two that fail, the smaller worst ratio (ordered first)."""
+        """Selection by motion: the higher grade wins (a passing validation beats a failing one,
+        and one whose style IQRs are narrow beats one whose are not); between two of one passing
+        grade, the lower NLL; between two that fail, the smaller worst ratio (ordered first)."""
         if other is None:
             return True
-        if self.passes != other.passes:
-            return self.passes
+        if self.grade != other.grade:
+            return self.grade > other.grade
         if self.passes:
             return self.nll < other.nll
         return (not self.ordered, self.worst_ratio) < (not other.ordered, other.worst_ratio)
@@ -53,7 +67,8 @@ class Validation:
 class MotionCheck:
     """Samples of the validation speech (T, Da) raw, scored against its truth (T, Dm)
     standardised features; style_levels: {channel: [raw value at 15, 50, 85 %]} of the model's
-    style channels in its order (empty: speech only); seeds: one sample per seed and level."""
+    style channels in its order (empty: speech only); seeds: one sample per seed and level (the
+    IQRs of one 20 s sample are noisy: more seeds steady them at the cost of a larger batch)."""
 
     def __init__(self, pipeline, speech: np.ndarray, truth: np.ndarray, style_levels: dict, seeds=(0,)):
         from moglow.evaluation.kinematics import kinematic_stats  # here: moglow.evaluation imports training
@@ -84,7 +99,7 @@ class MotionCheck:
     def score(self, model, nll: float) -> Validation:
         """The Validation of `model` (a MoGlow, in eval mode) whose validation NLL is `nll`."""
         from moglow.evaluation.kinematics import kinematic_ratios, kinematic_stats
-        from moglow.evaluation.style_accuracy import realised_style
+        from moglow.evaluation.style_accuracy import channel_accuracy, level_stats, realised_style
 
         step = FrameStep(model)
         start = torch.from_numpy(start_pose(self.pipeline)).to(self.speech)
@@ -96,9 +111,10 @@ class MotionCheck:
             motions += takes
             if name is not None:
                 values = np.concatenate([realised_style(m, [name], self.fps)[:, 0] for m in takes])
-                realised.setdefault(name, [None] * len(LEVELS))[level] = float(np.median(values))
+                realised.setdefault(name, {})[LEVELS[level]] = level_stats(values, self.style_levels[name][level])
         ratios = kinematic_ratios(kinematic_stats(motions, self.fps), self.truth_stats)["hip-centric"]
         values = [ratios[g][q] for g in ("hands", "arms") for q in QUANTITIES]
         worst = max(max(r, 1.0 / r) if r > 0 else float("inf") for r in values)
-        ordered = all(bool(np.all(np.diff(medians) > 0)) for medians in realised.values())
-        return Validation(float(nll), float(worst), ordered)
+        accuracy = [channel_accuracy(levels) for levels in realised.values()]
+        ordered = all(a["ordered"] for a in accuracy)
+        return Validation(float(nll), float(worst), ordered, all(a["iqr_narrower"] for a in accuracy))

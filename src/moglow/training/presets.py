@@ -55,8 +55,9 @@ class TrainConfig:
     the best, "nll" (the lowest NLL) or "motion" (MoGlow only: samples of the validation speech at
     each style level must move within 1.5x of its truth's hand speed, acceleration and jerk and
     order the realised style like the requests; the lowest NLL among those that do,
-    `moglow.training.motion_check`; baselines and root_control runs select by their score
-    alone); early stop after patience validations without a better one
+    `moglow.training.motion_check`; among those, one whose realised style IQRs are narrower than
+    the gaps between the requests wins first; motion_samples seeded samples per level; baselines
+    and root_control runs select by their score alone); early stop after patience validations without a better one
     (0: run all max_steps); dev_samples BVH samples of
     dev_sample_seconds at each validation (0 disables). System: seed; num_workers data-loader
     processes; threads torch CPU threads (0: torch's default); accelerator (ACCELERATORS), devices
@@ -93,6 +94,7 @@ class TrainConfig:
     checkpoint_every: int = 5000
     patience: int = 0
     select_by: str = "nll"
+    motion_samples: int = 1
     dev_samples: int = 2
     dev_sample_seconds: float = 10.0
     log_every: int = 50
@@ -118,7 +120,16 @@ class TrainConfig:
     smoothing_order: int = 3
 
     def __post_init__(self) -> None:
-        positive = ("batch_size", "max_steps", "val_every", "val_windows", "checkpoint_every", "log_every", "num_nodes")
+        positive = (
+            "batch_size",
+            "max_steps",
+            "val_every",
+            "val_windows",
+            "checkpoint_every",
+            "log_every",
+            "num_nodes",
+            "motion_samples",
+        )
         for name in positive:
             if getattr(self, name) < 1:
                 raise ConfigError(f"train config field {name!r} = {getattr(self, name)}: must be >= 1")
