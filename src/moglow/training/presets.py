@@ -297,6 +297,7 @@ PRESETS: dict[str, TrainConfig] = {
         speech_window_centred=True,  # ... section 5: speech of other speakers
         interaction_styles=("symmetry",),
         select_by="motion",
+        motion_samples=3,  # ... section 7: three 20 s samples per level make the IQR verdict steady enough
         lr=5e-4,
         lr_floor=5e-5,
         warmup_steps=50,
