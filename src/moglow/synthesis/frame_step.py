@@ -47,12 +47,13 @@ class FrameStep(nn.Module):
         """The recurrent state before the first frame."""
         return self.flow.begin(batch_size, device)
 
-    def _context(self, past, style_t):
-        """(projected control (B, K, G), linear prediction (B, P) or 0) of the past poses
-        (B, tau, P) and raw style (B, S)."""
+    def _context(self, past, style_t, prepared_t):
+        """(projected control (B, K, G), linear prediction (B, P) or None) of the past poses
+        (B, tau, P) and raw style (B, S), the frame's `prepare` row (K, G) or rows (B, K, G) added."""
         style = (style_t - self.style_mean) / self.style_std if self.config.style_dim else None
-        parts = [past.flatten(1)] if style is None else [past.flatten(1), style]
-        return self.flow.project(torch.cat(parts, dim=1), 0), predict(self.dynamics, past, style)
+        context = past.flatten(1) if style is None else torch.cat([past.flatten(1), style], dim=1)
+        mean = None if self.dynamics is None else predict(self.dynamics, past, style)
+        return self.flow.project(context, 0, prepared_t), mean
 
     @torch.inference_mode()
     def prepare(self, external_windows: torch.Tensor) -> torch.Tensor:
@@ -68,9 +69,9 @@ class FrameStep(nn.Module):
     @torch.inference_mode()
     def forward(self, past, prepared_t, style_t, z, state):
         """The pose x_t (B, P) for prior noise z (B, P), given the frame's `prepare` row."""
-        context, mean = self._context(past, style_t)
-        x, _, state = self.flow.reverse(z, context + prepared_t, state)
-        return x + mean, state
+        control, mean = self._context(past, style_t, prepared_t)
+        x, _, state = self.flow.reverse(z, control, state)
+        return (x if mean is None else x + mean), state
 
     @torch.inference_mode()
     def log_likelihood(self, motion, speech, style) -> torch.Tensor:
@@ -88,7 +89,7 @@ class FrameStep(nn.Module):
         out = []
         for i in range(frames):
             t = c.tau + i
-            control, mean = self._context(pose[:, t - c.tau : t], style[:, t] if c.style_dim else None)
-            z, logdet, state = self.flow(pose[:, t] - mean, control + prepared[:, i], state)
+            control, mean = self._context(pose[:, t - c.tau : t], style[:, t] if c.style_dim else None, prepared[:, i])
+            z, logdet, state = self.flow(pose[:, t] if mean is None else pose[:, t] - mean, control, state)
             out.append(self.prior.log_prob(z) + logdet)
         return torch.stack(out, dim=1)
