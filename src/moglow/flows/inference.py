@@ -14,7 +14,8 @@ the operations between them):
   sigmoid): tanh(x) = 2 sigmoid(2x) - 1, the cell-candidate rows of its weights doubled (exact
   in binary floating point) and the cell state held as -2c; the coupling's +2 before its
   sigmoid is in the output layer's bias;
-- the hot loop runs on plain tensors captured at construction, no module calls.
+- the loop over the steps runs on plain tensors captured at construction, compiled by
+  TorchScript where this torch has it (`frame_loop.py`).
 Conditioners: any with the frame interface of `moglow.flows.conditioners` (`cell` "lstm", "gru"
 or "mlp", `layers()`, `first_layer()`, `output_layer()`), which FrameFlow reads and nothing
 else; any other raises TypeError.
@@ -36,45 +37,19 @@ import torch
 from torch import nn
 from torch.ao.quantization.qconfig import default_dynamic_qconfig
 
-from moglow.flows.conditioners import gru_update
 from moglow.flows.coupling import _scale_constants
-from moglow.flows.stack import FlowStack, FlowStep
+from moglow.flows.frame_loop import FrameLoop, frame_loop
+from moglow.flows.stack import FlowStack
 
 STATE_PARTS = {"lstm": 2, "gru": 1, "mlp": 0}  # (h, c), (h,), stateless
 
 
-class _Product:
-    """x @ weight.T (+ bias) (+ add) for a (out, in) `weight` with its rows scaled by `rows`
-    (out,) (None: by 1): stored transposed, (in, out), or int8 (`quantized`)."""
-
-    def __init__(self, weight, bias=None, rows=None, quantized=False):
-        weight, bias = weight.detach(), None if bias is None else bias.detach()
-        if rows is not None:
-            bias = None if bias is None else bias * rows
-        self.weight_t = self.bias = self.packed = None
-        if quantized:
-            self.packed = _int8(weight, bias, rows)
-        else:
-            self.weight_t = (weight if rows is None else weight * rows[:, None]).t().contiguous()
-            self.bias = None if bias is None else bias.clone()
-
-    def __call__(self, x: torch.Tensor, add: torch.Tensor | None = None) -> torch.Tensor:
-        """x (B, in) -> (B, out), plus `add` (broadcast to (B, out)) if given."""
-        if self.packed is not None:
-            y = torch.ops.quantized.linear_dynamic(x, self.packed, True)  # reduce_range, as quantize_dynamic
-            return y if add is None else y.add_(add)
-        if add is None:
-            return x @ self.weight_t if self.bias is None else torch.addmm(self.bias, x, self.weight_t)
-        y = torch.addmm(add, x, self.weight_t)
-        return y if self.bias is None else y.add_(self.bias)
-
-
 def _int8(weight: torch.Tensor, bias: torch.Tensor | None, rows: torch.Tensor | None):
     """fbgemm's packed int8 weight: quantised per tensor as quantize_dynamic does, held per row
-    with row r's scale times rows[r]."""
+    with row r's scale times rows[r] (None: per tensor)."""
     with warnings.catch_warnings():
         # torch >= 2.10 flags torch.ao.quantization as deprecated (for torchao) but ships it
-        warnings.filterwarnings("ignore", message=r".*(torch\.ao\.quantization|quantize_per_tensor)")
+        warnings.filterwarnings("ignore", message=r".*(torch\.ao\.quantization|quantize_per_tensor|quantized tensor)")
         observer = default_dynamic_qconfig.weight()
         observer(weight.float())
         scale, zero_point = observer.calculate_qparams()
@@ -86,47 +61,22 @@ def _int8(weight: torch.Tensor, bias: torch.Tensor | None, rows: torch.Tensor | 
         return torch.ops.quantized.linear_prepack(quantized, None if bias is None else bias.float())
 
 
-def _lstm(x, first, state, layers):
-    """LSTM layers on [x, h] (layer 0: x = x_a, `first` (B or 1, 4H) the control's share and
-    the biases); state ([h], [-2c]) per layer, each (B, H). Gates i, f, g, o with g doubled:
-    sigmoid(2g) gives tanh(g) = 2 sigmoid(2g) - 1; h = o tanh(c) = o - 2 o sigmoid(-2c)."""
-    hs, cs = state
-    new_h, new_c = [], []
-    for layer, (product, h, c) in enumerate(zip(layers, hs, cs)):
-        gates = product(torch.cat([x, h], dim=1), first if layer == 0 else None)
-        i, f, g, o = gates.sigmoid_().chunk(4, dim=1)
-        c = torch.mul(f, c).add_(i, alpha=2).addcmul_(i, g, value=-4)  # -2c' = f (-2c) - 2 i tanh(g)
-        x = torch.addcmul(o, o, torch.sigmoid(c), value=-2)
-        new_h.append(x)
-        new_c.append(c)
-    return x, (new_h, new_c)
-
-
-def _gru(x, first, state, layers):
-    """GRU layers: (input, hidden) products per layer (the reset gate scales the hidden one);
-    `first` the control's share of layer 0's input product and its bias; state ([h],)."""
-    (hs,) = state
-    new_h = []
-    for layer, ((inputs, hidden), h) in enumerate(zip(layers, hs)):
-        x = gru_update(inputs(x, first if layer == 0 else None), hidden(h), h)
-        new_h.append(x)
-    return x, (new_h,)
-
-
-def _mlp(x, first, state, layers):
-    """Hidden ReLU layers; `first` the control's share of the first and its bias. Stateless."""
-    for layer, product in enumerate(layers):
-        x = torch.relu_(product(x, first if layer == 0 else None))
-    return x, None
-
-
-BODIES = {"lstm": _lstm, "gru": _gru, "mlp": _mlp}
+def _add_product(loop: FrameLoop, weight, bias=None, rows=None) -> int:
+    """Append x @ weight.T (+ bias) for a (out, in) `weight` with its rows (and bias) scaled by
+    `rows` (out,) (None: by 1) to `loop`, float or int8 as the loop is; returns its number."""
+    weight, bias = weight.detach(), None if bias is None else bias.detach()
+    if rows is not None and bias is not None:
+        bias = bias * rows
+    if loop.quantized:
+        return loop.add_product(None, None, _int8(weight, bias, rows))
+    weight_t = (weight if rows is None else weight * rows[:, None]).t().contiguous()
+    return loop.add_product(weight_t, None if bias is None else bias.clone(), None)
 
 
 def _cell(conditioner: nn.Module) -> str:
     """The conditioner's `cell`; TypeError for one without the frame interface."""
     cell = getattr(conditioner, "cell", None)
-    if cell not in BODIES:
+    if cell not in STATE_PARTS:
         raise TypeError(
             f"FrameFlow supports conditioners with the frame interface (cell lstm, gru or mlp; layers, first_layer, "
             f"output_layer), not {type(conditioner).__name__}; sample that stack with FlowStack.reverse frame by "
@@ -145,68 +95,20 @@ def gate_rows(cell: str, width: int, dtype: torch.dtype, device) -> torch.Tensor
     return rows.flatten()
 
 
-class _Step:
-    """One flow step as plain tensors: its conditioner's products, the output layer split into
-    -shift and raw + 2, its ActNorm and invertible linear map folded into one affine map per
-    direction, and the scale's constants."""
-
-    def __init__(self, step: FlowStep, cell: str, quantize: bool):
-        coupling = step.coupling
-        self.split = coupling.split
-        conditioner = coupling.conditioner
-        layers = conditioner.layers()
-        rows = gate_rows(cell, conditioner.hidden_size, layers[0][0].dtype, layers[0][0].device)
-        if cell == "lstm":  # one fused product on [x, h] per layer; layer 0's bias comes with the control
-            self.layers = [
-                _Product(
-                    torch.cat([w_ih[:, : self.split] if i == 0 else w_ih, w_hh], dim=1),
-                    None if i == 0 else b_ih + b_hh,
-                    rows,
-                    quantize,
-                )
-                for i, (w_ih, w_hh, b_ih, b_hh) in enumerate(layers)
-            ]
-        elif cell == "gru":
-            self.layers = [
-                (
-                    _Product(w_ih[:, : self.split], None, quantized=quantize)
-                    if i == 0
-                    else _Product(w_ih, b_ih, quantized=quantize),
-                    _Product(w_hh, b_hh, quantized=quantize),
-                )
-                for i, (w_ih, w_hh, b_ih, b_hh) in enumerate(layers)
-            ]
+def _add_conditioner(loop: FrameLoop, cell: str, layers: list, split: int, rows) -> None:
+    """Append a conditioner's products (FrameLoop's numbering); layer 0's own part only (the
+    control's share and its bias come with the projections)."""
+    for i, (w_ih, *rest) in enumerate(layers):
+        own = w_ih[:, :split] if i == 0 else w_ih
+        if cell == "lstm":  # one fused product on [x, h]
+            w_hh, b_ih, b_hh = rest
+            _add_product(loop, torch.cat([own, w_hh], dim=1), None if i == 0 else b_ih + b_hh, rows)
+        elif cell == "gru":  # input and hidden apart: the reset gate scales the hidden one
+            w_hh, b_ih, b_hh = rest
+            _add_product(loop, own, None if i == 0 else b_ih)
+            _add_product(loop, w_hh, b_hh)
         else:
-            if not layers:
-                raise TypeError("FrameFlow needs MLP conditioners with at least one hidden layer")
-            self.layers = [
-                _Product(w[:, : self.split], None, quantized=quantize) if i == 0 else _Product(w, b, quantized=quantize)
-                for i, (w, b) in enumerate(layers)
-            ]
-        self.body = BODIES[cell]
-        with torch.no_grad():
-            out = conditioner.output_layer()
-            weight, bias = out.weight.detach(), out.bias.detach()
-            n = weight.shape[0] // 2
-            two, eps, self.at_zero = _scale_constants(weight.dtype, weight.device, coupling.eps)
-            self.eps = eps.clone()
-            self.negative_shift = _Product(-weight[:n], -bias[:n])  # small: stays float32
-            self.raw = _Product(weight[n:], bias[n:] + two)  # raw + 2
-            scale, shift = step.actnorm.log_scale.exp(), step.actnorm.bias
-            weight_t = step.linear.weight().t()
-            # forward: ((x + b) * s) W^T = x (diag(s) W^T) + (b * s) W^T
-            self.forward_t = (scale[:, None] * weight_t).contiguous()
-            self.forward_bias = (shift * scale) @ weight_t
-            # reverse: (y W^-T) / s - b = y (W^-T diag(1/s)) - b
-            self.reverse_t = (step.linear.inverse_weight().t() / scale).contiguous()
-            self.reverse_bias = -shift.detach().clone()
-
-    def coupling(self, xa, first, state):
-        """(-shift, scale), each (B, D - split), scale = (sigmoid(raw + 2) + eps) / (sigmoid(2) +
-        eps) as `coupling_scale`, and the conditioner's new state."""
-        hidden, state = self.body(xa, first, state, self.layers)
-        scale = self.raw(hidden).sigmoid_().add_(self.eps).div_(self.at_zero)
-        return self.negative_shift(hidden), scale, state
+            _add_product(loop, own, None if i == 0 else rest[0])
 
 
 class FrameFlow(nn.Module):
@@ -220,8 +122,8 @@ class FrameFlow(nn.Module):
         x, logdet, state = flow.reverse(z, control, state)                # state from begin()
 
     equals `stack.reverse(z[:, None], cond[:, None], ...)` on that frame (up to float rounding)
-    with cond[:, groups[g]] = values_g; `forward` likewise. The state has its own layout (per
-    step, per layer (B, H) tensors), made by `begin`.
+    with cond[:, groups[g]] = values_g; `forward` likewise. The state has its own layout (lists
+    of (B, H) tensors, one per step and layer), made by `begin`.
     """
 
     def __init__(self, stack: FlowStack, groups: Sequence[Sequence[int]] | None = None, quantize: bool = False):
@@ -238,30 +140,35 @@ class FrameFlow(nn.Module):
                 "FrameFlow needs the same conditioner cell and size in every step, as FlowStack builds them"
             )
         ((cell, layers, width),) = shapes
-        self.steps = [_Step(step, cell, quantize) for step in stack.steps]
-        # state per step: (h, c) for an LSTM, (h,) for a GRU, each a list of (B, H) per layer
+        if cell == "mlp" and not layers:
+            raise TypeError("FrameFlow needs MLP conditioners with at least one hidden layer")
+        self.steps = len(stack.steps)
+        # state: (h, -2c) for an LSTM, (h,) for a GRU, each a list of (B, H) per step and layer
         self.state_parts = STATE_PARTS[cell]
-        self.state_layers, self.state_width = (layers, width) if self.state_parts else (0, 0)
-        first = [c.first_layer() for c in conditioners]
+        self.state_layers, self.state_width = (self.steps * layers, width) if self.state_parts else (0, 0)
         split = stack.steps[0].coupling.split
+        first = [c.first_layer() for c in conditioners]
+        loop = FrameLoop(cell, layers, split, quantize)
         with torch.no_grad():
             weight = torch.cat([w[:, split:] for w, _ in first]).detach()  # (K * G, C)
             rows = gate_rows(cell, width, weight.dtype, weight.device)
-            rows = None if rows is None else rows.repeat(len(self.steps))
+            for step in stack.steps:
+                _add_conditioner(loop, cell, step.coupling.conditioner.layers(), split, rows)
+                _add_step(loop, step)
+            rows = None if rows is None else rows.repeat(self.steps)
             bias = torch.cat([b for _, b in first]).detach()
-            self.first_bias = (bias if rows is None else bias * rows).unflatten(0, (len(self.steps), -1))  # (K, G)
+            self.first_bias = (bias if rows is None else bias * rows).unflatten(0, (self.steps, -1))  # (K, G)
+            last = len(self.groups) - 1  # its projection carries the first layers' biases
+            self.projections = [
+                _add_product(loop, weight[:, g], bias if i == last else None, rows) for i, g in enumerate(self.groups)
+            ]
             # the ActNorms' and linear maps' share of log|det|, the same every frame
             self.log_det = sum(step.actnorm.log_scale.sum() + step.linear.log_abs_det() for step in stack.steps)
-        last = len(self.groups) - 1
-        self.projections = [  # the last group's carries the first layers' biases
-            _Product(weight[:, g], bias if i == last else None, rows, quantize) for i, g in enumerate(self.groups)
-        ]
+        self.loop = frame_loop(loop)
 
     def begin(self, batch_size: int, device: torch.device | str = "cpu") -> tuple:
-        """The state before the first frame: per step ([h], [-2c]) (LSTM), ([h],) (GRU) or None
-        (MLP), one (B, H) zero tensor per layer."""
-        if not self.state_parts:
-            return (None,) * len(self.steps)
+        """The state before the first frame: (h, -2c) (LSTM), (h,) (GRU) or () (MLP), each a
+        list of (B, H) zero tensors, one per step and layer."""
         dtype = self.first_bias.dtype
 
         def zeros():
@@ -269,47 +176,60 @@ class FrameFlow(nn.Module):
                 torch.zeros(batch_size, self.state_width, device=device, dtype=dtype) for _ in range(self.state_layers)
             ]
 
-        return tuple(tuple(zeros() for _ in range(self.state_parts)) for _ in self.steps)
+        return tuple(zeros() for _ in range(self.state_parts))
 
     @torch.inference_mode()
     def project(self, values: torch.Tensor, group: int = 0, add: torch.Tensor | None = None) -> torch.Tensor:
         """The share (n, K, G) of control channels `groups[group]`, values (n, len(group)), in
-        every step's first conditioner layer (G: its width, e.g. 4H for an LSTM; the layout of
-        FrameFlow's own weights), plus `add` (n or 1, K, G), e.g. the other groups' shares; the
+        every step's first conditioner layer (G: its width, e.g. 4H for an LSTM, in FrameFlow's
+        own layout), plus `add` (n or 1, K, G) if given, e.g. the other groups' shares; the
         last group's share includes that layer's biases, so the sum over the groups is the
         whole input."""
-        return self.projections[group](values, None if add is None else add.flatten(-2)).unflatten(
-            1, (len(self.steps), -1)
-        )
+        add = None if add is None else add.flatten(-2)
+        return self.loop.product(values, self.projections[group], add).unflatten(1, (self.steps, -1))
 
-    def _inputs(self, frame, control, state) -> tuple[tuple, list]:
-        first = self.first_bias[None] if control is None else control
-        return first.unbind(1), list(self.begin(frame.shape[0], frame.device) if state is None else state)
+    def _run(self, frame, control, state, reverse: bool):
+        control = self.first_bias[None] if control is None else control
+        state = self.begin(frame.shape[0], frame.device) if state is None else state
+        hs, cs = (list(state) + [[], []])[:2]
+        out, log_scale, hs, cs = self.loop(frame, control, hs, cs, reverse)
+        return out, log_scale, (hs, cs)[: self.state_parts]
 
     @torch.inference_mode()
     def reverse(self, y: torch.Tensor, control: torch.Tensor | None, state: tuple | None = None):
         """x (B, D) of one frame y (B, D) given its projected control (B or 1, K, G) (None: no
         control channels) and the state (None: `begin`'s); returns (x, logdet (B,) of the
         reverse map, new state)."""
-        (first, states), scales = self._inputs(y, control, state), []
-        for k in range(len(self.steps) - 1, -1, -1):
-            step = self.steps[k]
-            ya, yb = y[:, : step.split], y[:, step.split :]
-            negative_shift, scale, states[k] = step.coupling(ya, first[k], states[k])
-            xb = torch.addcdiv(negative_shift, yb, scale)  # yb / scale - shift
-            y = torch.addmm(step.reverse_bias, torch.cat([ya, xb], dim=1), step.reverse_t)
-            scales.append(scale)
-        return y, -(self.log_det + torch.log(torch.cat(scales, dim=1)).sum(1)), tuple(states)
+        x, log_scale, state = self._run(y, control, state, reverse=True)
+        return x, -(self.log_det + log_scale), state
 
     @torch.inference_mode()
     def forward(self, x: torch.Tensor, control: torch.Tensor | None, state: tuple | None = None):
         """y (B, D) of one frame x (B, D) (the density direction), as `reverse`; returns (y,
         logdet (B,), new state)."""
-        (first, states), scales = self._inputs(x, control, state), []
-        for k, step in enumerate(self.steps):
-            x = torch.addmm(step.forward_bias, x, step.forward_t)
-            xa, xb = x[:, : step.split], x[:, step.split :]
-            negative_shift, scale, states[k] = step.coupling(xa, first[k], states[k])
-            x = torch.cat([xa, torch.sub(xb, negative_shift).mul_(scale)], dim=1)  # (xb + shift) * scale
-            scales.append(scale)
-        return x, self.log_det + torch.log(torch.cat(scales, dim=1)).sum(1), tuple(states)
+        y, log_scale, state = self._run(x, control, state, reverse=False)
+        return y, self.log_det + log_scale, state
+
+
+def _add_step(loop: FrameLoop, step) -> None:
+    """Append a flow step's coupling output layer (as -shift and raw + 2, float), its ActNorm
+    and invertible linear map folded into one affine map per direction, and its scale's eps
+    and sigmoid(2) + eps."""
+    out = step.coupling.conditioner.output_layer()
+    weight, bias = out.weight.detach(), out.bias.detach()
+    n = weight.shape[0] // 2
+    two, eps, at_zero = _scale_constants(weight.dtype, weight.device, step.coupling.eps)
+    loop.shift_w.append(-weight[:n].t().contiguous())
+    loop.shift_b.append(-bias[:n])
+    loop.raw_w.append(weight[n:].t().contiguous())
+    loop.raw_b.append(bias[n:] + two)
+    loop.eps.append(eps.clone())
+    loop.at_zero.append(at_zero.clone())
+    scale, shift = step.actnorm.log_scale.exp(), step.actnorm.bias
+    weight_t = step.linear.weight().t()
+    # forward: ((x + b) * s) W^T = x (diag(s) W^T) + (b * s) W^T
+    loop.forward_w.append((scale[:, None] * weight_t).contiguous())
+    loop.forward_b.append((shift * scale) @ weight_t)
+    # reverse: (y W^-T) / s - b = y (W^-T diag(1/s)) - b
+    loop.reverse_w.append((step.linear.inverse_weight().t() / scale).contiguous())
+    loop.reverse_b.append(-shift.detach().clone())
