@@ -436,6 +436,34 @@ def test_frame_flow_int8_stays_close(kind):
     assert not torch.equal(x, exact[:, 0])
 
 
+@pytest.mark.parametrize("kind", list(CONDITIONERS))
+@pytest.mark.parametrize("quantize", [False, True])
+def test_frame_flow_scripts_its_loop_and_python_runs_the_same_code(kind, quantize, monkeypatch):
+    import warnings
+
+    from moglow.flows import inference
+
+    stack = _frame_stack(kind, 2)
+    y, cond = (torch.randn(3, d, generator=torch.Generator().manual_seed(5)) for d in (5, FRAME_COND))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a failed script would warn and fall back to Python
+        scripted = FrameFlow(stack, quantize=quantize)
+    assert isinstance(scripted.loop, torch.jit.ScriptModule)
+    monkeypatch.setattr(inference, "frame_loop", lambda loop: loop)  # as where torch cannot script it
+    python = FrameFlow(stack, quantize=quantize)
+    assert not isinstance(python.loop, torch.jit.ScriptModule)
+    state_s, state_p = scripted.begin(3), python.begin(3)
+    for t in range(3):  # the state carried over frames
+        x_s, logdet_s, state_s = scripted.reverse(y + t, scripted.project(cond), state_s)
+        x_p, logdet_p, state_p = python.reverse(y + t, python.project(cond), state_p)
+        torch.testing.assert_close(x_s, x_p, atol=1e-5, rtol=0)
+        torch.testing.assert_close(logdet_s, logdet_p, atol=1e-5, rtol=0)
+    y_s, logdet_s, _ = scripted(y, scripted.project(cond), state_s)
+    y_p, logdet_p, _ = python(y, python.project(cond), state_p)
+    torch.testing.assert_close(y_s, y_p, atol=1e-5, rtol=0)
+    torch.testing.assert_close(logdet_s, logdet_p, atol=1e-5, rtol=0)
+
+
 def test_frame_flow_refuses_what_it_cannot_compute():
     stack = _frame_stack("lstm", 1)
     with pytest.raises(ValueError, match="exactly once"):

@@ -101,7 +101,7 @@ class Rollout:
         batch = self.past.shape[0]
         pose, self.state = self.step(self.past, prepared_t, style_t.expand(batch, -1), self._noise(), self.state)
         self.past = torch.cat([self.past[:, 1:], pose.unsqueeze(1)], dim=1)
-        return torch.cat([given_t.expand(batch, -1), pose], dim=1)
+        return torch.cat([given_t.expand(batch, -1), pose], dim=1) if self.given is not None else pose
 
     def _emit(self) -> torch.Tensor:
         c = self.config
