@@ -1,6 +1,6 @@
 """Synthesis speed: milliseconds per frame and real-time factor, float32 and int8.
 
-    .venv/bin/python benchmarks/synthesis_speed.py [--frames 100] [--threads 1,2]
+    .venv/bin/python benchmarks/synthesis_speed.py [--frames 100] [--threads 1,2] [--repeats 1]
         [--checkpoint RUN/best.pt --corpus CORPUS]
 
 For the `preferred` and `cpu-small` presets (randomly initialised weights of the preset's
@@ -10,8 +10,9 @@ batch 1 and 8 with 1 and 2 threads, through the synthesis rollout
 `moglow.flows.FrameFlow`) in float32 and int8 (dynamic quantisation), and through a loop of
 `MoGlow.step` (the model's own step, on its FlowStack) for reference, and streaming at batch 1 with audio in
 chunks of one frame (each frame's speech inputs then cost a product of their own). A frame
-step at batch 8 gives 8 frames. Real-time factor = (1 / fps) / (seconds per frame step):
-above 1 is faster than real time. Streaming latency, from a frame's instant in the audio to
+step at batch 8 gives 8 frames. With --repeats N each configuration is timed N times and the fastest reported (on a busy
+machine the slower ones measure the other processes). Real-time factor = (1 / fps) /
+(seconds per frame step): above 1 is faster than real time. Streaming latency, from a frame's instant in the audio to
 its pose: `StreamingSynthesizer.latency_seconds` (r / fps, 1 s for r = 20, plus half an FFT
 window, 64 ms) plus the measured time per streamed frame.
 
@@ -96,8 +97,12 @@ def time_model(model: MoGlow, batch: int, frames: int, warmup: int = 2) -> float
     return (time.perf_counter() - start) / frames
 
 
-def speed_table(presets: list[str], threads: list[int], frames: int) -> None:
-    """Print the speed table row by row."""
+def speed_table(presets: list[str], threads: list[int], frames: int, repeats: int = 1) -> None:
+    """Print the speed table row by row, each time the fastest of `repeats`."""
+
+    def best(timer, *args):
+        return min(timer(*args) for _ in range(repeats))
+
     print("| preset | threads | weights | batch | ms / frame step | real-time factor | streaming latency (ms) |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     config = SpeechFeatureConfig()
@@ -109,10 +114,10 @@ def speed_table(presets: list[str], threads: list[int], frames: int) -> None:
         for n in threads:
             torch.set_num_threads(n)
             for batch in (1, 8):
-                timings = {name: time_fast(s, batch, frames) for name, s in samplers.items()}
-                timings["float32, MoGlow.step loop"] = time_model(model, batch, max(10, frames // 5))
+                timings = {name: best(time_fast, s, batch, frames) for name, s in samplers.items()}
+                timings["float32, MoGlow.step loop"] = best(time_model, model, batch, max(10, frames // 5))
                 if batch == 1:
-                    timings.update({f"{name}, streaming": time_stream(s, frames) for name, s in samplers.items()})
+                    timings.update({f"{name}, streaming": best(time_stream, s, frames) for name, s in samplers.items()})
                 for name, seconds in timings.items():
                     latency = f"{1000 * (lookahead + audio_latency + seconds):.0f}" if "streaming" in name else ""
                     print(
@@ -170,6 +175,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=100, help="timed frame steps per configuration")
     parser.add_argument("--threads", default="1,2", help="comma-separated torch thread counts")
+    parser.add_argument("--repeats", type=int, default=1, help="timings per configuration; the fastest is reported")
     parser.add_argument("--presets", default="preferred,cpu-small")
     parser.add_argument("--checkpoint", default=None, help="trained checkpoint for the int8 likelihood check")
     parser.add_argument("--corpus", default=None, help="its corpus (the test split is scored)")
@@ -177,7 +183,7 @@ def main() -> None:
     args = parser.parse_args()
 
     print("## Synthesis speed\n")
-    speed_table(args.presets.split(","), [int(n) for n in args.threads.split(",")], args.frames)
+    speed_table(args.presets.split(","), [int(n) for n in args.threads.split(",")], args.frames, args.repeats)
     if args.checkpoint and args.corpus:
         print("\n## int8 log-likelihood check\n")
         print("\n".join(likelihood_table(args.checkpoint, args.corpus, args.window)))

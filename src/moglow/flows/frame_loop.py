@@ -2,11 +2,11 @@
 tensors held by one module, compiled by TorchScript where this torch has it.
 
 TorchScript needs no compiler at run time (it interprets the loop in C++), and in this loop of
-~470 small operations per frame it saves more than Python's dispatch: measured on a 2-core AMD
-EPYC with `preferred`, int8, 1 thread, batch 1, 7.8-9.3 ms per frame in Python against 4.9-5.6
-scripted (docs/benchmarks.md). Where torch.jit.script is gone or fails, `frame_loop` returns the
-same module unscripted: the same code, run by Python. (No `from __future__ import annotations`
-here: TorchScript reads the class annotations.)
+about 470 small operations per frame it saves more than Python's dispatch: about a third of a
+`preferred` int8 frame at batch 1 on the 2-core AVX2 machine (docs/benchmarks.md). Where
+torch.jit.script is gone or fails, `frame_loop` returns the same module unscripted: the same
+code, run by Python. torch 2.13 calls torch.jit.script deprecated (for torch.compile, which
+needs a C++ compiler at run time on a CPU, and torch.export) and still ships it.
 
 Products are numbered in the order `add_product` was called; each is x @ W^T (+ bias) (+ add):
 float (W^T stored (in, out) contiguous, and a bias, zero when there is none) or int8 (fbgemm's
@@ -23,11 +23,11 @@ from moglow.flows.conditioners import gru_update
 
 
 class FrameLoop(nn.Module):
-    """Steps k = 0..K-1 of `layers` conditioner layers each, cell `cell` (lstm, gru or mlp). Product j =
-    k * layers + l is step k's layer l (LSTM: on [x, h], MLP: on x; GRU: 2j on x, 2j + 1 on h),
-    then the projections. Per step: the coupling's output layer as -shift and raw + 2 products
-    on the top layer's h (float), the folded affine maps of each direction and the scale's eps
-    and sigmoid(2) + eps."""
+    """Steps k = 0..K-1 of `layers` conditioner layers each, of cell `cell` (lstm, gru or mlp).
+    Product j = k * layers + l is step k's layer l (LSTM: on [x, h], MLP: on x; GRU: 2j on x,
+    2j + 1 on h), then the projections. Per step: the coupling's output layer as -shift and
+    raw + 2 products on the top layer's h (float), the folded affine maps of each direction
+    and the scale's eps and sigmoid(2) + eps."""
 
     weights: list[Tensor]
     biases: list[Tensor]

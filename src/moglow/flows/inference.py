@@ -85,7 +85,7 @@ def _cell(conditioner: nn.Module) -> str:
     return cell
 
 
-def gate_rows(cell: str, width: int, dtype: torch.dtype, device) -> torch.Tensor | None:
+def _gate_rows(cell: str, width: int, dtype: torch.dtype, device) -> torch.Tensor | None:
     """Row factors (4H,) of an LSTM's gate products: 2 on the cell-candidate rows g, 1 on i, f
     and o; None for the other cells."""
     if cell != "lstm":
@@ -109,6 +109,30 @@ def _add_conditioner(loop: FrameLoop, cell: str, layers: list, split: int, rows)
             _add_product(loop, w_hh, b_hh)
         else:
             _add_product(loop, own, None if i == 0 else rest[0])
+
+
+def _add_step(loop: FrameLoop, step) -> None:
+    """Append a flow step's coupling output layer (as -shift and raw + 2, float), its ActNorm
+    and invertible linear map folded into one affine map per direction, and its scale's eps
+    and sigmoid(2) + eps."""
+    out = step.coupling.conditioner.output_layer()
+    weight, bias = out.weight.detach(), out.bias.detach()
+    n = weight.shape[0] // 2
+    two, eps, at_zero = _scale_constants(weight.dtype, weight.device, step.coupling.eps)
+    loop.shift_w.append(-weight[:n].t().contiguous())
+    loop.shift_b.append(-bias[:n])
+    loop.raw_w.append(weight[n:].t().contiguous())
+    loop.raw_b.append(bias[n:] + two)
+    loop.eps.append(eps.clone())
+    loop.at_zero.append(at_zero.clone())
+    scale, shift = step.actnorm.log_scale.exp(), step.actnorm.bias
+    weight_t = step.linear.weight().t()
+    # forward: ((x + b) * s) W^T = x (diag(s) W^T) + (b * s) W^T
+    loop.forward_w.append((scale[:, None] * weight_t).contiguous())
+    loop.forward_b.append((shift * scale) @ weight_t)
+    # reverse: (y W^-T) / s - b = y (W^-T diag(1/s)) - b
+    loop.reverse_w.append((step.linear.inverse_weight().t() / scale).contiguous())
+    loop.reverse_b.append(-shift.detach().clone())
 
 
 class FrameFlow(nn.Module):
@@ -151,7 +175,7 @@ class FrameFlow(nn.Module):
         loop = FrameLoop(cell, layers, split, quantize)
         with torch.no_grad():
             weight = torch.cat([w[:, split:] for w, _ in first]).detach()  # (K * G, C)
-            rows = gate_rows(cell, width, weight.dtype, weight.device)
+            rows = _gate_rows(cell, width, weight.dtype, weight.device)
             for step in stack.steps:
                 _add_conditioner(loop, cell, step.coupling.conditioner.layers(), split, rows)
                 _add_step(loop, step)
@@ -209,27 +233,3 @@ class FrameFlow(nn.Module):
         logdet (B,), new state)."""
         y, log_scale, state = self._run(x, control, state, reverse=False)
         return y, self.log_det + log_scale, state
-
-
-def _add_step(loop: FrameLoop, step) -> None:
-    """Append a flow step's coupling output layer (as -shift and raw + 2, float), its ActNorm
-    and invertible linear map folded into one affine map per direction, and its scale's eps
-    and sigmoid(2) + eps."""
-    out = step.coupling.conditioner.output_layer()
-    weight, bias = out.weight.detach(), out.bias.detach()
-    n = weight.shape[0] // 2
-    two, eps, at_zero = _scale_constants(weight.dtype, weight.device, step.coupling.eps)
-    loop.shift_w.append(-weight[:n].t().contiguous())
-    loop.shift_b.append(-bias[:n])
-    loop.raw_w.append(weight[n:].t().contiguous())
-    loop.raw_b.append(bias[n:] + two)
-    loop.eps.append(eps.clone())
-    loop.at_zero.append(at_zero.clone())
-    scale, shift = step.actnorm.log_scale.exp(), step.actnorm.bias
-    weight_t = step.linear.weight().t()
-    # forward: ((x + b) * s) W^T = x (diag(s) W^T) + (b * s) W^T
-    loop.forward_w.append((scale[:, None] * weight_t).contiguous())
-    loop.forward_b.append((shift * scale) @ weight_t)
-    # reverse: (y W^-T) / s - b = y (W^-T diag(1/s)) - b
-    loop.reverse_w.append((step.linear.inverse_weight().t() / scale).contiguous())
-    loop.reverse_b.append(-shift.detach().clone())
