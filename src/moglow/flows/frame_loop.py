@@ -52,9 +52,9 @@ class FrameLoop(nn.Module):
         self.forward_w, self.forward_b, self.reverse_w, self.reverse_b = [], [], [], []
         self.eps, self.at_zero = [], []
 
-    def add_product(self, weight_t: Tensor, bias: Tensor | None, packed) -> int:
-        """Append a product: weight_t (in, out) and bias (out,) or None, or int8 `packed`
-        (with its bias; then weight_t is unused); returns its number."""
+    def add_product(self, weight_t: Tensor | None, bias: Tensor | None, packed) -> int:
+        """Append a product: weight_t (in, out) and bias (out,) or None (float), or `packed`
+        (int8, with its bias); returns its number. Python only (not compiled)."""
         if self.quantized:
             self.packs.append(packed)
         else:

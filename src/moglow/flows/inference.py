@@ -215,7 +215,7 @@ class FrameFlow(nn.Module):
     def _run(self, frame, control, state, reverse: bool):
         control = self.first_bias[None] if control is None else control
         state = self.begin(frame.shape[0], frame.device) if state is None else state
-        hs, cs = (list(state) + [[], []])[:2]
+        hs, cs = (*state, [], [])[:2]  # (h, -2c), (h,) or (): missing parts empty
         out, log_scale, hs, cs = self.loop(frame, control, hs, cs, reverse)
         return out, log_scale, (hs, cs)[: self.state_parts]
 
