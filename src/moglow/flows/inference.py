@@ -41,7 +41,7 @@ from moglow.flows.coupling import _scale_constants
 from moglow.flows.frame_loop import FrameLoop, frame_loop
 from moglow.flows.stack import FlowStack
 
-STATE_PARTS = {"lstm": 2, "gru": 1, "mlp": 0}  # (h, c), (h,), stateless
+STATE_PARTS = {"lstm": 2, "gru": 1, "mlp": 0}  # (h, -2c), (h,), stateless
 
 
 def _int8(weight: torch.Tensor, bias: torch.Tensor | None, rows: torch.Tensor | None):
