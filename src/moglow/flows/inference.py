@@ -1,22 +1,31 @@
 """Fast single-frame inference with a FlowStack, for autoregressive sampling.
 
 `FrameFlow(stack)` computes the same function as `stack.forward` / `stack.reverse` on one
-frame at a time with the state carried, rearranged so that a frame reads fewer weights (at
-small batch a frame's cost is reading them):
+frame at a time with the state carried, rearranged so that a frame reads fewer weights and
+runs fewer operations (at small batch a frame's cost is reading the weights and dispatching
+the operations between them):
 - each step's ActNorm and invertible linear map are folded into one affine map per direction;
 - each recurrent layer's input and hidden products use one fused matrix, stored transposed
   ((in, out) contiguous: MKL's fastest layout for products with few rows);
 - the control's share of every step's first conditioner layer is one product for all K steps
   (`project`), per group of control channels chosen at construction: a group known in advance
-  (a speech window, say) can be projected for many frames in one product, the rest per frame.
+  (a speech window, say) can be projected for many frames in one product, the rest per frame;
+- an LSTM cell takes one sigmoid over its 4H gates and no tanh (on this CPU tanh costs 3x a
+  sigmoid): tanh(x) = 2 sigmoid(2x) - 1, the cell-candidate rows of its weights doubled (exact
+  in binary floating point) and the cell state held as -2c; the coupling's +2 before its
+  sigmoid is in the output layer's bias;
+- the loop over the steps runs on plain tensors captured at construction, compiled by
+  TorchScript where this torch has it (`frame_loop.py`).
 Conditioners: any with the frame interface of `moglow.flows.conditioners` (`cell` "lstm", "gru"
 or "mlp", `layers()`, `first_layer()`, `output_layer()`), which FrameFlow reads and nothing
 else; any other raises TypeError.
 The weights are a snapshot taken at construction: build a new FrameFlow after training more.
 
 quantize=True converts every matrix product of the conditioners and projections to int8 with
-dynamic activation quantisation (`torch.ao.quantization.quantize_dynamic`, CPU only); the
-conditioners' small output layers and the folded affine maps stay float32.
+dynamic activation quantisation (torch's `quantized::linear_dynamic`, fbgemm, CPU only): each
+weight is quantised as `torch.ao.quantization.quantize_dynamic` does (per tensor, symmetric),
+then held per output row so that the doubled LSTM rows are the same integers at twice the
+scale. The conditioners' small output layers and the folded affine maps stay float32.
 """
 
 from __future__ import annotations
@@ -26,113 +35,48 @@ from collections.abc import Sequence
 
 import torch
 from torch import nn
-from torch.ao.quantization import quantize_dynamic
-from torch.nn.utils import skip_init
+from torch.ao.quantization.qconfig import default_dynamic_qconfig
 
-from moglow.flows.conditioners import gru_update, lstm_update
-from moglow.flows.coupling import coupling_scale
-from moglow.flows.stack import FlowStack, FlowStep
+from moglow.flows.coupling import _scale_constants
+from moglow.flows.frame_loop import FrameLoop, frame_loop
+from moglow.flows.stack import FlowStack
 
-
-class _Product(nn.Module):
-    """x @ weight.T (+ bias) (+ add) for a (out, in) `weight`. quantizable: held as an
-    nn.Linear (what quantize_dynamic converts); otherwise stored transposed, (in, out)."""
-
-    def __init__(self, weight: torch.Tensor, bias: torch.Tensor | None = None, quantizable: bool = False):
-        super().__init__()
-        weight, bias = weight.detach(), None if bias is None else bias.detach()
-        self.linear = None
-        if quantizable:
-            self.linear = skip_init(nn.Linear, weight.shape[1], weight.shape[0], bias=bias is not None)
-            with torch.no_grad():
-                self.linear.weight.copy_(weight)
-                if bias is not None:
-                    self.linear.bias.copy_(bias)
-        self.register_buffer("weight_t", None if quantizable else weight.t().contiguous())
-        self.register_buffer("bias", None if quantizable or bias is None else bias.clone())
-
-    def forward(self, x: torch.Tensor, add: torch.Tensor | None = None) -> torch.Tensor:
-        if self.linear is not None:
-            y = self.linear(x)
-            return y if add is None else y + add
-        if add is None:
-            return x @ self.weight_t if self.bias is None else torch.addmm(self.bias, x, self.weight_t)
-        return torch.addmm(add if self.bias is None else add + self.bias, x, self.weight_t)
+STATE_PARTS = {"lstm": 2, "gru": 1, "mlp": 0}  # (h, -2c), (h,), stateless
 
 
-class _LSTM(nn.Module):
-    """A conditioner's LSTM layers on [x_a, h] (layer 0) and [h_below, h], one fused product
-    each; the control's share of layer 0 and its biases come in as `first` (B, 4H)."""
-
-    def __init__(self, layers: list, split: int, quantizable: bool):
-        super().__init__()
-        self.cells = nn.ModuleList()
-        for layer, (w_ih, w_hh, b_ih, b_hh) in enumerate(layers):
-            own = w_ih[:, :split] if layer == 0 else w_ih
-            bias = None if layer == 0 else b_ih + b_hh
-            self.cells.append(_Product(torch.cat([own, w_hh], dim=1), bias, quantizable))
-
-    def forward(self, xa, first, state):
-        """Top layer's h (B, H) and the new state ([h], [c]) per layer, each (B, H)."""
-        h, c = state
-        x, new_h, new_c = xa, [], []
-        for layer, cell in enumerate(self.cells):
-            x, c_next = lstm_update(cell(torch.cat([x, h[layer]], dim=1), first if layer == 0 else None), c[layer])
-            new_h.append(x)
-            new_c.append(c_next)
-        return x, (new_h, new_c)
+def _int8(weight: torch.Tensor, bias: torch.Tensor | None, rows: torch.Tensor | None):
+    """fbgemm's packed int8 weight: quantised per tensor as quantize_dynamic does, held per row
+    with row r's scale times rows[r] (None: per tensor)."""
+    with warnings.catch_warnings():
+        # torch >= 2.10 flags torch.ao.quantization as deprecated (for torchao) but ships it
+        warnings.filterwarnings("ignore", message=r".*(torch\.ao\.quantization|quantize_per_tensor|quantized tensor)")
+        observer = default_dynamic_qconfig.weight()
+        observer(weight.float())
+        scale, zero_point = observer.calculate_qparams()
+        quantized = torch.quantize_per_tensor(weight.float(), float(scale), int(zero_point), torch.qint8)
+        if rows is not None:
+            scales = float(scale) * rows.double()
+            zeros = torch.zeros(len(rows), dtype=torch.long)
+            quantized = torch._make_per_channel_quantized_tensor(quantized.int_repr(), scales, zeros, 0)
+        return torch.ops.quantized.linear_prepack(quantized, None if bias is None else bias.float())
 
 
-class _GRU(nn.Module):
-    """A conditioner's GRU layers: input and hidden products apart (the reset gate scales the
-    hidden one); the control's share of layer 0's input product and its bias come as `first`."""
-
-    def __init__(self, layers: list, split: int, quantizable: bool):
-        super().__init__()
-        self.inputs, self.hidden = nn.ModuleList(), nn.ModuleList()
-        for layer, (w_ih, w_hh, b_ih, b_hh) in enumerate(layers):
-            own, bias = (w_ih[:, :split], None) if layer == 0 else (w_ih, b_ih)
-            self.inputs.append(_Product(own, bias, quantizable))
-            self.hidden.append(_Product(w_hh, b_hh, quantizable))
-
-    def forward(self, xa, first, state):
-        """Top layer's h (B, H) and the new state ([h] per layer, each (B, H),)."""
-        (h,) = state
-        x, new_h = xa, []
-        for layer, (inputs, hidden) in enumerate(zip(self.inputs, self.hidden)):
-            x = gru_update(inputs(x, first if layer == 0 else None), hidden(h[layer]), h[layer])
-            new_h.append(x)
-        return x, (new_h,)
-
-
-class _MLP(nn.Module):
-    """A conditioner's hidden ReLU layers; the control's share of the first and its bias come
-    as `first`. Stateless."""
-
-    def __init__(self, layers: list, split: int, quantizable: bool):
-        super().__init__()
-        if not layers:
-            raise TypeError("FrameFlow needs MLP conditioners with at least one hidden layer")
-        self.layers = nn.ModuleList(
-            _Product(w[:, :split], None, quantizable) if i == 0 else _Product(w, b, quantizable)
-            for i, (w, b) in enumerate(layers)
-        )
-
-    def forward(self, xa, first, state):
-        x = xa
-        for i, layer in enumerate(self.layers):
-            x = torch.relu(layer(x, first if i == 0 else None))
-        return x, None
-
-
-BODIES = {"lstm": _LSTM, "gru": _GRU, "mlp": _MLP}
-STATE_PARTS = {"lstm": 2, "gru": 1, "mlp": 0}  # (h, c), (h,), stateless
+def _add_product(loop: FrameLoop, weight, bias=None, rows=None) -> int:
+    """Append x @ weight.T (+ bias) for a (out, in) `weight` with its rows (and bias) scaled by
+    `rows` (out,) (None: by 1) to `loop`, float or int8 as the loop is; returns its number."""
+    weight, bias = weight.detach(), None if bias is None else bias.detach()
+    if rows is not None and bias is not None:
+        bias = bias * rows
+    if loop.quantized:
+        return loop.add_product(None, None, _int8(weight, bias, rows))
+    weight_t = (weight if rows is None else weight * rows[:, None]).t().contiguous()
+    return loop.add_product(weight_t, None if bias is None else bias.clone(), None)
 
 
 def _cell(conditioner: nn.Module) -> str:
     """The conditioner's `cell`; TypeError for one without the frame interface."""
     cell = getattr(conditioner, "cell", None)
-    if cell not in BODIES:
+    if cell not in STATE_PARTS:
         raise TypeError(
             f"FrameFlow supports conditioners with the frame interface (cell lstm, gru or mlp; layers, first_layer, "
             f"output_layer), not {type(conditioner).__name__}; sample that stack with FlowStack.reverse frame by "
@@ -141,33 +85,54 @@ def _cell(conditioner: nn.Module) -> str:
     return cell
 
 
-class _Step(nn.Module):
-    """One flow step: its conditioner's body and output layer, and its ActNorm and invertible
-    linear map folded into one affine map per direction."""
+def _gate_rows(cell: str, width: int, dtype: torch.dtype, device) -> torch.Tensor | None:
+    """Row factors (4H,) of an LSTM's gate products: 2 on the cell-candidate rows g, 1 on i, f
+    and o; None for the other cells."""
+    if cell != "lstm":
+        return None
+    rows = torch.ones(4, width, dtype=dtype, device=device)
+    rows[2] = 2.0
+    return rows.flatten()
 
-    def __init__(self, step: FlowStep, quantizable: bool):
-        super().__init__()
-        coupling = step.coupling
-        self.split, self.eps = coupling.split, coupling.eps
-        conditioner = coupling.conditioner
-        self.body = BODIES[_cell(conditioner)](conditioner.layers(), self.split, quantizable)
-        out = conditioner.output_layer()
-        self.out = _Product(out.weight, out.bias)  # small: stays float32
-        with torch.no_grad():
-            scale, bias = step.actnorm.log_scale.exp(), step.actnorm.bias
-            weight_t = step.linear.weight().t()
-            # forward: ((x + b) * s) W^T = x (diag(s) W^T) + (b * s) W^T
-            self.register_buffer("forward_t", (scale[:, None] * weight_t).contiguous())
-            self.register_buffer("forward_bias", (bias * scale) @ weight_t)
-            # reverse: (y W^-T) / s - b = y (W^-T diag(1/s)) - b
-            self.register_buffer("reverse_t", (step.linear.inverse_weight().t() / scale).contiguous())
-            self.register_buffer("reverse_bias", -bias.detach().clone())
 
-    def shift_scale(self, xa, first, state):
-        """The coupling's (shift, scale), each (B, D - split), and the conditioner's new state."""
-        hidden, state = self.body(xa, first, state)
-        shift, raw = self.out(hidden).chunk(2, dim=1)
-        return shift, coupling_scale(raw, self.eps), state
+def _add_conditioner(loop: FrameLoop, cell: str, layers: list, split: int, rows) -> None:
+    """Append a conditioner's products (FrameLoop's numbering); layer 0's own part only (the
+    control's share and its bias come with the projections)."""
+    for i, (w_ih, *rest) in enumerate(layers):
+        own = w_ih[:, :split] if i == 0 else w_ih
+        if cell == "lstm":  # one fused product on [x, h]
+            w_hh, b_ih, b_hh = rest
+            _add_product(loop, torch.cat([own, w_hh], dim=1), None if i == 0 else b_ih + b_hh, rows)
+        elif cell == "gru":  # input and hidden apart: the reset gate scales the hidden one
+            w_hh, b_ih, b_hh = rest
+            _add_product(loop, own, None if i == 0 else b_ih)
+            _add_product(loop, w_hh, b_hh)
+        else:
+            _add_product(loop, own, None if i == 0 else rest[0])
+
+
+def _add_step(loop: FrameLoop, step) -> None:
+    """Append a flow step's coupling output layer (as -shift and raw + 2, float), its ActNorm
+    and invertible linear map folded into one affine map per direction, and its scale's eps
+    and sigmoid(2) + eps."""
+    out = step.coupling.conditioner.output_layer()
+    weight, bias = out.weight.detach(), out.bias.detach()
+    n = weight.shape[0] // 2
+    two, eps, at_zero = _scale_constants(weight.dtype, weight.device, step.coupling.eps)
+    loop.shift_w.append(-weight[:n].t().contiguous())
+    loop.shift_b.append(-bias[:n])
+    loop.raw_w.append(weight[n:].t().contiguous())
+    loop.raw_b.append(bias[n:] + two)
+    loop.eps.append(eps.clone())
+    loop.at_zero.append(at_zero.clone())
+    scale, shift = step.actnorm.log_scale.exp(), step.actnorm.bias
+    weight_t = step.linear.weight().t()
+    # forward: ((x + b) * s) W^T = x (diag(s) W^T) + (b * s) W^T
+    loop.forward_w.append((scale[:, None] * weight_t).contiguous())
+    loop.forward_b.append((shift * scale) @ weight_t)
+    # reverse: (y W^-T) / s - b = y (W^-T diag(1/s)) - b
+    loop.reverse_w.append((step.linear.inverse_weight().t() / scale).contiguous())
+    loop.reverse_b.append(-shift.detach().clone())
 
 
 class FrameFlow(nn.Module):
@@ -177,12 +142,12 @@ class FrameFlow(nn.Module):
     channel exactly once); None: one group of all C channels (none if C = 0: pass control
     None). Usage per frame:
 
-        control = flow.project(values_0, 0) + flow.project(values_1, 1)   # (B or 1, K, G)
+        control = flow.project(values_0, 0, flow.project(values_1, 1))   # (B or 1, K, G)
         x, logdet, state = flow.reverse(z, control, state)                # state from begin()
 
     equals `stack.reverse(z[:, None], cond[:, None], ...)` on that frame (up to float rounding)
-    with cond[:, groups[g]] = values_g; `forward` likewise. The state has its own layout (per
-    step, per layer (B, H) tensors), made by `begin`.
+    with cond[:, groups[g]] = values_g; `forward` likewise. The state has its own layout (lists
+    of (B, H) tensors, one per step and layer), made by `begin`.
     """
 
     def __init__(self, stack: FlowStack, groups: Sequence[Sequence[int]] | None = None, quantize: bool = False):
@@ -198,35 +163,36 @@ class FrameFlow(nn.Module):
             raise TypeError(
                 "FrameFlow needs the same conditioner cell and size in every step, as FlowStack builds them"
             )
-        self.steps = nn.ModuleList(_Step(step, quantize) for step in stack.steps)
         ((cell, layers, width),) = shapes
-        # state per step: (h, c) for an LSTM, (h,) for a GRU, each a list of (B, H) per layer
+        if cell == "mlp" and not layers:
+            raise TypeError("FrameFlow needs MLP conditioners with at least one hidden layer")
+        self.steps = len(stack.steps)
+        # state: (h, -2c) for an LSTM, (h,) for a GRU, each a list of (B, H) per step and layer
         self.state_parts = STATE_PARTS[cell]
-        self.state_layers, self.state_width = (layers, width) if self.state_parts else (0, 0)
-        first = [c.first_layer() for c in conditioners]
+        self.state_layers, self.state_width = (self.steps * layers, width) if self.state_parts else (0, 0)
         split = stack.steps[0].coupling.split
-        weight = torch.cat([w[:, split:] for w, _ in first]).detach()  # (K * G, C)
-        self.register_buffer("first_bias", torch.stack([b for _, b in first]).detach().clone())  # (K, G)
-        with torch.no_grad():  # the ActNorms' and linear maps' share of log|det|, the same every frame
-            log_det = sum(step.actnorm.log_scale.sum() + step.linear.log_abs_det() for step in stack.steps)
-        self.register_buffer("log_det", log_det)
-        self.projections = nn.ModuleList(  # the first group's carries the first layers' biases
-            _Product(weight[:, g], self.first_bias.flatten() if i == 0 else None, quantize)
-            for i, g in enumerate(self.groups)
-        )
-        self.requires_grad_(False)
-        self.eval()
-        if quantize:
-            with warnings.catch_warnings():
-                # torch >= 2.10 flags torch.ao.quantization as deprecated (for torchao) but ships it
-                warnings.filterwarnings("ignore", message=r".*(torch\.ao\.quantization|quantize_per_tensor)")
-                quantize_dynamic(self, {nn.Linear}, dtype=torch.qint8, inplace=True)
+        first = [c.first_layer() for c in conditioners]
+        loop = FrameLoop(cell, layers, split, quantize)
+        with torch.no_grad():
+            weight = torch.cat([w[:, split:] for w, _ in first]).detach()  # (K * G, C)
+            rows = _gate_rows(cell, width, weight.dtype, weight.device)
+            for step in stack.steps:
+                _add_conditioner(loop, cell, step.coupling.conditioner.layers(), split, rows)
+                _add_step(loop, step)
+            rows = None if rows is None else rows.repeat(self.steps)
+            bias = torch.cat([b for _, b in first]).detach()
+            self.first_bias = (bias if rows is None else bias * rows).unflatten(0, (self.steps, -1))  # (K, G)
+            last = len(self.groups) - 1  # its projection carries the first layers' biases
+            self.projections = [
+                _add_product(loop, weight[:, g], bias if i == last else None, rows) for i, g in enumerate(self.groups)
+            ]
+            # the ActNorms' and linear maps' share of log|det|, the same every frame
+            self.log_det = sum(step.actnorm.log_scale.sum() + step.linear.log_abs_det() for step in stack.steps)
+        self.loop = frame_loop(loop)
 
     def begin(self, batch_size: int, device: torch.device | str = "cpu") -> tuple:
-        """The state before the first frame: per step ([h], [c]) (LSTM), ([h],) (GRU) or None
-        (MLP), one (B, H) zero tensor per layer."""
-        if not self.state_parts:
-            return (None,) * len(self.steps)
+        """The state before the first frame: (h, -2c) (LSTM), (h,) (GRU) or () (MLP), each a
+        list of (B, H) zero tensors, one per step and layer."""
         dtype = self.first_bias.dtype
 
         def zeros():
@@ -234,42 +200,36 @@ class FrameFlow(nn.Module):
                 torch.zeros(batch_size, self.state_width, device=device, dtype=dtype) for _ in range(self.state_layers)
             ]
 
-        return tuple(tuple(zeros() for _ in range(self.state_parts)) for _ in self.steps)
+        return tuple(zeros() for _ in range(self.state_parts))
 
     @torch.inference_mode()
-    def project(self, values: torch.Tensor, group: int = 0) -> torch.Tensor:
+    def project(self, values: torch.Tensor, group: int = 0, add: torch.Tensor | None = None) -> torch.Tensor:
         """The share (n, K, G) of control channels `groups[group]`, values (n, len(group)), in
-        every step's first conditioner layer (G: its width, e.g. 4H for an LSTM); group 0's
-        share includes that layer's biases, so the sum over the groups is the whole input."""
-        return self.projections[group](values).unflatten(1, (len(self.steps), -1))
+        every step's first conditioner layer (G: its width, e.g. 4H for an LSTM, in FrameFlow's
+        own layout), plus `add` (n or 1, K, G) if given, e.g. the other groups' shares; the
+        last group's share includes that layer's biases, so the sum over the groups is the
+        whole input."""
+        add = None if add is None else add.flatten(-2)
+        return self.loop.product(values, self.projections[group], add).unflatten(1, (self.steps, -1))
 
-    def _inputs(self, frame, control, state) -> tuple[torch.Tensor, list]:
-        first = self.first_bias[None] if control is None else control
-        return first, list(self.begin(frame.shape[0], frame.device) if state is None else state)
+    def _run(self, frame, control, state, reverse: bool):
+        control = self.first_bias[None] if control is None else control
+        state = self.begin(frame.shape[0], frame.device) if state is None else state
+        hs, cs = (*state, [], [])[:2]  # (h, -2c), (h,) or (): missing parts empty
+        out, log_scale, hs, cs = self.loop(frame, control, hs, cs, reverse)
+        return out, log_scale, (hs, cs)[: self.state_parts]
 
     @torch.inference_mode()
     def reverse(self, y: torch.Tensor, control: torch.Tensor | None, state: tuple | None = None):
         """x (B, D) of one frame y (B, D) given its projected control (B or 1, K, G) (None: no
         control channels) and the state (None: `begin`'s); returns (x, logdet (B,) of the
         reverse map, new state)."""
-        (first, states), scales = self._inputs(y, control, state), []
-        for k in reversed(range(len(self.steps))):
-            step = self.steps[k]
-            ya, yb = y[:, : step.split], y[:, step.split :]
-            shift, scale, states[k] = step.shift_scale(ya, first[:, k], states[k])
-            y = torch.addmm(step.reverse_bias, torch.cat([ya, yb / scale - shift], dim=1), step.reverse_t)
-            scales.append(scale)
-        return y, -(self.log_det + torch.log(torch.cat(scales, dim=1)).sum(1)), tuple(states)
+        x, log_scale, state = self._run(y, control, state, reverse=True)
+        return x, -(self.log_det + log_scale), state
 
     @torch.inference_mode()
     def forward(self, x: torch.Tensor, control: torch.Tensor | None, state: tuple | None = None):
         """y (B, D) of one frame x (B, D) (the density direction), as `reverse`; returns (y,
         logdet (B,), new state)."""
-        (first, states), scales = self._inputs(x, control, state), []
-        for k, step in enumerate(self.steps):
-            x = torch.addmm(step.forward_bias, x, step.forward_t)
-            xa, xb = x[:, : step.split], x[:, step.split :]
-            shift, scale, states[k] = step.shift_scale(xa, first[:, k], states[k])
-            x = torch.cat([xa, (xb + shift) * scale], dim=1)
-            scales.append(scale)
-        return x, self.log_det + torch.log(torch.cat(scales, dim=1)).sum(1), tuple(states)
+        y, log_scale, state = self._run(x, control, state, reverse=False)
+        return y, self.log_det + log_scale, state
