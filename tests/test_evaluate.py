@@ -146,6 +146,7 @@ def test_evaluate_end_to_end(generated, slice_files, corpus, run, encoder_file, 
     assert {"report.json", "report.md", "kinematics_height15.png", style["plot"]} <= files
     md = (out / "report.md").read_text()
     assert "## Held-out negative log-likelihood" in md and "linear AR" in md and "sigma = 0.1 s" in md
+    assert "p shifted" in md
 
 
 def test_truth_against_itself(slice_files, tmp_path, capsys):
@@ -159,6 +160,9 @@ def test_truth_against_itself(slice_files, tmp_path, capsys):
     assert report["histograms"]["truth"]["hands"]["speed"]["hellinger"] == pytest.approx(0.0, abs=1e-7)
     assert report["diversity"]["truth"]["to_truth"] == 0.0
     assert report["beats"]["groups"]["truth"]["score"] == report["beats"]["reference"]["score"]
+    shifted = report["beats"]["reference"]
+    assert shifted["shifts"] > 0 and 0 < shifted["shifted_p"] <= 1 and 0 <= shifted["shifted_mean"] <= 1
+    assert shifted["take_p"] == [shifted["shifted_p"]] and report["beats"]["shift_step_seconds"] == 0.5
     assert report["fgd"] is None and report["nll"] is None
 
 

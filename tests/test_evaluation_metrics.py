@@ -21,7 +21,7 @@ from moglow.evaluation import (
     realised_style,
     speech_onsets,
 )
-from moglow.evaluation.beats import chance_consistency
+from moglow.evaluation.beats import chance_consistency, empirical_p, shift_offsets, shifted_consistency, shifted_null
 from moglow.motion.skeleton import Motion
 
 A, HZ = 10.0, 0.5  # amplitude (cm) and frequency of the test sinusoid
@@ -95,6 +95,59 @@ def test_beat_consistency_known_answers():
     assert beat_consistency(np.array([10.0]), onsets) < 1e-10
     assert np.isnan(beat_consistency(np.zeros(0), onsets))
     assert 0.0 < chance_consistency(onsets, 4.0) < 0.3
+
+
+def _onsets(rng, seconds: float = 40.0, count: int = 150) -> np.ndarray:
+    """Irregular onsets, as speech has: `count` uniform times in [0, seconds), sorted."""
+    return np.sort(rng.uniform(0.0, seconds, count))
+
+
+def test_shifted_null_known_answers():
+    assert empirical_p(0.5, np.array([0.1, 0.6, 0.5])) == pytest.approx(3 / 4)  # 0.6, 0.5 and itself
+    assert empirical_p(0.9, np.array([0.1, 0.2])) == pytest.approx(1 / 3)
+    np.testing.assert_allclose(shift_offsets(40.0), np.arange(2.0, 38.01, 0.5))
+    assert shift_offsets(3.9).size == 0
+    onsets = np.array([1.0, 2.5, 4.0])
+    # a shift by the whole length is no shift; by 0.5 s each onset moves 0.5 s, wrapping at 5 s
+    np.testing.assert_allclose(shifted_consistency(onsets, onsets, 5.0, np.array([0.0, 5.0])), [1.0, 1.0])
+    assert shifted_consistency(np.array([0.5]), np.array([4.5]), 5.0, np.array([1.0]))[0] == pytest.approx(1.0)
+
+
+def test_beats_on_the_onsets_score_above_their_shifted_null():
+    rng = np.random.default_rng(0)
+    onsets = _onsets(rng)
+    beats = rng.choice(onsets, 90, replace=False) + rng.normal(0.0, 0.03, 90)  # 90 beats near onsets
+    null = shifted_null([(beats, onsets, 40.0)])
+    assert null["shifts"] == 73 and null["score"] > 0.9
+    assert null["p"] == pytest.approx(1 / 74) and null["take_p"] == [null["p"]]
+    assert null["shifted_mean"] < null["score"] - 5 * null["shifted_sd"]
+
+
+def test_beats_at_random_times_do_not():
+    rng = np.random.default_rng(1)
+    ps, lifts = [], []
+    for _ in range(20):
+        onsets = _onsets(rng)
+        null = shifted_null([(rng.uniform(0.0, 40.0, 90), onsets, 40.0)])
+        ps.append(null["p"])
+        lifts.append(null["score"] - null["shifted_mean"])
+    assert 0.3 < np.mean(ps) < 0.7 and sum(p < 0.05 for p in ps) <= 3
+    assert abs(np.mean(lifts)) < 0.02
+
+
+def test_shifted_null_pools_takes_by_their_beats():
+    rng = np.random.default_rng(2)
+    onsets = _onsets(rng)
+    matched = (rng.choice(onsets, 60, replace=False), onsets, 40.0)
+    unrelated = (rng.uniform(0.0, 40.0, 20), onsets, 40.0)
+    pooled = shifted_null([matched, unrelated, (np.zeros(0), onsets, 40.0)])
+    alone = [shifted_null([t]) for t in (matched, unrelated)]
+    assert pooled["score"] == pytest.approx(0.75 * alone[0]["score"] + 0.25 * alone[1]["score"])
+    assert pooled["shifted_mean"] == pytest.approx(0.75 * alone[0]["shifted_mean"] + 0.25 * alone[1]["shifted_mean"])
+    assert pooled["take_p"] == [alone[0]["p"], alone[1]["p"], None]
+    short = shifted_null([(np.array([1.0]), np.array([1.0]), 3.0)])  # too short to shift: the score alone
+    assert short["score"] == pytest.approx(1.0) and short["p"] is None and short["shifts"] == 0
+    assert shifted_null([(np.zeros(0), onsets, 40.0)]) is None
 
 
 def test_kinematic_beats_are_the_minima_of_hand_speed():

@@ -64,7 +64,7 @@ def test_tiny_experiment_runs_and_resumes(data_dir, tmp_path, capsys, monkeypatc
     [style] = report["style"]
     assert style["channel"] == "height" and list(style["levels"]) == ["15%", "50%", "85%"]
     table = (out / "report.md").read_text()
-    assert "| MG-H |" in table and "| MM |" in table and "height control" in table
+    assert "| MG-H |" in table and "| MM |" in table and "height control" in table and "beat p (shifted)" in table
 
     def no_training(*a, **k):
         raise AssertionError("a finished system was trained again")

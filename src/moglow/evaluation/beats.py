@@ -12,6 +12,13 @@
   seconds to the nearest speech onset, sigma = 0.1 s (`SIGMA_SECONDS`): 1 when every beat
   falls on an onset, near 0 when none is within a few sigma. Compare with the reference's and
   with `chance`, the score of beats at uniformly random times (dense onsets make it high).
+- Shifted null: the same beats scored against the take's onsets shifted circularly (modulo
+  the take's length) by every `SHIFT_STEP_SECONDS` from `SHIFT_MARGIN_SECONDS` to the length
+  less that margin (73 shifts for 40 s). Timing unrelated to this speech scores about as
+  well shifted as matched; the empirical p is the fraction of the shifts, and the matched
+  score itself, that score at least the matched score (1 / (shifts + 1) at best). Takes are
+  pooled per shift: a group's matched and shifted scores are each the mean over all its
+  beats (a beat-weighted mean of the takes' scores), at the shifts every take has.
 """
 
 from __future__ import annotations
@@ -26,6 +33,8 @@ SIGMA_SECONDS = 0.1
 ONSET_FPS = 100.0
 PROMINENCE_SECONDS = 0.25
 PROMINENCE_FRACTION = 0.05
+SHIFT_STEP_SECONDS = 0.5
+SHIFT_MARGIN_SECONDS = 2.0
 
 
 def _window_reduce(x: np.ndarray, half: int, reduce) -> np.ndarray:
@@ -80,3 +89,60 @@ def chance_consistency(onsets: np.ndarray, seconds: float, sigma: float = SIGMA_
     """The score of beats spread uniformly over [0, seconds): what timing unrelated to the
     speech gets against these onsets."""
     return beat_consistency(np.arange(0.0, seconds, 1.0 / ONSET_FPS), onsets, sigma)
+
+
+def shift_offsets(seconds: float, step: float = SHIFT_STEP_SECONDS, margin: float = SHIFT_MARGIN_SECONDS) -> np.ndarray:
+    """The shifted null's offsets (S,) in seconds for a take of `seconds`: every `step` from
+    `margin` to `seconds - margin` (none for a take under 2 margin)."""
+    return np.arange(margin, seconds - margin + 1e-9, step)
+
+
+def shifted_consistency(beats: np.ndarray, onsets: np.ndarray, seconds: float, offsets: np.ndarray) -> np.ndarray:
+    """(S,) `beat_consistency` of `beats` against `onsets` shifted by each of `offsets`
+    (seconds), modulo the take's length `seconds`."""
+    onsets = np.asarray(onsets, dtype=np.float64)
+    return np.array([beat_consistency(beats, np.mod(onsets + o, seconds)) for o in offsets], dtype=np.float64)
+
+
+def empirical_p(matched: float, shifted: np.ndarray) -> float:
+    """(1 + #shifted scoring >= matched) / (1 + #shifted): the matched score counts itself."""
+    shifted = np.asarray(shifted, dtype=np.float64)
+    return float((1 + np.count_nonzero(shifted >= matched - 1e-12)) / (1 + shifted.size))
+
+
+def shifted_null(takes: list[tuple[np.ndarray, np.ndarray, float]]) -> dict | None:
+    """The pooled shifted null of (beats, onsets, seconds) per take (see the module doc):
+    {'score', 'shifted_mean', 'shifted_sd', 'shifts', 'p', 'take_p'} (take_p: each take's own
+    p, None for a take without beats); the shifted figures are None for a take too short to
+    shift; None without beats."""
+    offsets = shift_offsets(min((seconds for _, _, seconds in takes), default=0.0))
+    counts = np.array([len(b) for b, _, _ in takes], dtype=np.float64)
+    if counts.sum() == 0:
+        return None
+    score, pooled, take_p = 0.0, np.zeros(offsets.size), []
+    for (beats, onsets, seconds), weight in zip(takes, counts / counts.sum()):
+        if len(beats) == 0:
+            take_p.append(None)
+            continue
+        matched = beat_consistency(beats, onsets)
+        shifted = shifted_consistency(beats, onsets, seconds, offsets)
+        score += weight * matched
+        pooled += weight * shifted
+        take_p.append(empirical_p(matched, shifted) if offsets.size else None)
+    if offsets.size == 0:
+        return {
+            "score": float(score),
+            "shifted_mean": None,
+            "shifted_sd": None,
+            "shifts": 0,
+            "p": None,
+            "take_p": take_p,
+        }
+    return {
+        "score": float(score),
+        "shifted_mean": float(pooled.mean()),
+        "shifted_sd": float(pooled.std()),
+        "shifts": int(offsets.size),
+        "p": empirical_p(score, pooled),
+        "take_p": take_p,
+    }

@@ -201,32 +201,39 @@ def _truth_for(group: Group, truth: list):
 
 
 def _beats(groups, truth, positions, joint_sets, fps, notes) -> dict | None:
-    """Beat consistency per group and for the reference, pooled over the takes with speech."""
+    """Beat consistency per group and for the reference, pooled over the takes with speech,
+    with the shifted null (`beats.shifted_null`)."""
     onsets: dict[Path, np.ndarray] = {}
 
     def score(takes) -> dict | None:
         spoken = [t for t in takes if t.speech is not None]
         if not spoken:
             return None
-        weighted, total, chance = 0.0, 0, 0.0
+        scored = []
         for take in spoken:
             if take.speech not in onsets:
                 onsets[take.speech] = beat_metrics.speech_onsets(*load_wav(take.speech))
             beats = beat_metrics.kinematic_beats(positions[id(take)]["hip-centric"][:, joint_sets["hands"]], fps)
-            if len(beats):
-                weighted += beat_metrics.beat_consistency(beats, onsets[take.speech]) * len(beats)
-                total += len(beats)
-            chance += beat_metrics.chance_consistency(onsets[take.speech], take.motion.duration) * take.motion.duration
+            scored.append((beats, onsets[take.speech], take.motion.duration))
+        null = beat_metrics.shifted_null(scored) or {}
+        seconds = sum(t.motion.duration for t in spoken)
         return {
-            "score": weighted / total if total else None,
-            "beats": total,
+            "score": null.get("score"),
+            "beats": int(sum(len(b) for b, _, _ in scored)),
             "takes": len(spoken),
-            "onsets": int(sum(len(onsets[t.speech]) for t in spoken)),
-            "chance": chance / sum(t.motion.duration for t in spoken),
+            "onsets": int(sum(len(o) for _, o, _ in scored)),
+            "chance": sum(beat_metrics.chance_consistency(o, d) * d for _, o, d in scored) / seconds,
+            "shifted_mean": null.get("shifted_mean"),
+            "shifted_sd": null.get("shifted_sd"),
+            "shifted_p": null.get("p"),
+            "shifts": null.get("shifts", 0),
+            "take_p": null.get("take_p"),
         }
 
     result = {
         "sigma_seconds": beat_metrics.SIGMA_SECONDS,
+        "shift_step_seconds": beat_metrics.SHIFT_STEP_SECONDS,
+        "shift_margin_seconds": beat_metrics.SHIFT_MARGIN_SECONDS,
         "reference": score(truth),
         "groups": {g.name: score(g.takes) for g in groups},
     }

@@ -306,6 +306,7 @@ def _markdown(chosen: list[System], records: dict, report: dict, state: dict, va
             "speed Hellinger",
             "FGD",
             "beat consistency",
+            "beat p (shifted)",
             "diversity",
         ],
         rows,
@@ -317,8 +318,10 @@ def _markdown(chosen: list[System], records: dict, report: dict, state: dict, va
         "lines on the same frames in experiment.json.",
         "- x: ratio to the held-out truth (GT) of the hands' mean speed, acceleration and jerk; speed Hellinger: "
         "distance of the hands' speed histogram to GT's (0 same); FGD: Frechet Gesture Distance to GT.",
-        "- beat consistency: speech onsets against hand-speed minima (sigma 0.1 s); diversity: mean joint distance "
-        "between two samples for the same speech (cm).",
+        "- beat consistency: speech onsets against hand-speed minima (sigma 0.1 s); beat p (shifted): the fraction "
+        "of circular shifts of the speech onsets (every 0.5 s) under which the same beats score at least as well "
+        "(small: the hands follow this speech; evaluation/report.md has the shifted mean); diversity: mean joint "
+        "distance between two samples for the same speech (cm).",
         "",
     ]
     for entry in report.get("style", []):
@@ -358,5 +361,6 @@ def _row(
         hist.get("hellinger"),
         (fgd.get(group) or {}).get("fgd"),
         (beats.get(group) or {}).get("score"),
+        (beats.get(group) or {}).get("shifted_p"),
         report["diversity"].get(group, {}).get("between_samples"),
     ]

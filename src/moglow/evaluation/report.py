@@ -200,20 +200,31 @@ def _beats(report: dict) -> list[str]:
         return []
     rows = [["reference", *(_beat_row(beats["reference"]))]] + [[n, *_beat_row(b)] for n, b in beats["groups"].items()]
     lines = ["## Beat consistency", ""]
-    lines += table(["group", "takes", "kinematic beats", "speech onsets", "score", "chance"], rows)
+    lines += table(
+        ["group", "takes", "kinematic beats", "speech onsets", "score", "chance", "shifted mean (sd)", "p shifted"],
+        rows,
+    )
     lines += [
         f"- score: mean over kinematic beats (prominent minima of hand speed) of exp(-d^2 / (2 sigma^2)), d the "
         f"distance to the nearest speech onset (log-mel spectral flux peaks), sigma = {beats['sigma_seconds']} s: "
         "1 every beat on an onset; compare with the reference's.",
         "- chance: the score of beats at uniformly random times against the same onsets (timing unrelated to "
         "the speech scores this).",
+        f"- shifted: the same beats against the speech onsets shifted circularly by every "
+        f"{beats.get('shift_step_seconds')} s from {beats.get('shift_margin_seconds')} s to the take's length less "
+        "that; p: the fraction of the shifts (and the matched score) scoring at least the score, takes pooled per "
+        "shift over all their beats. A small p says the hands follow this speech, not just any speech.",
         "",
     ]
     return lines
 
 
 def _beat_row(b: dict | None) -> list:
-    return ["-"] * 5 if b is None else [b["takes"], b["beats"], b["onsets"], b["score"], b["chance"]]
+    if b is None:
+        return ["-"] * 7
+    mean, sd = b.get("shifted_mean"), b.get("shifted_sd")
+    shifted = "-" if mean is None else f"{fmt(mean)} ({fmt(sd)})"
+    return [b["takes"], b["beats"], b["onsets"], b["score"], b["chance"], shifted, b.get("shifted_p")]
 
 
 def _diversity(report: dict) -> list[str]:
