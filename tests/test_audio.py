@@ -361,6 +361,40 @@ def test_config_names_and_sizes():
     ]
 
 
+def test_timing_only_features_are_the_last_channels_of_the_full_ones():
+    timing = SpeechFeatureConfig(log_mel=False, prosody=True, onset=True)
+    assert timing.feature_names == ["log_energy", "log_f0", "voiced", "onset"] and timing.num_features == 4
+    samples, rate = load_wav(ZEGGS_WAV)
+    samples = samples[: 3 * rate]
+    full = speech_features(samples, rate, SpeechFeatureConfig(prosody=True, onset=True))
+    np.testing.assert_array_equal(speech_features(samples, rate, timing), full[:, -4:])
+    with pytest.raises(ConfigError, match="log_mel=False"):
+        SpeechFeatureConfig(log_mel=False)  # no channel left
+
+
+def test_onset_strength_rises_where_sound_starts():
+    rate, fps = 16000, 20.0
+    samples = np.zeros(4 * rate, dtype=np.float32)
+    noise = np.random.default_rng(0).normal(0, 0.3, int(0.3 * rate)).astype(np.float32)
+    for start in (0.5, 2.0):
+        samples[int(start * rate) : int(start * rate) + len(noise)] = noise
+    onset = speech_features(samples, rate, SpeechFeatureConfig(log_mel=False, onset=True))[:, 0]
+    assert onset.shape == (80,) and onset[0] == 0 and (onset >= 0).all()
+    top = np.sort(np.argsort(onset)[-2:]) / fps  # the two strongest frames: a window's reach before each start
+    np.testing.assert_allclose(top, [0.5, 2.0], atol=0.1)
+
+
+def test_settings_from_the_command_line():
+    config = SpeechFeatureConfig.from_settings(["prosody=true", "num_mels=8", "n_fft=null"], fps=30.0)
+    assert config == SpeechFeatureConfig(fps=30.0, prosody=True, num_mels=8)
+    with pytest.raises(ConfigError, match="expected key=value"):
+        SpeechFeatureConfig.from_settings(["prosody"])
+    with pytest.raises(ConfigError, match="'prosody=yes'.*true, false"):
+        SpeechFeatureConfig.from_settings(["prosody=yes"])
+    with pytest.raises(ConfigError, match="onset=1 is invalid"):
+        SpeechFeatureConfig.from_settings(["onset=1"])
+
+
 @pytest.mark.parametrize(
     "rate, fps, n_fft", [(16000, 20.0, 2048), (16000, 60.0, 1024), (22050, 30.0, 2048), (48000, 20.0, 8192)]
 )

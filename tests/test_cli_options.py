@@ -48,6 +48,12 @@ def test_prepare_refuses_a_frame_rate_that_is_not_positive(tmp_path, data_dir):
     assert r.returncode == 2 and "--fps 0: give the corpus frame rate" in r.stderr and not (tmp_path / "c").exists()
 
 
+def test_prepare_refuses_a_bad_speech_setting(tmp_path, data_dir):
+    r = moglow("prepare", data_dir / "zeggs-9j", "--out", tmp_path / "c", "--speech", "log_mel=false")
+    assert r.returncode == 2 and "log_mel=False" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "c").exists()
+
+
 def test_inspect_reads_flac_like_synthesis_does(tmp_path):
     import numpy as np
     import soundfile

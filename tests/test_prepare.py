@@ -223,6 +223,16 @@ def test_speech_matches_what_synthesis_computes_from_the_wav(two_takes):
     assert len(stats["mean"]) == 27 and min(stats["std"]) > 0
 
 
+def test_timing_only_speech_features(two_takes, tmp_path):
+    data, _ = two_takes
+    config = SpeechFeatureConfig(log_mel=False, prosody=True, onset=True)
+    corpus = Corpus.load(prepare(data, tmp_path / "timing", speech=config))
+    samples, rate = load_wav(data / "a_take.wav")
+    expected = speech_features(samples, rate, config, num_frames=120)
+    np.testing.assert_allclose(corpus.arrays["arrays/a_take.phase0.npz"]["speech"], expected, atol=1e-5)
+    assert "(not features), mfcc 0, prosody True, onset True" in describe_corpus(corpus.directory)
+
+
 def test_mirrored_copies_get_their_own_style_height_follows_the_left_hand(two_takes):
     _, out = two_takes
     corpus = Corpus.load(out)

@@ -37,6 +37,7 @@ def _convert(args: argparse.Namespace) -> None:
 
 
 def _prepare(args: argparse.Namespace) -> None:
+    from moglow.audio import SpeechFeatureConfig
     from moglow.data.prepare import prepare_corpus
     from moglow.style import DEFAULT_CHANNELS
 
@@ -48,6 +49,7 @@ def _prepare(args: argparse.Namespace) -> None:
         max_mismatch_seconds=args.max_mismatch,
         style=list(DEFAULT_CHANNELS) + args.style_channel,
         fps=args.fps,
+        speech=SpeechFeatureConfig.from_settings(args.speech, args.fps) if args.speech else None,
         metadata=args.metadata,
     )
     print(f"corpus written to {out}")
@@ -231,6 +233,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="an extra style channel from per-take CSVs or the metadata file",
     )
     p.add_argument("--metadata", default=None, help="per-take constants (default: DATA_DIR/metadata.json or .csv)")
+    p.add_argument(
+        "--speech",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a speech feature setting (SpeechFeatureConfig), e.g. prosody=true, onset=true, log_mel=false, num_mels=8",
+    )
     p.set_defaults(run=_prepare)
 
     p = sub.add_parser("train", help="train a MoGlow model on a corpus")

@@ -3,13 +3,20 @@
 Knows nothing of torch or motion: arrays in, float32 (time, features) arrays out.
 """
 
-from moglow.audio.features import SpeechFeatureConfig, speech_features, warn_if_band_limited, wav_features
+from moglow.audio.features import (
+    SpeechFeatureConfig,
+    spectral_flux,
+    speech_features,
+    warn_if_band_limited,
+    wav_features,
+)
 from moglow.audio.wav import as_mono_float, load_wav
 
 __all__ = [
     "SpeechFeatureConfig",
     "as_mono_float",
     "load_wav",
+    "spectral_flux",
     "speech_features",
     "warn_if_band_limited",
     "wav_features",

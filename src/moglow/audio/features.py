@@ -1,4 +1,4 @@
-"""Speech features aligned to motion frames: log-mel spectrogram, optional MFCC and prosody.
+"""Speech features aligned to motion frames: log-mel spectrogram, optional MFCC, prosody, onset.
 
 Audio is first resampled to `config.sample_rate` (polyphase, exact rational ratio), so every
 WAV format gives the same features. Frame t is centred on sample round(t * sample_rate / fps)
@@ -14,11 +14,18 @@ pad_mode="constant"`), so frames asked for beyond the end are silence.
 - Prosody: log energy (log of the window-weighted mean square; a full-scale sine gives
   log 0.5), log F0 in Hz by YIN between 50 and 500 Hz (`moglow.audio.pitch`), interpolated
   linearly through unvoiced frames, and voicing (1.0 voiced, 0.0 not).
+- Onset strength: the spectral flux over `ONSET_LAG_SECONDS` (one frame at 20 fps), the sum
+  over the log-mel bands of each band's rise from the window centred that long before the
+  frame (zeros before the audio): a timing-only channel, the same at any frame rate (so the
+  phase-offset sequences of a corpus, computed at a multiple of the rate, agree with it).
+- `log_mel=False` leaves the bands out of the features (they still make the MFCC and the
+  onset strength), e.g. for timing-only speech: `log_mel=False, prosody=True, onset=True`.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import warnings
 from collections.abc import Callable
@@ -38,6 +45,7 @@ from moglow.audio.wav import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, load_wav
 from moglow.errors import ConfigError
 
 PROSODY_NAMES = ("log_energy", "log_f0", "voiced")
+ONSET_LAG_SECONDS = 0.05
 _BLOCK_FRAMES = 2048  # frames transformed at once: bounds memory on long recordings
 
 
@@ -50,7 +58,8 @@ class SpeechFeatureConfig:
     samples, None = the smallest power of two spanning two hops (2048 samples = 128 ms at
     16 kHz and 20 fps), so consecutive Hann windows overlap by at least half and every sample
     counts; mfcc: MFCC channels added (0 = none); prosody: add log energy, log F0 and
-    voicing; log_floor: mel power floor before the log.
+    voicing; onset: add the onset strength; log_mel: keep the log-mel bands as features (False:
+    only what is made from them and the prosody); log_floor: mel power floor before the log.
     """
 
     fps: float = 20.0
@@ -61,6 +70,8 @@ class SpeechFeatureConfig:
     n_fft: int | None = None
     mfcc: int = 0
     prosody: bool = False
+    onset: bool = False
+    log_mel: bool = True
     log_floor: float = 1e-10
 
     def __post_init__(self) -> None:
@@ -80,13 +91,14 @@ class SpeechFeatureConfig:
 
     @property
     def num_features(self) -> int:
-        return self.num_mels + self.mfcc + (len(PROSODY_NAMES) if self.prosody else 0)
+        return len(self.feature_names)
 
     @property
     def feature_names(self) -> list[str]:
-        """Channel names in feature order: mel_0.., mfcc_0.., then the prosody channels."""
-        names = [f"mel_{i}" for i in range(self.num_mels)] + [f"mfcc_{i}" for i in range(self.mfcc)]
-        return names + (list(PROSODY_NAMES) if self.prosody else [])
+        """Channel names in feature order: mel_0.., mfcc_0.., the prosody channels, onset."""
+        names = [f"mel_{i}" for i in range(self.num_mels)] if self.log_mel else []
+        names += [f"mfcc_{i}" for i in range(self.mfcc)] + (list(PROSODY_NAMES) if self.prosody else [])
+        return names + (["onset"] if self.onset else [])
 
     def to_dict(self) -> dict:
         """The fields as a JSON-ready dict (n_fft stays None when automatic)."""
@@ -104,6 +116,23 @@ class SpeechFeatureConfig:
                 f"speech feature config: unknown key(s) {', '.join(map(repr, unknown))}; known keys: {', '.join(known)}"
             )
         return cls(**d)
+
+    @classmethod
+    def from_settings(cls, items: list[str], fps: float = 20.0) -> SpeechFeatureConfig:
+        """The config at `fps` with `key=value` items (the command line's `--speech`) applied,
+        each value read as JSON (true, 8, 4000.0, null), e.g. ['prosody=true', 'log_mel=false']."""
+        d: dict = {"fps": fps}
+        for item in items:
+            key, sep, text = item.partition("=")
+            if not sep:
+                raise ConfigError(f"speech feature setting {item!r}: expected key=value, e.g. `prosody=true`")
+            try:
+                d[key.strip()] = json.loads(text.strip())
+            except json.JSONDecodeError:
+                raise ConfigError(
+                    f"speech feature setting {item!r}: the value must be true, false, a number or null"
+                ) from None
+        return cls.from_dict(d)
 
 
 def _validate(c: SpeechFeatureConfig) -> None:
@@ -130,7 +159,9 @@ def _validate(c: SpeechFeatureConfig) -> None:
     if c.n_fft is not None:
         require(number("n_fft", integer=True) >= 16, "n_fft", "use None (automatic) or at least 16 samples")
     require(0 <= number("mfcc", integer=True) <= c.num_mels, "mfcc", f"use 0 (none) to num_mels = {c.num_mels}")
-    require(isinstance(c.prosody, bool), "prosody", "use true or false")
+    for name in ("prosody", "onset", "log_mel"):
+        require(isinstance(getattr(c, name), bool), name, "use true or false")
+    require(c.num_features > 0, "log_mel", "keep the bands or add mfcc, prosody or onset: the features are empty")
     require(number("log_floor") > 0, "log_floor", "use a small positive power such as 1e-10")
 
 
@@ -170,12 +201,21 @@ def speech_features(
     x = _resample(samples.astype(np.float32), int(sample_rate), config.sample_rate)
     centres = np.floor(np.arange(num_frames) * config.sample_rate / config.fps + 0.5).astype(np.int64)
     log_mel = _log_mel(x, centres, config)
-    parts = [log_mel]
+    parts = [log_mel] if config.log_mel else []
     if config.mfcc:
         parts.append(scipy.fft.dct(log_mel, type=2, norm="ortho", axis=1)[:, : config.mfcc])
     if config.prosody:
         parts.append(_prosody(x, centres, config))
+    if config.onset:
+        lag = int(round(ONSET_LAG_SECONDS * config.sample_rate))
+        earlier = _log_mel(np.concatenate([np.zeros(lag, x.dtype), x]), centres, config)  # centred lag earlier
+        parts.append(spectral_flux(earlier, log_mel)[:, None])
     return np.concatenate(parts, axis=1).astype(np.float32)
+
+
+def spectral_flux(earlier: np.ndarray, later: np.ndarray) -> np.ndarray:
+    """(T,) sum over bands of the rise max(0, later - earlier) of log-mel frames (T, bands)."""
+    return np.maximum(later.astype(np.float64) - earlier.astype(np.float64), 0.0).sum(axis=1)
 
 
 def warn_if_band_limited(sample_rate: int, config: SpeechFeatureConfig, source: str) -> None:

@@ -46,7 +46,8 @@ def _describe(directory: Path, m: dict) -> str:
     speech = m["speech"]
     lines.append(
         f"  speech:    {speech['num_mels']} log-mel bands {speech['fmin']:g}-{speech['fmax']:g} Hz at "
-        f"{speech['sample_rate']} Hz, mfcc {speech['mfcc']}, prosody {speech['prosody']}"
+        f"{speech['sample_rate']} Hz{'' if speech.get('log_mel', True) else ' (not features)'}, mfcc {speech['mfcc']}, "
+        f"prosody {speech['prosody']}, onset {speech.get('onset', False)}"
     )
     table = m["style"]["percentiles"]
     if table:

@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-from moglow.audio import SpeechFeatureConfig, speech_features
+from moglow.audio import SpeechFeatureConfig, spectral_flux, speech_features
 from moglow.motion.kinematics import derivative_magnitudes
 
 SIGMA_SECONDS = 0.1
@@ -43,17 +43,17 @@ def _window_reduce(x: np.ndarray, half: int, reduce) -> np.ndarray:
     return reduce(sliding_window_view(padded, 2 * half + 1), axis=1)
 
 
-def onset_strength(samples: np.ndarray, sample_rate: int) -> np.ndarray:
+def onset_curve(samples: np.ndarray, sample_rate: int) -> np.ndarray:
     """(T,) spectral flux of the log-mel spectrogram at `ONSET_FPS`, max 1 (0 for silence)."""
     mel = speech_features(samples, sample_rate, SpeechFeatureConfig(fps=ONSET_FPS), source="speech onsets")
-    flux = np.concatenate([[0.0], np.maximum(np.diff(mel.astype(np.float64), axis=0), 0.0).sum(axis=1)])
+    flux = np.concatenate([[0.0], spectral_flux(mel[:-1], mel[1:])])
     top = flux.max(initial=0.0)
     return flux / top if top > 0 else flux
 
 
 def speech_onsets(samples: np.ndarray, sample_rate: int) -> np.ndarray:
     """Onset times (N,) in seconds of mono float speech (see the module doc)."""
-    strength = onset_strength(samples, sample_rate)
+    strength = onset_curve(samples, sample_rate)
     peak = strength >= _window_reduce(strength, 3, np.max)
     loud = strength >= _window_reduce(strength, 10, np.mean) + 0.07
     return np.flatnonzero(peak & loud) / ONSET_FPS
