@@ -231,6 +231,8 @@ def test_timing_only_speech_features(two_takes, tmp_path):
     expected = speech_features(samples, rate, config, num_frames=120)
     np.testing.assert_allclose(corpus.arrays["arrays/a_take.phase0.npz"]["speech"], expected, atol=1e-5)
     assert "(not features), mfcc 0, prosody True, onset True" in describe_corpus(corpus.directory)
+    with pytest.raises(ConfigError, match="onset=True at fps=30"):
+        prepare(data, tmp_path / "fast", fps=30.0, speech=SpeechFeatureConfig(fps=30.0, onset=True))
 
 
 def test_mirrored_copies_get_their_own_style_height_follows_the_left_hand(two_takes):

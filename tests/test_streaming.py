@@ -28,7 +28,9 @@ def feed(stream, samples: np.ndarray, chunk: int, seed: int = 0, smallest: int =
 
 
 @pytest.mark.parametrize("chunk", [37, 800, 4000, 100_000])
-@pytest.mark.parametrize("config", [SpeechFeatureConfig(), SpeechFeatureConfig(fps=30.0, mfcc=4)])
+@pytest.mark.parametrize(
+    "config", [SpeechFeatureConfig(), SpeechFeatureConfig(fps=30.0, mfcc=4), SpeechFeatureConfig(onset=True)]
+)
 def test_streamed_features_equal_offline(config, chunk):
     samples, rate = speech_clip(seconds=3.03)
     stream = StreamingSpeechFeatures(config, rate)

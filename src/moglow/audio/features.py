@@ -18,6 +18,8 @@ pad_mode="constant"`), so frames asked for beyond the end are silence.
   over the log-mel bands of each band's rise from the window centred that long before the
   frame (zeros before the audio): a timing-only channel, the same at any frame rate (so the
   phase-offset sequences of a corpus, computed at a multiple of the rate, agree with it).
+  Streaming synthesis reproduces it when the lag is at most one frame (fps <= 20), which
+  `moglow prepare` requires.
 - `log_mel=False` leaves the bands out of the features (they still make the MFCC and the
   onset strength), e.g. for timing-only speech: `log_mel=False, prosody=True, onset=True`.
 """

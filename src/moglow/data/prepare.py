@@ -32,7 +32,7 @@ from typing import NamedTuple
 import numpy as np
 from tqdm import tqdm
 
-from moglow.audio.features import SpeechFeatureConfig, speech_features
+from moglow.audio.features import ONSET_LAG_SECONDS, SpeechFeatureConfig, speech_features
 from moglow.audio.wav import load_wav
 from moglow.data.align import Alignment, align
 from moglow.data.corpus import Segment
@@ -372,6 +372,12 @@ def prepare_corpus(
     speech = speech or SpeechFeatureConfig(fps=fps)
     if abs(speech.fps - fps) > 1e-9 * fps:
         raise ConfigError(f"speech feature config: fps={speech.fps:g} must equal the corpus fps {fps:g}")
+    if speech.onset and fps * ONSET_LAG_SECONDS > 1 + 1e-9:
+        raise ConfigError(
+            f"speech feature config: onset=True at fps={fps:g}: the onset strength looks {ONSET_LAG_SECONDS:g} s back, "
+            f"more than a frame, which streaming synthesis does not reproduce; use fps <= {1 / ONSET_LAG_SECONDS:g} "
+            "or onset=false"
+        )
     config = corpus_preset(preset, fps)
     channels = parse_channels(style)
     with folder_lock(out_dir, "prepare"):
