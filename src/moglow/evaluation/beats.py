@@ -129,20 +129,12 @@ def shifted_null(takes: list[tuple[np.ndarray, np.ndarray, float]]) -> dict | No
         score += weight * matched
         pooled += weight * shifted
         take_p.append(empirical_p(matched, shifted) if offsets.size else None)
-    if offsets.size == 0:
-        return {
-            "score": float(score),
-            "shifted_mean": None,
-            "shifted_sd": None,
-            "shifts": 0,
-            "p": None,
-            "take_p": take_p,
-        }
+    has_shifts = offsets.size > 0
     return {
         "score": float(score),
-        "shifted_mean": float(pooled.mean()),
-        "shifted_sd": float(pooled.std()),
+        "shifted_mean": float(pooled.mean()) if has_shifts else None,
+        "shifted_sd": float(pooled.std()) if has_shifts else None,
         "shifts": int(offsets.size),
-        "p": empirical_p(score, pooled),
+        "p": empirical_p(score, pooled) if has_shifts else None,
         "take_p": take_p,
     }
