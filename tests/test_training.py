@@ -656,8 +656,8 @@ def test_validation_order_of_selection_by_motion():
 
 def test_motion_check_scores_the_style_iqr_against_the_gaps_between_requests(corpus):
     """The check's style verdicts come from the realised signal: ordered medians, and IQRs
-    narrower than the gaps between the requested levels (Figure 4's criterion): requests packed
-    closer than the signal's spread fail the IQR test."""
+    narrower than the gaps between the requested levels (Figure 4's criterion), for the channels
+    it is asked to check: requests packed closer than the signal's spread fail the IQR test."""
     from moglow.data.corpus import Corpus
     from moglow.model.config import MoGlowConfig
     from moglow.model.moglow import MoGlow
@@ -675,9 +675,11 @@ def test_motion_check_scores_the_style_iqr_against_the_gaps_between_requests(cor
     ).eval()
     percentiles = data.manifest["style"]["percentiles"]["height"]
     packed = [percentiles["50"] - 1e-3, percentiles["50"], percentiles["50"] + 1e-3]
-    close = MotionCheck(data.pipeline, window["speech"], window["motion"], {"height": packed}, seeds=(0, 1))
+    close = MotionCheck(data.pipeline, window["speech"], window["motion"], {"height": packed}, (0, 1), ["height"])
     scored = close.score(model, -1.0)
     assert not scored.iqr_narrower and scored.nll == -1.0 and scored.grade < 2
+    unchecked = MotionCheck(data.pipeline, window["speech"], window["motion"], {"height": packed}, (0, 1), [])
+    assert unchecked.score(model, -1.0).iqr_narrower  # a channel held to its order only
 
 
 def test_interaction_styles_choose_the_runs_with_style_modulated_dynamics():

@@ -29,8 +29,8 @@ QUANTITIES = ("speed", "acceleration", "jerk")
 class Validation:
     """One validation's figures: NLL per frame (nats), the worst kinematic ratio (max of r and 1/r
     over hands and arms, speed, acceleration, jerk; 1 is the truth's), whether every style
-    channel's realised medians are ordered like the requests and whether its IQRs are narrower
-    than the gaps between the requests (both True without style)."""
+    channel's realised medians are ordered like the requests and whether the IQRs of the checked
+    channels are narrower than the gaps between the requests (both True without style)."""
 
     nll: float
     worst_ratio: float
@@ -68,9 +68,12 @@ class MotionCheck:
     """Samples of the validation speech (T, Da) raw, scored against its truth (T, Dm)
     standardised features; style_levels: {channel: [raw value at 15, 50, 85 %]} of the model's
     style channels in its order (empty: speech only); seeds: one sample per seed and level (the
-    IQRs of one 20 s sample are noisy: more seeds steady them at the cost of a larger batch)."""
+    IQRs of one 20 s sample are noisy: more seeds steady them at the cost of a larger batch);
+    iqr_channels: the channels whose IQRs `Validation.iqr_narrower` judges (the others: order only)."""
 
-    def __init__(self, pipeline, speech: np.ndarray, truth: np.ndarray, style_levels: dict, seeds=(0,)):
+    def __init__(
+        self, pipeline, speech: np.ndarray, truth: np.ndarray, style_levels: dict, seeds=(0,), iqr_channels=()
+    ):
         from moglow.evaluation.kinematics import kinematic_stats  # here: moglow.evaluation imports training
 
         self.pipeline = pipeline
@@ -78,6 +81,7 @@ class MotionCheck:
         self.truth_stats = kinematic_stats([pipeline.inverse(np.asarray(truth, dtype=np.float32))], pipeline.config.fps)
         self.style_levels = {name: [float(v) for v in values] for name, values in style_levels.items()}
         self.seeds = [int(s) for s in seeds]
+        self.iqr_channels = set(iqr_channels)
         self.fps = float(pipeline.config.fps)
 
     def requests(self) -> list[tuple[str | None, int, np.ndarray]]:
@@ -115,6 +119,7 @@ class MotionCheck:
         ratios = kinematic_ratios(kinematic_stats(motions, self.fps), self.truth_stats)["hip-centric"]
         values = [ratios[g][q] for g in ("hands", "arms") for q in QUANTITIES]
         worst = max(max(r, 1.0 / r) if r > 0 else float("inf") for r in values)
-        accuracy = [channel_accuracy(levels) for levels in realised.values()]
-        ordered = all(a["ordered"] for a in accuracy)
-        return Validation(float(nll), float(worst), ordered, all(a["iqr_narrower"] for a in accuracy))
+        accuracy = {name: channel_accuracy(levels) for name, levels in realised.items()}
+        ordered = all(a["ordered"] for a in accuracy.values())
+        narrow = all(a["iqr_narrower"] for name, a in accuracy.items() if name in self.iqr_channels)
+        return Validation(float(nll), float(worst), ordered, narrow)

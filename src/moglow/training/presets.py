@@ -56,7 +56,8 @@ class TrainConfig:
     each style level must move within 1.5x of its truth's hand speed, acceleration and jerk and
     order the realised style like the requests; the lowest NLL among those that do,
     `moglow.training.motion_check`; among those, one whose realised style IQRs are narrower than
-    the gaps between the requests wins first; motion_samples seeded samples per level; baselines
+    the gaps between the requests wins first, for the channels in iqr_styles (those the paper's
+    Figure 4 holds to that criterion: height and radius); motion_samples seeded samples per level; baselines
     and root_control runs select by their score alone); early stop after patience validations without a better one
     (0: run all max_steps); dev_samples BVH samples of
     dev_sample_seconds at each validation (0 disables). System: seed; num_workers data-loader
@@ -95,6 +96,7 @@ class TrainConfig:
     patience: int = 0
     select_by: str = "nll"
     motion_samples: int = 1
+    iqr_styles: tuple[str, ...] = ("height", "radius")
     dev_samples: int = 2
     dev_sample_seconds: float = 10.0
     log_every: int = 50
@@ -260,6 +262,7 @@ class TrainConfig:
                 **d,
                 "style": tuple(d.get("style", ())),
                 "interaction_styles": tuple(d.get("interaction_styles", ())),
+                **({"iqr_styles": tuple(d["iqr_styles"])} if "iqr_styles" in d else {}),
                 "moglow": MoGlowConfig.from_dict(model, source=f"{source}: moglow"),
             }
         )

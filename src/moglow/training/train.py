@@ -440,7 +440,9 @@ def _motion_check(corpus: Corpus, config: TrainConfig) -> MotionCheck | None:
     window = corpus.window(segment, 0, segment.length)
     percentiles = corpus.manifest["style"]["percentiles"]
     levels = {name: [percentiles[name][p] for p in LEVELS] for name in config.style}
-    return MotionCheck(corpus.pipeline, window["speech"], window["motion"], levels, range(config.motion_samples))
+    return MotionCheck(
+        corpus.pipeline, window["speech"], window["motion"], levels, range(config.motion_samples), config.iqr_styles
+    )
 
 
 def _dev_inputs(corpus: Corpus, config: TrainConfig) -> list:
