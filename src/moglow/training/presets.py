@@ -8,6 +8,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 
 from moglow.errors import ConfigError
 from moglow.model.config import OLD_NAMES, SIZES, MoGlowConfig, renamed
+from moglow.style.signals import STYLE_SIGNALS
 
 CPU_MICRO_BATCH = 40  # preferred at the paper's shapes: 4.0 GB, 9 % slower per window than 80 (docs/benchmarks.md)
 # The values Lightning's Trainer takes (lightning 2.x); "auto" precision is resolved by moglow.
@@ -56,8 +57,8 @@ class TrainConfig:
     each style level must move within 1.5x of its truth's hand speed, acceleration and jerk and
     order the realised style like the requests; the lowest NLL among those that do,
     `moglow.training.motion_check`; among those, one whose realised style IQRs are narrower than
-    the gaps between the requests wins first, for the channels in iqr_styles (those the paper's
-    Figure 4 holds to that criterion: height and radius); motion_samples seeded samples per level; baselines
+    the gaps between the requests wins first, judged for the channels in iqr_styles (default:
+    every computed signal; docs/motion-quality.md, section 7); motion_samples seeded samples per level; baselines
     and root_control runs select by their score alone); early stop after patience validations without a better one
     (0: run all max_steps); dev_samples BVH samples of
     dev_sample_seconds at each validation (0 disables). System: seed; num_workers data-loader
@@ -96,7 +97,7 @@ class TrainConfig:
     patience: int = 0
     select_by: str = "nll"
     motion_samples: int = 1
-    iqr_styles: tuple[str, ...] = ("height", "radius")
+    iqr_styles: tuple[str, ...] = STYLE_SIGNALS
     dev_samples: int = 2
     dev_sample_seconds: float = 10.0
     log_every: int = 50
