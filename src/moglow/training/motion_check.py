@@ -48,7 +48,7 @@ class Validation:
 
     @property
     def grade(self) -> int:
-        """0: fails; 1: passes; 2: passes with every realised IQR narrower than the gaps."""
+        """0: fails; 1: passes; 2: passes with the checked channels' IQRs narrower than the gaps."""
         return 0 if not self.passes else 1 + self.iqr_narrower
 
     def better_than(self, other: Validation | None) -> bool:
