@@ -9,7 +9,7 @@ from torch import nn
 
 
 @functools.cache
-def _scale_constants(dtype: torch.dtype, device: torch.device, eps: float) -> tuple[torch.Tensor, ...]:
+def scale_constants(dtype: torch.dtype, device: torch.device, eps: float) -> tuple[torch.Tensor, ...]:
     """0-dim tensors 2, eps and sigmoid(2) + eps (by torch's own kernel) in `dtype` on
     `device`, made once (tensor operands are cheaper than Python numbers on tiny tensors), as
     ordinary tensors even when first asked for inside torch.inference_mode."""
@@ -22,7 +22,7 @@ def coupling_scale(raw: torch.Tensor, eps: float) -> torch.Tensor:
     """The coupling's scale (sigmoid(raw + 2) + eps) / (sigmoid(2) + eps), elementwise: exactly
     1 at raw = 0 (the divisor is the numerator there, by the same kernel in the same dtype), in
     (1.14 eps, 1.14) everywhere."""
-    two, eps, at_zero = _scale_constants(raw.dtype, raw.device, eps)
+    two, eps, at_zero = scale_constants(raw.dtype, raw.device, eps)
     return (torch.sigmoid(raw + two) + eps) / at_zero
 
 

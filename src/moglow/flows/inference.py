@@ -37,7 +37,7 @@ import torch
 from torch import nn
 from torch.ao.quantization.qconfig import default_dynamic_qconfig
 
-from moglow.flows.coupling import _scale_constants
+from moglow.flows.coupling import scale_constants
 from moglow.flows.frame_loop import FrameLoop, frame_loop
 from moglow.flows.stack import FlowStack
 
@@ -118,7 +118,7 @@ def _add_step(loop: FrameLoop, step) -> None:
     out = step.coupling.conditioner.output_layer()
     weight, bias = out.weight.detach(), out.bias.detach()
     n = weight.shape[0] // 2
-    two, eps, at_zero = _scale_constants(weight.dtype, weight.device, step.coupling.eps)
+    two, eps, at_zero = scale_constants(weight.dtype, weight.device, step.coupling.eps)
     loop.shift_w.append(-weight[:n].t().contiguous())
     loop.shift_b.append(-bias[:n])
     loop.raw_w.append(weight[n:].t().contiguous())

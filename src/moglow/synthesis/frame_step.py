@@ -48,12 +48,11 @@ class FrameStep(nn.Module):
         return self.flow.begin(batch_size, device)
 
     def _context(self, past, style_t, prepared_t):
-        """(projected control (B, K, G), linear prediction (B, P) or None) of the past poses
+        """(projected control (B, K, G), linear prediction (B, P) or 0) of the past poses
         (B, tau, P) and raw style (B, S), the frame's `prepare` row (K, G) or rows (B, K, G) added."""
         style = (style_t - self.style_mean) / self.style_std if self.config.style_dim else None
         context = past.flatten(1) if style is None else torch.cat([past.flatten(1), style], dim=1)
-        mean = None if self.dynamics is None else predict(self.dynamics, past, style)
-        return self.flow.project(context, 0, prepared_t), mean
+        return self.flow.project(context, 0, prepared_t), predict(self.dynamics, past, style)
 
     @torch.inference_mode()
     def prepare(self, external_windows: torch.Tensor) -> torch.Tensor:
@@ -71,7 +70,7 @@ class FrameStep(nn.Module):
         """The pose x_t (B, P) for prior noise z (B, P), given the frame's `prepare` row."""
         control, mean = self._context(past, style_t, prepared_t)
         x, _, state = self.flow.reverse(z, control, state)
-        return (x if mean is None else x + mean), state
+        return x + mean, state
 
     @torch.inference_mode()
     def log_likelihood(self, motion, speech, style) -> torch.Tensor:
@@ -90,6 +89,6 @@ class FrameStep(nn.Module):
         for i in range(frames):
             t = c.tau + i
             control, mean = self._context(pose[:, t - c.tau : t], style[:, t] if c.style_dim else None, prepared[:, i])
-            z, logdet, state = self.flow(pose[:, t] if mean is None else pose[:, t] - mean, control, state)
+            z, logdet, state = self.flow(pose[:, t] - mean, control, state)
             out.append(self.prior.log_prob(z) + logdet)
         return torch.stack(out, dim=1)
