@@ -6,7 +6,7 @@ import torch
 from moglow.errors import ConfigError
 from moglow.model.config import MoGlowConfig
 from moglow.model.control import assemble, centre_windows, window_blocks
-from moglow.model.dynamics import LinearDynamics, fit_least_squares, predict
+from moglow.model.dynamics import LinearDynamics, condition, fit_least_squares
 
 B, W, DM, DA, S, TAU, R = 2, 30, 4, 3, 2, 5, 4
 N = W - TAU - R
@@ -122,7 +122,11 @@ def _model(style_dim=S, conditioner="lstm", prior="gaussian", seed=0, given_dim=
     model.set_normalisation(
         speech.mean((0, 1)), speech.std((0, 1)) + 0.5, style.mean((0, 1)), style.abs().mean((0, 1)) + 0.5
     )
-    model.fit_dynamics(zip(motion, style if style_dim else [None] * len(motion)))
+    fit = [
+        _windows(seed=10 + k, style_dim=style_dim, given_dim=given_dim) for k in range(6 if cfg.speech_dynamics else 0)
+    ]
+    fit = [motion, speech, style] if not fit else [torch.cat(parts) for parts in zip(*fit)]  # more rows than columns
+    model.fit_dynamics(zip(fit[0], fit[1], fit[2] if style_dim else [None] * len(fit[0])))
     model.data_init(motion, speech, style)
     with torch.no_grad():  # move the zero-initialised coupling outputs off the identity
         for step in model.flow.steps:
@@ -158,10 +162,12 @@ def test_teacher_forcing_equals_stepwise_densities(conditioner):
     torch.testing.assert_close(torch.cat(stepwise, 1), ll, rtol=0, atol=1e-4)
 
 
-@pytest.mark.parametrize("given_dim,linear_dynamics", [(0, False), (3, False), (3, True)])
+@pytest.mark.parametrize("given_dim,linear_dynamics", [(0, False), (3, False), (3, True), (3, "speech")])
 def test_step_inverts_the_teacher_forced_path(given_dim, linear_dynamics):
     """step at temperature 0 gives the pose whose latent is 0, with the same next state."""
-    model = _model(given_dim=given_dim, linear_dynamics=linear_dynamics)
+    model = _model(
+        given_dim=given_dim, linear_dynamics=bool(linear_dynamics), speech_dynamics=linear_dynamics == "speech"
+    )
     motion, speech, style = _windows(seed=3, given_dim=given_dim)
     given, pose = model.split(motion)
     t = TAU + 4
@@ -170,9 +176,11 @@ def test_step_inverts_the_teacher_forced_path(given_dim, linear_dynamics):
     with torch.no_grad():
         state0 = model.begin(B, "cpu")
         x_t, state = model.step(past, window, style_t, state0, temperature=0.0, given_window=given_window)
-        mean = model.predicted(past, model._style(style_t))
+        mean, log_scale = model.dynamics_of(past, model._style(style_t), model._speech(window))
         z, _, state_fwd = model.flow(
-            (x_t - mean)[:, None], model.frame_control(past, window, style_t, given_window), state0
+            ((x_t - mean) * torch.exp(-torch.as_tensor(log_scale)))[:, None],
+            model.frame_control(past, window, style_t, given_window),
+            state0,
         )
     torch.testing.assert_close(z, torch.zeros_like(z), rtol=0, atol=1e-4)
     for (h, c), (h2, c2) in zip(state, state_fwd):
@@ -250,12 +258,12 @@ def test_least_squares_recovers_a_linear_process():
         x = torch.zeros(3000, 2)
         for t in range(2, 3000):
             x[t] = a2 @ x[t - 2] + a1 @ x[t - 1] + b_style @ style[t] + bias + 0.1 * torch.randn(2, generator=rng)
-        sequences.append((x, style))
+        sequences.append((x, style, None))
     weight, fitted_bias = fit_least_squares(sequences, tau=2, ridge=1e-6)
     torch.testing.assert_close(weight, torch.cat([a2, a1, b_style], dim=1), rtol=0, atol=0.02)
     torch.testing.assert_close(fitted_bias, bias, rtol=0, atol=0.01)
     with pytest.raises(ValueError, match="longer than tau"):
-        fit_least_squares([(x[:2], None)], tau=2)
+        fit_least_squares([(x[:2], None, None)], tau=2)
 
 
 def test_least_squares_recovers_a_style_modulated_process():
@@ -277,11 +285,11 @@ def test_least_squares_recovers_a_style_modulated_process():
             move = x[t - 2] - x[t - 1]
             x[t] = a2 @ x[t - 2] + a1 @ x[t - 1] + b_style @ style[t] + style[t] * (c_style @ move) + bias
             x[t] += 0.1 * torch.randn(2, generator=rng)
-        sequences.append((x, style))
+        sequences.append((x, style, None))
     weight, fitted_bias = fit_least_squares(sequences, tau=2, interaction=True)
     torch.testing.assert_close(weight, torch.cat([a2, a1, b_style, c_style], dim=1), rtol=0, atol=0.03)
     torch.testing.assert_close(fitted_bias, bias, rtol=0, atol=0.01)
-    x, style = sequences[0]
+    x, style, _ = sequences[0]
     past = x.unfold(0, 2, 1)[:-1].transpose(-1, -2)  # (T - 2, 2 frames, 2 channels)
     errors = {}
     for interaction in (True, False):
@@ -289,7 +297,7 @@ def test_least_squares_recovers_a_style_modulated_process():
         with torch.no_grad():
             dynamics.weight.copy_(fit_least_squares(sequences, tau=2, interaction=interaction)[0])
             dynamics.bias.copy_(fit_least_squares(sequences, tau=2, interaction=interaction)[1])
-            errors[interaction] = float(((predict(dynamics, past, style[2:]) - x[2:]) ** 2).mean())
+            errors[interaction] = float(((condition(dynamics, past, style[2:], None)[0] - x[2:]) ** 2).mean())
     assert errors[True] < 0.011 and errors[False] > 1.15 * errors[True]  # noise variance 0.01; C unexplained
 
 
@@ -315,7 +323,7 @@ def test_linear_dynamics_density_is_the_flow_of_the_residual():
             stepwise.append(model.prior.log_prob(z) + logdet)
     torch.testing.assert_close(torch.cat(stepwise, 1), ll, rtol=0, atol=1e-4)
     plain = _model(linear_dynamics=False)
-    assert plain.dynamics is None and plain.predicted(motion[:, :TAU], None) == 0.0
+    assert plain.dynamics is None and plain.dynamics_of(motion[:, :TAU], None, None) == (0.0, 0.0)
 
 
 def test_centred_speech_windows_ignore_a_constant_offset_per_band():
@@ -362,3 +370,82 @@ def test_speech_dropout_zeroes_whole_speech_frames():
     torch.testing.assert_close(frames[~zeroed], kept)
     with pytest.raises(ConfigError, match="speech_dropout"):
         MoGlowConfig(motion_dim=4, speech_dim=3, speech_dropout=-0.1)
+
+
+# --- speech-driven dynamics ----------------------------------------------------------------------
+
+from moglow.model.dynamics import DRIVE_DIM, fit_gate, sequence_drive, speech_drive  # noqa: E402
+
+
+def test_speech_drive_is_loudness_and_onset_strength_and_the_fit_sees_the_models_frames():
+    frames = torch.tensor([[0.0, 0.0], [1.0, 3.0], [0.0, 5.0], [2.0, 2.0]])  # t-2 .. t+1, 2 channels
+    torch.testing.assert_close(speech_drive(frames), torch.tensor([2.0, 2.5, 2.0, 4.0, 2.0, 2.0]))
+    speech = torch.randn(40, DA, generator=torch.Generator().manual_seed(0))
+    drive = sequence_drive(speech)
+    assert drive.shape == (40, DRIVE_DIM)
+    for t in range(2, 39):  # where frames t-2 .. t+1 exist, the fit's drive is the frames' drive
+        torch.testing.assert_close(drive[t], speech_drive(speech[t - 2 : t + 2]))
+    torch.testing.assert_close(drive[39], speech_drive(torch.cat([speech[37:], speech[-1:]])))  # end padded
+
+
+def test_least_squares_recovers_a_speech_driven_process_and_its_gate():
+    """x_t = A1 x_{t-1} + A2 x_{t-2} + E d_t + F d_t,0 (x_{t-1} - x_{t-2}) + exp(g . d_t) noise:
+    the prediction's drive and drive-movement columns and the gate g are recovered."""
+    rng = torch.Generator().manual_seed(0)
+    a1, a2 = torch.tensor([[1.2, 0.1], [-0.1, 1.1]]), torch.tensor([[-0.4, 0.0], [0.1, -0.3]])
+    e = 0.1 * torch.randn(2, DRIVE_DIM, generator=rng)
+    f = torch.tensor([[-0.3, 0.1], [0.05, -0.2]])  # how d_t,0 brakes the last movement
+    gate = torch.tensor([0.6, 0.0, 0.0, -0.4, 0.0, 0.3])
+    sequences = []
+    for _ in range(4):
+        drive = torch.randn(4000, DRIVE_DIM, generator=rng)
+        x = torch.zeros(4000, 2)
+        for t in range(2, 4000):
+            move = x[t - 1] - x[t - 2]
+            noise = 0.1 * torch.exp(gate @ drive[t]) * torch.randn(2, generator=rng)
+            x[t] = a2 @ x[t - 2] + a1 @ x[t - 1] + e @ drive[t] + drive[t, 0] * (f @ move) + noise
+        sequences.append((x, None, drive))
+    weight, bias = fit_least_squares(sequences, tau=2)
+    products = torch.zeros(2, DRIVE_DIM * 2)
+    products[:, :2] = f  # columns ordered drive channel by channel
+    torch.testing.assert_close(weight, torch.cat([a2, a1, e, products], dim=1), rtol=0, atol=0.03)
+    torch.testing.assert_close(fit_gate(sequences, 2, weight, bias), gate, rtol=0, atol=0.05)
+
+
+def test_speech_dynamics_density_against_brute_force():
+    """log p(x_t) = log N(z) + log |det dz/dx_t| (the Jacobian by autograd) where z is the flow
+    of (x_t - m_t) exp(-g . d_t), m_t = W [past, s, d, d (x) move] + b with d computed here
+    (the first frame of a window, whose recurrent state starts from zeros)."""
+    model = _model(linear_dynamics=True, speech_dynamics=True)
+    assert model.dynamics.gate.abs().sum() > 0 and model.dynamics.drive_std.ne(1).all()  # fitted
+    motion, speech, style = _windows(seed=2)
+    t = TAU
+    past, window = motion[:, t - TAU : t], speech[:, t - TAU : t + R + 1]
+    drive = (speech_drive(model._speech(window)[:, TAU - 2 : TAU + 2]) - model.dynamics.drive_mean) / (
+        model.dynamics.drive_std
+    )
+    move = past[:, -1] - past[:, -2]
+    inputs = torch.cat(
+        [past.flatten(1), model._style(style[:, t]), drive, (drive[:, :, None] * move[:, None]).flatten(1)], 1
+    )
+    mean = inputs @ model.dynamics.weight.T + model.dynamics.bias
+    scale = torch.exp(drive @ model.dynamics.gate)
+    cond = model.frame_control(past, window, style[:, t])
+
+    def latent(x_t, b):
+        return model.flow(((x_t - mean[b]) / scale[b])[None, None], cond[b : b + 1], model.begin(1))[0][0, 0]
+
+    with torch.no_grad():
+        ll = model.log_likelihood(motion[:, : t + R + 1], speech[:, : t + R + 1], style[:, : t + R + 1])[:, 0]
+    for b in range(B):
+        x_t = motion[b, t]
+        jacobian = torch.autograd.functional.jacobian(lambda x: latent(x, b), x_t)
+        expected = model.prior.log_prob(latent(x_t, b)[None, None])[0, 0] + torch.linalg.slogdet(jacobian)[1]
+        torch.testing.assert_close(ll[b], expected.detach(), rtol=0, atol=1e-4)
+
+
+def test_speech_dynamics_needs_linear_dynamics_and_the_frames_it_reads():
+    with pytest.raises(ConfigError, match="speech_dynamics.*linear_dynamics"):
+        MoGlowConfig(speech_dynamics=True)
+    with pytest.raises(ConfigError, match="tau >= 2 and lookahead >= 1"):
+        MoGlowConfig(linear_dynamics=True, speech_dynamics=True, lookahead=0)

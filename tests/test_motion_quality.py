@@ -46,7 +46,10 @@ def _initialised(corpus: Corpus, linear_dynamics: bool) -> MoGlow:
         np.asarray(norm["style"]["std"])[height],
     )
     train = [corpus.window(s, 0, s.length) for s in corpus.segments("train")]
-    model.fit_dynamics((torch.from_numpy(a["motion"]), torch.from_numpy(a["style"][:, height])) for a in train)
+    model.fit_dynamics(
+        (torch.from_numpy(a["motion"]), torch.from_numpy(a["speech"]), torch.from_numpy(a["style"][:, height]))
+        for a in train
+    )
     windows = [{k: torch.from_numpy(v[i : i + 95]) for k, v in a.items()} for a in train for i in range(0, 1300, 250)]
     model.data_init(
         torch.stack([w["motion"] for w in windows]),

@@ -448,12 +448,13 @@ def _random_model(
     layers: int = 2,
     scale: float = 0.2,
     given_dim: int = 0,
-    linear_dynamics: bool = False,
+    linear_dynamics: bool | str = False,
     prior: str = "gaussian",
     style_dim: int = 2,
 ):
     """A small MoGlow of 7 motion channels (the first `given_dim` given) with every parameter
-    moved by `scale` * N(0, 1) (larger makes MLPs diverge)."""
+    moved by `scale` * N(0, 1) (larger makes MLPs diverge); linear_dynamics "speech": with
+    speech_dynamics."""
     from moglow.model.moglow import MoGlow
 
     config = MoGlowConfig(
@@ -467,7 +468,8 @@ def _random_model(
         hidden=12,
         conditioner_layers=layers,
         conditioner=conditioner,
-        linear_dynamics=linear_dynamics,
+        linear_dynamics=bool(linear_dynamics),
+        speech_dynamics=linear_dynamics == "speech",
         prior=prior,
     )
     model = MoGlow(config, generator=1).eval()
@@ -481,6 +483,8 @@ def _random_model(
             torch.randn(style_dim, generator=generator),
             torch.rand(style_dim, generator=generator) + 0.5,
         )
+        if config.speech_dynamics:  # drive (x) movement products this large make the rollout diverge
+            model.dynamics.weight[:, -model.dynamics.drive_mean.numel() * (1 + config.pose_dim) :] *= 0.1
     return model
 
 
@@ -522,6 +526,8 @@ def _step_loop(model, speech, style, start, generator, given=None):
         ("lstm", 0.2, 3, True, "gaussian", 2),
         ("lstm", 0.2, 0, False, "student-t", 0),
         ("lstm", 0.2, 0, True, "gaussian", 0),
+        ("lstm", 0.2, 3, "speech", "gaussian", 2),
+        ("gru", 0.2, 0, "speech", "student-t", 0),
     ],
 )
 def test_rollout_equals_the_models_step_loop_per_sample(
@@ -555,7 +561,7 @@ def test_rollout_equals_the_models_step_loop_per_sample(
     assert not torch.allclose(got[0], got[1])
 
 
-@pytest.mark.parametrize("given_dim, linear_dynamics", [(0, False), (3, False), (0, True)])
+@pytest.mark.parametrize("given_dim, linear_dynamics", [(0, False), (3, False), (0, True), (3, "speech")])
 def test_fast_log_likelihood_equals_the_models_and_int8_stays_close(given_dim, linear_dynamics):
     from moglow.synthesis.frame_step import FrameStep
 
@@ -563,7 +569,7 @@ def test_fast_log_likelihood_equals_the_models_and_int8_stays_close(given_dim, l
     generator = torch.Generator().manual_seed(3)
     motion, speech, style = (torch.randn(2, 30, d, generator=generator) for d in (7, 4, 2))
     reference = model.log_likelihood(motion, speech, style)
-    torch.testing.assert_close(FrameStep(model).log_likelihood(motion, speech, style), reference, rtol=0, atol=1e-4)
+    torch.testing.assert_close(FrameStep(model).log_likelihood(motion, speech, style), reference, rtol=1e-6, atol=1e-4)
     int8 = FrameStep(model, quantize=True).log_likelihood(motion, speech, style)
     assert (int8 - reference).abs().mean() < 0.01 * reference.abs().mean()
     assert not torch.equal(int8, reference)

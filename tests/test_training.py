@@ -578,9 +578,9 @@ def test_under_autocast_the_linear_dynamics_and_likelihood_stay_float32():
     motion, speech = torch.randn(3, 12, 6), torch.randn(3, 12, 4)
     full = model.log_likelihood(motion, speech, None)
     past = motion.unfold(1, 2, 1).transpose(-1, -2)[:, :-1]
-    mean = model.predicted(past, None)
+    mean = model.dynamics_of(past, None, None)[0]
     with torch.autocast("cpu", dtype=torch.bfloat16):
-        assert torch.equal(model.predicted(past, None), mean)  # exact: float32 with autocast off
+        assert torch.equal(model.dynamics_of(past, None, None)[0], mean)  # exact: float32 with autocast off
         mixed = model.log_likelihood(motion, speech, None)
     assert mixed.dtype == torch.float32
     torch.testing.assert_close(mixed, full, rtol=0.02, atol=0.5)  # only the conditioners ran in bf16

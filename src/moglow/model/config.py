@@ -29,7 +29,10 @@ class MoGlowConfig:
     flow models the residual of a linear prediction of the pose from the tau past poses and the
     style (`moglow.model.dynamics`; for small corpora); dynamics_style_interaction: that
     prediction also takes the products of the style and the past movements (x_{t-k} - x_{t-1}),
-    so the style modulates the dynamics (docs/motion-quality.md, section 5).
+    so the style modulates the dynamics (docs/motion-quality.md, section 5); speech_dynamics:
+    the speech's loudness and onset strength at t-1, t, t+1 enter that prediction (with their
+    products with the last movement) and scale its residual, so the motion's timing follows the
+    speech (section 8; needs tau >= 2 and lookahead >= 1).
     speech_window_centred: each frame's standardised speech window (tau + r + 1 frames) enters the
     control minus its own mean per channel, so a constant per-band offset of the speech (another
     speaker, microphone or loudness) does not move the control off the training distribution.
@@ -55,6 +58,7 @@ class MoGlowConfig:
     student_t_dof: float = 5.0
     linear_dynamics: bool = False
     dynamics_style_interaction: bool = False
+    speech_dynamics: bool = False
     speech_window_centred: bool = False
 
     def __post_init__(self) -> None:
@@ -75,10 +79,17 @@ class MoGlowConfig:
         for name in ("data_dropout", "speech_dropout"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"model config field {name!r} = {getattr(self, name)}: use a value in [0, 1]")
-        if self.dynamics_style_interaction and not self.linear_dynamics:
+        for name in ("dynamics_style_interaction", "speech_dynamics"):
+            if getattr(self, name) and not self.linear_dynamics:
+                raise ConfigError(
+                    f"model config field {name!r} = True needs linear_dynamics = True "
+                    "(it is part of the linear prediction)"
+                )
+        if self.speech_dynamics and (self.tau < 2 or self.lookahead < 1):
             raise ConfigError(
-                "model config field 'dynamics_style_interaction' = True needs linear_dynamics = True "
-                "(the interaction is part of the linear prediction)"
+                f"model config field 'speech_dynamics' = True reads the speech of frames t-2 .. t+1 and the "
+                f"movement x_(t-1) - x_(t-2): it needs tau >= 2 and lookahead >= 1 (tau = {self.tau}, "
+                f"lookahead = {self.lookahead})"
             )
         if self.student_t_dof <= 0:
             raise ConfigError(f"model config field 'student_t_dof' = {self.student_t_dof}: must be > 0")

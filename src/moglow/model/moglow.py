@@ -13,7 +13,9 @@ With config.linear_dynamics, the flow models the residual x_t - m_t of a linear 
 m_t = W [x_{t-tau..t-1}, s_t] + b from the (never dropped-out) past poses and the standardised
 style (`moglow.model.dynamics`; fitted by `fit_dynamics` before training, then trained); with
 config.dynamics_style_interaction it also takes the products of the style and the past
-movements, so the style changes how the motion continues.
+movements, so the style changes how the motion continues; with config.speech_dynamics the
+speech's loudness and onsets enter the prediction and scale its residual (the flow models
+(x_t - m_t) exp(-g . d_t); `moglow.model.dynamics`).
 
 With config.speech_window_centred, each frame's standardised speech window enters the control
 minus its own mean per channel (`moglow.model.control.centre_windows`).
@@ -29,7 +31,7 @@ from torch import nn
 from moglow.flows import FlowStack, GaussianPrior, StudentTPrior, cached_weights, data_init
 from moglow.model.config import MoGlowConfig
 from moglow.model.control import Generators, assemble, centre_windows, drop_frames, window_blocks
-from moglow.model.dynamics import LinearDynamics, fit_least_squares, predict
+from moglow.model.dynamics import DRIVE_FRAMES, LinearDynamics, condition, fit_gate, fit_least_squares, sequence_drive
 
 
 class MoGlow(nn.Module):
@@ -53,7 +55,9 @@ class MoGlow(nn.Module):
         )
         self.prior = GaussianPrior(c.pose_dim) if c.prior == "gaussian" else StudentTPrior(c.pose_dim, c.student_t_dof)
         self.dynamics = (  # zero: no prediction until fit_dynamics
-            LinearDynamics(c.tau, c.pose_dim, c.style_dim, c.dynamics_style_interaction) if c.linear_dynamics else None
+            LinearDynamics(c.tau, c.pose_dim, c.style_dim, c.dynamics_style_interaction, c.speech_dynamics)
+            if c.linear_dynamics
+            else None
         )
         self.register_buffer("speech_mean", torch.zeros(c.speech_dim))
         self.register_buffer("speech_std", torch.ones(c.speech_dim))
@@ -107,37 +111,56 @@ class MoGlow(nn.Module):
         return self._control(motion, speech, style, dropout, generator)[0]
 
     def _control(self, motion, speech, style, dropout=False, generator=None):
-        """(controls (B, N, C), the linear prediction (B, N, P) or 0) of windows' target frames."""
+        """(controls (B, N, C), the dynamics' (prediction (B, N, P), log scale (B, N, 1)) or 0s)
+        of windows' target frames."""
         c = self.config
         given, pose = self.split(motion)
         style = self._style(style)
         past, windows, style_t = window_blocks(pose, self._external(speech, given), style, c.tau, c.lookahead)
+        dynamics = self.dynamics_of(past, style_t, windows)
         windows = self._centred(windows)
         if dropout:
             windows = drop_frames(windows, c.speech_dropout, generator)
         cond = assemble(past, windows, style_t, dropout=c.data_dropout if dropout else 0.0, generator=generator)
-        return cond, self.predicted(past, style_t)
+        return cond, dynamics
 
     def _centred(self, windows: torch.Tensor) -> torch.Tensor:
         """Standardised external windows (..., tau+r+1, A), their speech centred per window when
         config.speech_window_centred."""
         return centre_windows(windows, self.config.speech_dim) if self.config.speech_window_centred else windows
 
-    def predicted(self, past: torch.Tensor, style: torch.Tensor | None) -> torch.Tensor | float:
-        """The linear prediction m_t (..., P) of the next pose from past poses (..., tau, P) and
-        standardised style (..., S) (or None); 0 for a model without linear_dynamics."""
-        return predict(self.dynamics, past, style)
+    def dynamics_of(self, past, style, windows) -> tuple:
+        """(linear prediction m_t (..., P), log scale of the residual (..., 1)) of the next pose
+        from past poses (..., tau, P), standardised style (..., S) (or None) and standardised
+        external windows (..., tau+r+1, A) (not centred; None without speech_dynamics); (0, 0)
+        for a model without linear_dynamics, a log scale of 0 without speech_dynamics."""
+        tau = self.config.tau
+        frames = None if windows is None else windows[..., tau - 2 : tau - 2 + DRIVE_FRAMES, : self.config.speech_dim]
+        return condition(self.dynamics, past, style, frames)
 
     @torch.no_grad()
     def fit_dynamics(self, sequences, ridge: float = 1e-6) -> None:
-        """Least-squares fit of the linear prediction on sequences of (motion (T, Dm), raw style
-        (T, S) or None) features, e.g. the whole training split; no-op without linear_dynamics."""
+        """Least-squares fit of the linear prediction (and with speech_dynamics the drive's
+        standardisation and the gate) on sequences of (motion (T, Dm), raw speech (T, Da), raw
+        style (T, S) or None) features, e.g. the whole training split; no-op without
+        linear_dynamics."""
         if self.dynamics is None:
             return
-        pairs = [(self.split(m)[1], None if s is None else self._style(s)) for m, s in sequences]
-        weight, bias = fit_least_squares(pairs, self.config.tau, ridge, self.dynamics.interaction)
+        triples = []
+        for motion, speech, style in sequences:
+            drive = sequence_drive(self._speech(speech)) if self.dynamics.speech else None
+            triples.append((self.split(motion)[1], None if style is None else self._style(style), drive))
+        if self.dynamics.speech:
+            drives = torch.cat([d for _, _, d in triples])
+            self.dynamics.drive_mean.copy_(drives.mean(0))
+            self.dynamics.drive_std.copy_(drives.std(0).clamp_min(1e-6))
+            triples = [(p, s, (d - self.dynamics.drive_mean) / self.dynamics.drive_std) for p, s, d in triples]
+        tau, interaction = self.config.tau, self.dynamics.interaction
+        weight, bias = fit_least_squares(triples, tau, ridge, interaction)
         self.dynamics.weight.copy_(weight)
         self.dynamics.bias.copy_(bias)
+        if self.dynamics.speech:
+            self.dynamics.gate.copy_(fit_gate(triples, tau, weight, bias, interaction))
 
     def log_likelihood(
         self, motion, speech, style, dropout: bool = False, generator: Generators = None
@@ -145,18 +168,20 @@ class MoGlow(nn.Module):
         """log p(x_t | ...) in nats, (B, N), for frames t = tau .. W-r-1 (teacher forcing; the
         recurrent state starts from zeros at frame tau of each window)."""
         c = self.config
-        cond, mean = self._control(motion, speech, style, dropout, generator)
+        cond, (mean, log_scale) = self._control(motion, speech, style, dropout, generator)
         x = self.split(motion)[1][:, c.tau : c.tau + cond.shape[1]]
-        z, logdet, _ = self.flow(x - mean, cond)
-        return self.prior.log_prob(z.float()) + logdet.float()
+        z, logdet, _ = self.flow(_residual(x, mean, log_scale), cond)
+        return self.prior.log_prob(z.float()) + logdet.float() - c.pose_dim * _squeezed(log_scale)
 
     @torch.no_grad()
     def data_init(self, motion, speech, style) -> int:
         """Data-dependent ActNorm initialisation on a batch of windows (no data dropout);
         returns the number of ActNorms initialised (0 if all already were)."""
         c = self.config
-        cond, mean = self._control(motion, speech, style)
-        return data_init(self.flow, self.split(motion)[1][:, c.tau : c.tau + cond.shape[1]] - mean, cond)
+        cond, (mean, log_scale) = self._control(motion, speech, style)
+        return data_init(
+            self.flow, _residual(self.split(motion)[1][:, c.tau : c.tau + cond.shape[1]], mean, log_scale), cond
+        )
 
     def begin(self, batch_size: int, device: torch.device | str = "cpu") -> tuple:
         """The recurrent state before the first frame: zeros, one entry per flow step."""
@@ -193,12 +218,10 @@ class MoGlow(nn.Module):
         or the previous step; returns (x_t, new state). Draws one (B, Dm - g) noise tensor from
         `generator`. For loops over frames, run inside `sampling()`."""
         cond = self.frame_control(past, speech_window, style_t, given_window)
-        return self._step(cond, self.predicted(past, self._style(style_t)), state, generator, temperature)
-
-    def _step(self, cond, mean, state, generator, temperature):
+        mean, log_scale = self.dynamics_of(past, self._style(style_t), self._speech(speech_window))
         z = self.prior.sample((cond.shape[0], 1), generator, temperature, device=cond.device, dtype=cond.dtype)
         x, _, state = self.flow.reverse(z, cond, state)
-        return x[:, 0] + mean, state
+        return _unresidual(x[:, 0], mean, log_scale), state
 
     @contextmanager
     def sampling(self):
@@ -206,3 +229,18 @@ class MoGlow(nn.Module):
         (parameters must not change); use around frame-by-frame `step` calls."""
         with cached_weights(self.flow):
             yield self
+
+
+def _residual(x, mean, log_scale):
+    """What the flow models: (x - m) exp(-log scale) (x - 0 without dynamics)."""
+    return (x - mean) * torch.exp(-log_scale) if torch.is_tensor(log_scale) else x - mean
+
+
+def _unresidual(u, mean, log_scale):
+    """The pose of residual u: m + u exp(log scale), the inverse of `_residual`."""
+    return u * torch.exp(log_scale) + mean if torch.is_tensor(log_scale) else u + mean
+
+
+def _squeezed(log_scale):
+    """(..., 1) log scale as (...), or 0."""
+    return log_scale[..., 0] if torch.is_tensor(log_scale) else 0.0

@@ -96,7 +96,7 @@ class Rollout:
 
     @torch.inference_mode()
     def _frame(self, prepared_t: torch.Tensor, style_t: torch.Tensor, given_t: torch.Tensor) -> torch.Tensor:
-        """Frame t from its `FrameStep.prepare` row, raw style (S,) and given channels (g,):
+        """Frame t from its `FrameStep.prepare` rows, raw style (S,) and given channels (g,):
         x_t = [given_t, sampled pose], (B, Dm)."""
         batch = self.past.shape[0]
         pose, self.state = self.step(self.past, prepared_t, style_t.expand(batch, -1), self._noise(), self.state)
@@ -114,7 +114,7 @@ class Rollout:
         given_t = windows[:, c.tau, c.speech_dim :]  # each frame's own given channels, (ready, g)
         poses = []
         for block in range(0, ready, BLOCK_FRAMES):
-            prepared = self.step.prepare(windows[block : block + BLOCK_FRAMES])
+            prepared = zip(*self.step.prepare(windows[block : block + BLOCK_FRAMES]))
             poses += [self._frame(row, style[i], given_t[i]) for i, row in enumerate(prepared, start=block)]
         self._window = self._window[ready:]
         self.frames_done += ready

@@ -221,11 +221,11 @@ def _data_init(model: MoGlow, corpus: Corpus, train_windows, windows: int, style
 
 
 def _train_sequences(corpus: Corpus, style_columns: list[int]):
-    """(motion (T, Dm), style (T, S) or None) tensors of every training segment."""
+    """(motion (T, Dm), speech (T, Da), style (T, S) or None) tensors of every training segment."""
     for segment in corpus.segments("train"):
         arrays = corpus.window(segment, 0, segment.length)
         style = torch.from_numpy(arrays["style"][:, style_columns]) if style_columns else None
-        yield torch.from_numpy(arrays["motion"]), style
+        yield torch.from_numpy(arrays["motion"]), torch.from_numpy(arrays["speech"]), style
 
 
 def _check_fits(model_config: MoGlowConfig, out: Path, resume: bool) -> None:
