@@ -11,6 +11,7 @@ from conftest import ZEGGS_067, ZEGGS_9J
 
 from moglow.audio import SpeechFeatureConfig, load_wav, speech_features
 from moglow.model.config import MoGlowConfig
+from moglow.model.dynamics import loudness_levels, sequence_drive
 from moglow.model.moglow import MoGlow
 from moglow.motion.bvh import read_bvh
 from moglow.motion.pipeline import MotionPipeline, PipelineConfig
@@ -51,10 +52,16 @@ def fitted_pipeline(kind: str) -> MotionPipeline:
 
 
 def tiny_checkpoint(
-    kind: str = "upper", lookahead: int = 3, style: bool = True, seed: int = 0, root_control: bool = False
+    kind: str = "upper",
+    lookahead: int = 3,
+    style: bool = True,
+    seed: int = 0,
+    root_control: bool = False,
+    speech_dynamics: bool = False,
 ) -> Checkpoint:
     """A Checkpoint (not saved) of a tiny random model on a fitted pipeline; root_control: a
-    full-body model given its root motion (FB-C)."""
+    full-body model given its root motion (FB-C); speech_dynamics: linear dynamics driven by
+    the speech (centred speech windows, a random gate, the speech levels of the fitted clip)."""
     pipeline = fitted_pipeline(kind)
     speech = SpeechFeatureConfig()
     config = MoGlowConfig(
@@ -67,6 +74,9 @@ def tiny_checkpoint(
         num_steps=2,
         hidden=16,
         conditioner_layers=1,
+        linear_dynamics=speech_dynamics,
+        speech_dynamics=speech_dynamics,
+        speech_window_centred=speech_dynamics,
     )
     model = MoGlow(config, generator=seed)
     generator = torch.Generator().manual_seed(seed)
@@ -79,6 +89,13 @@ def tiny_checkpoint(
         model.set_normalisation(
             features.mean(0), features.std(0) + 1e-3, [0.0] * config.style_dim, [5.0] * config.style_dim
         )
+        if speech_dynamics:
+            standardised = model._speech(torch.from_numpy(features))
+            drive = sequence_drive(standardised)
+            model.dynamics.drive_mean.copy_(drive.mean(0))
+            model.dynamics.drive_std.copy_(drive.std(0))
+            model.dynamics.gate.copy_(0.3 * torch.randn(model.dynamics.gate.shape, generator=generator))
+            model.dynamics.levels.copy_(loudness_levels(standardised))
     names = STYLE if style else {"names": [], "channels": [], "percentiles": {}, "window_seconds": 4.0}
     return Checkpoint(
         model=model.eval(),

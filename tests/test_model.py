@@ -444,6 +444,22 @@ def test_speech_dynamics_density_against_brute_force():
         torch.testing.assert_close(ll[b], expected.detach(), rtol=0, atol=1e-4)
 
 
+def test_the_fit_records_the_speech_levels_and_the_shift_matches_a_recording_to_them():
+    model = _model(linear_dynamics=True, speech_dynamics=True)
+    fit = torch.cat([_windows(seed=10 + k)[1] for k in range(6)]).flatten(0, 1)  # the fit's speech, raw
+    loudness = model._speech(fit).mean(-1)
+    pause, speaking = model.dynamics.levels.tolist()
+    assert pause == pytest.approx(float(loudness.quantile(0.1)), abs=1e-5)
+    assert speaking == pytest.approx(float(loudness.quantile(0.9)), abs=1e-5)
+    assert model.level_shift(fit) == pytest.approx(0.0, abs=1e-5)
+    louder = fit + 0.3 * model.speech_std  # every standardised channel 0.3 up: the loudness too
+    assert model.level_shift(louder) == pytest.approx(-0.3, abs=1e-5)
+    reach = speaking - pause  # never more than the training speech's pauses-to-speaking range
+    assert model.level_shift(fit - 10 * reach * model.speech_std) == pytest.approx(reach, abs=1e-5)
+    assert model.level_shift(fit + 10 * reach * model.speech_std) == pytest.approx(-reach, abs=1e-5)
+    assert _model(linear_dynamics=True).level_shift(fit) == 0.0 == _model().level_shift(fit)
+
+
 def test_speech_dynamics_needs_linear_dynamics_and_the_frames_it_reads():
     with pytest.raises(ConfigError, match="speech_dynamics.*linear_dynamics"):
         MoGlowConfig(speech_dynamics=True)

@@ -166,3 +166,51 @@ def test_streaming_band_limited_audio_warns(synth):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         synth.stream(sample_rate=16000)
+
+
+# --- speech level: a model whose dynamics read the speech's loudness ------------------------
+
+
+@pytest.fixture(scope="module")
+def level_synth():
+    return Synthesizer(tiny_checkpoint("upper", lookahead=3, speech_dynamics=True))
+
+
+@pytest.mark.parametrize("gain", [0.2, 4.0])
+def test_the_same_speech_louder_or_quieter_moves_the_same(level_synth, gain):
+    samples, rate = speech_clip(seconds=2.6)
+    motion = level_synth.generate((samples, rate), samples=2, seed=4)
+    scaled = level_synth.generate((gain * samples, rate), samples=2, seed=4)
+    # a gain adds 2 log(gain) to every log-mel band: the shift takes it off the loudness
+    # (the onsets and the centred windows do not see it)
+    assert scaled.level_shift == pytest.approx(
+        motion.level_shift - 2 * np.log(gain) * unit_loudness(level_synth), abs=1e-4
+    )
+    np.testing.assert_allclose(scaled.motion, motion.motion, rtol=1e-4, atol=1e-4)  # float32 features
+    stream = level_synth.stream(samples=2, seed=4, sample_rate=rate)  # unmatched: the level shows
+    unmatched = np.concatenate(feed(stream, gain * samples, 800) + [stream.flush()], axis=1)
+    assert np.abs(unmatched - motion.motion).max() > 1e-2
+
+
+def unit_loudness(synth) -> float:
+    """The drive's loudness change (standardised units) of a 1-nat rise in every band."""
+    return float((1.0 / synth.model.speech_std).mean())
+
+
+def test_a_stream_given_the_level_shift_equals_offline(level_synth):
+    samples, rate = speech_clip(seconds=2.6)
+    offline = level_synth.generate((samples, rate), samples=2, seed=8)
+    assert offline.level_shift == level_synth.level_shift((samples, rate)) != 0.0
+    stream = level_synth.stream(samples=2, seed=8, sample_rate=rate, level_shift=offline.level_shift)
+    streamed = np.concatenate(feed(stream, samples, 800) + [stream.flush()], axis=1)
+    np.testing.assert_allclose(streamed, offline.motion, rtol=1e-4, atol=1e-4)
+
+
+def test_silence_is_raised_to_pauses_at_most_and_other_models_match_nothing(level_synth, synth):
+    pause, speaking = level_synth.model.dynamics.levels.tolist()
+    assert level_synth.level_shift((np.zeros(16000, np.float32), 16000)) == pytest.approx(speaking - pause)
+    samples, rate = speech_clip(seconds=2.6)
+    assert synth.level_shift((samples, rate)) == 0.0
+    assert synth.generate((samples, rate)).level_shift == 0.0
+    with pytest.raises(ConfigError, match="level_shift=nan: give a finite number"):
+        level_synth.stream(level_shift=float("nan"))

@@ -20,6 +20,9 @@ standardised on the training split) enters the prediction with its products with
 movement, d_t (x) (x_{t-1} - x_{t-2}) (D * P more columns), and sets the scale of the residual:
 the flow models u_t = (x_t - m_t) exp(-g . d_t), log-determinant -P g . d_t, with g fitted by
 least squares on the log residual energy, so the motion's innovations grow with loud speech.
+The drive's loudness is absolute, so a recording louder or quieter than the training speech
+would move the hands faster or slower; `levels` holds the training split's pause and speaking
+levels, and synthesis shifts the drive's loudness by `level_shift` of its own speech (section 8).
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from torch import nn
 
 DRIVE_FRAMES = 4  # speech frames t-2 .. t+1 that `speech_drive` reads
 DRIVE_DIM = 6  # loudness and onset strength of frames t-1, t, t+1
+LEVEL_QUANTILES = (0.1, 0.9)  # a recording's pause and speaking levels: quantiles of its frames' loudness
 
 
 def speech_drive(frames: torch.Tensor) -> torch.Tensor:
@@ -42,11 +46,19 @@ def speech_drive(frames: torch.Tensor) -> torch.Tensor:
     return torch.cat([loudness, onset], dim=-1)
 
 
+def loudness_levels(speech: torch.Tensor) -> torch.Tensor:
+    """(pause level, speaking level) (2,) of standardised speech (T, Da): the 10th and 90th
+    percentiles over frames of the loudness `speech_drive` reads (the mean over channels)."""
+    loudness = speech.mean(-1).float()
+    return torch.quantile(loudness, torch.tensor(LEVEL_QUANTILES, device=loudness.device))
+
+
 class LinearDynamics(nn.Linear):
     """The prediction's weights (P, tau*P + S [+ S*(tau-1)*P] [+ D + D*P]) and bias (P,), zero
     until fitted; `interaction`: whether the inputs hold the style-past products; `speech`:
-    whether the speech drive enters them and scales the residual (`gate` (D,), and the drive's
-    standardisation `drive_mean`, `drive_std` (D,))."""
+    whether the speech drive enters them and scales the residual (`gate` (D,), the drive's
+    standardisation `drive_mean`, `drive_std` (D,), and the training speech's `levels` (2,) from
+    `loudness_levels`)."""
 
     def __init__(self, tau: int, pose_dim: int, style_dim: int, interaction: bool = False, speech: bool = False):
         past = tau * pose_dim
@@ -60,6 +72,18 @@ class LinearDynamics(nn.Linear):
             self.gate = nn.Parameter(torch.zeros(DRIVE_DIM))
             self.register_buffer("drive_mean", torch.zeros(DRIVE_DIM))
             self.register_buffer("drive_std", torch.ones(DRIVE_DIM))
+            self.register_buffer("levels", torch.zeros(2))
+
+    def level_shift(self, speech: torch.Tensor) -> float:
+        """The loudness shift (standardised units) that brings standardised speech (T, Da) to the
+        training speech's speaking level: the difference of their 90th percentiles, at most the
+        training speech's range from pauses to speaking either way (silence is raised to the
+        level of pauses, never to speech); 0 without speech."""
+        if not self.speech:
+            return 0.0
+        pause, speaking = self.levels.tolist()
+        reach = speaking - pause
+        return min(reach, max(-reach, speaking - float(loudness_levels(speech)[1])))
 
     def drive(self, frames: torch.Tensor) -> torch.Tensor:
         """The standardised speech drive (..., D) of standardised speech frames (..., 4, Da)."""

@@ -31,7 +31,15 @@ from torch import nn
 from moglow.flows import FlowStack, GaussianPrior, StudentTPrior, cached_weights, data_init
 from moglow.model.config import MoGlowConfig
 from moglow.model.control import Generators, assemble, centre_windows, drop_frames, window_blocks
-from moglow.model.dynamics import DRIVE_FRAMES, LinearDynamics, condition, fit_gate, fit_least_squares, sequence_drive
+from moglow.model.dynamics import (
+    DRIVE_FRAMES,
+    LinearDynamics,
+    condition,
+    fit_gate,
+    fit_least_squares,
+    loudness_levels,
+    sequence_drive,
+)
 
 
 class MoGlow(nn.Module):
@@ -139,21 +147,31 @@ class MoGlow(nn.Module):
         return condition(self.dynamics, past, style, frames)
 
     @torch.no_grad()
+    def level_shift(self, speech: torch.Tensor) -> float:
+        """The speech drive's loudness shift for a whole recording's raw speech features (T, Da)
+        (`LinearDynamics.level_shift`): 0 without speech_dynamics."""
+        if self.dynamics is None or not self.dynamics.speech:
+            return 0.0
+        return self.dynamics.level_shift(self._speech(speech.to(self.speech_mean)))
+
+    @torch.no_grad()
     def fit_dynamics(self, sequences, ridge: float = 1e-6) -> None:
         """Least-squares fit of the linear prediction (and with speech_dynamics the drive's
-        standardisation and the gate) on sequences of (motion (T, Dm), raw speech (T, Da), raw
+        standardisation, the gate and the speech levels) on sequences of (motion (T, Dm), raw speech (T, Da), raw
         style (T, S) or None) features, e.g. the whole training split; no-op without
         linear_dynamics."""
         if self.dynamics is None:
             return
-        triples = []
+        triples, speeches = [], []
         for motion, speech, style in sequences:
-            drive = sequence_drive(self._speech(speech)) if self.dynamics.speech else None
+            speeches.append(self._speech(speech) if self.dynamics.speech else None)
+            drive = None if speeches[-1] is None else sequence_drive(speeches[-1])
             triples.append((self.split(motion)[1], None if style is None else self._style(style), drive))
         if self.dynamics.speech:
             drives = torch.cat([d for _, _, d in triples])
             self.dynamics.drive_mean.copy_(drives.mean(0))
             self.dynamics.drive_std.copy_(drives.std(0).clamp_min(1e-6))
+            self.dynamics.levels.copy_(loudness_levels(torch.cat(speeches)))
             triples = [(p, s, (d - self.dynamics.drive_mean) / self.dynamics.drive_std) for p, s, d in triples]
         tau, interaction = self.config.tau, self.dynamics.interaction
         weight, bias = fit_least_squares(triples, tau, ridge, interaction)

@@ -29,7 +29,7 @@ class FrameStep(nn.Module):
     training more.
 
     Interface used by `Rollout`: `config`, `prior`, `begin`, `prepare(external_windows
-    (n, tau+r+1, Da+g)) -> (projected (n, K, G), speech frames (n, 4, Da))` and the call
+    (n, tau+r+1, Da+g), level_shift) -> (projected (n, K, G), speech frames (n, 4, Da))` and the call
     `(past (B, tau, P), prepared_t (a row of each), style_t (B, S), z (B, P), state) -> (x_t
     (B, P), state)`, P = Dm - g sampled channels."""
 
@@ -58,14 +58,15 @@ class FrameStep(nn.Module):
         return self.flow.project(context, 0, projected), condition(self.dynamics, past, style, frames)
 
     @torch.inference_mode()
-    def prepare(self, external_windows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def prepare(self, external_windows: torch.Tensor, level_shift: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
         """(projected control (n, K, G), standardised speech frames t-2 .. t+1 (n, 4, Da) for the
-        dynamics) of n frames' windows (n, tau+r+1, Da + g) of raw speech followed by the given
-        standardised channels."""
+        dynamics, every channel shifted by `level_shift`, which shifts the drive's loudness and
+        leaves its onsets: `LinearDynamics.level_shift`) of n frames' windows (n, tau+r+1, Da + g)
+        of raw speech followed by the given standardised channels."""
         c = self.config
         da = c.speech_dim
         speech = (external_windows[..., :da] - self.speech_mean) / self.speech_std
-        frames = speech[:, c.tau - 2 : c.tau - 2 + DRIVE_FRAMES]
+        frames = speech[:, c.tau - 2 : c.tau - 2 + DRIVE_FRAMES] + level_shift
         if c.speech_window_centred:
             speech = centre_windows(speech, da)
         windows = torch.cat([speech, external_windows[..., da:]], dim=-1) if c.given_dim else speech

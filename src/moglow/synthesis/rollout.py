@@ -38,7 +38,8 @@ class Rollout:
     pose; generators: one per sample (the batch size); style(start, stop) -> (stop - start, S)
     raw style of frames [start, stop); given(start, stop) -> (stop - start, g) their given
     standardised channels (the FB-C root), or given is None (g = 0). Both raise a MoglowError
-    for frames they do not cover."""
+    for frames they do not cover. level_shift: the speech drive's loudness shift
+    (`FrameStep.prepare`; 0 leaves the speech as it is)."""
 
     def __init__(
         self,
@@ -48,6 +49,7 @@ class Rollout:
         style: Frames,
         given: Frames | None = None,
         temperature: float = 1.0,
+        level_shift: float = 0.0,
     ):
         config = self.config = step.config
         if (given is None) != (config.given_dim == 0):
@@ -57,6 +59,7 @@ class Rollout:
         self.step = step
         self.generators = list(generators)
         self.temperature = float(temperature)
+        self.level_shift = float(level_shift)
         self.style = style
         self.given = given
         start = initial_pose[config.given_dim :]
@@ -114,7 +117,7 @@ class Rollout:
         given_t = windows[:, c.tau, c.speech_dim :]  # each frame's own given channels, (ready, g)
         poses = []
         for block in range(0, ready, BLOCK_FRAMES):
-            prepared = zip(*self.step.prepare(windows[block : block + BLOCK_FRAMES]))
+            prepared = zip(*self.step.prepare(windows[block : block + BLOCK_FRAMES], self.level_shift))
             poses += [self._frame(row, style[i], given_t[i]) for i, row in enumerate(prepared, start=block)]
         self._window = self._window[ready:]
         self.frames_done += ready

@@ -40,6 +40,7 @@ class StreamingSynthesizer:
         style: Mapping[str, StyleValue] | None = None,
         root: str | Path | RootPath | None = None,
         sample_rate: int | None = None,
+        level_shift: float = 0.0,
     ):
         self.synthesizer = synthesizer
         self.sample_rate = int(synthesizer.speech_config.sample_rate if sample_rate is None else sample_rate)
@@ -50,7 +51,8 @@ class StreamingSynthesizer:
         warn_if_band_limited(self.sample_rate, synthesizer.speech_config, "streamed audio")
         self.features = StreamingSpeechFeatures(synthesizer.speech_config, self.sample_rate)
         self.root = synthesizer.root_path(root)
-        self.rollout = synthesizer.rollout(samples, seed, temperature, synthesizer.style_plan(style), self.root)
+        plan = synthesizer.style_plan(style)
+        self.rollout = synthesizer.rollout(samples, seed, temperature, plan, self.root, level_shift)
         self._poses: list[torch.Tensor] = []
         self._received = 0
         self.finished = False

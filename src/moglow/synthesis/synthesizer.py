@@ -47,14 +47,15 @@ Progress = Callable[[float], None]
 @dataclass(eq=False)
 class Generation:
     """The sampled features of one call: motion (N, T, Dm) standardised, speech (T, Da) raw,
-    style (T, S) in signal units, the given root path (FB-C) or None, and the speech's
-    duration in seconds."""
+    style (T, S) in signal units, the given root path (FB-C) or None, the speech's duration in
+    seconds, and the speech drive's loudness shift it was sampled with (`Synthesizer.level_shift`)."""
 
     motion: np.ndarray
     speech: np.ndarray
     style: np.ndarray
     root: RootPath | None
     seconds: float
+    level_shift: float = 0.0
 
 
 class Synthesizer:
@@ -185,17 +186,40 @@ class Synthesizer:
 
         return frames
 
-    def rollout(self, samples: int, seed: int, temperature: float, plan: StylePlan, root: RootPath | None) -> Rollout:
+    def level_shift(self, speech: Speech | np.ndarray) -> float:
+        """The speech drive's loudness shift that brings a whole recording (as in
+        `speech_features`, or its raw features (T, Da) as a 2-D float array) to the training
+        speech's speaking level (`moglow.model.dynamics.LinearDynamics.level_shift`; 0 for a
+        model without speech_dynamics). Offline synthesis applies it by itself; a stream, whose
+        level is not known until it ends, takes it as an argument."""
+        if not self.matches_level:
+            return 0.0
+        features = speech if isinstance(speech, np.ndarray) and speech.ndim == 2 else None
+        if features is None:
+            features = np.concatenate(list(self.speech_blocks(speech)[2]))
+        return self.model.level_shift(torch.from_numpy(features))
+
+    @property
+    def matches_level(self) -> bool:
+        """Whether the model's dynamics read the speech's loudness, so that synthesis matches
+        the speech's level to the training speech's."""
+        return not self.baseline and self.model.dynamics is not None and self.model.dynamics.speech
+
+    def rollout(
+        self, samples: int, seed: int, temperature: float, plan: StylePlan, root: RootPath | None, level_shift=0.0
+    ) -> Rollout:
         """A frame loop for `samples` sequences, sample i with noise from a generator seeded
-        with seed + i."""
+        with seed + i; level_shift: the speech drive's loudness shift (`level_shift`)."""
         self.rollout_checks(samples, temperature)
+        if not isinstance(level_shift, numbers.Real) or not math.isfinite(level_shift):
+            raise ConfigError(f"level_shift={level_shift!r}: give a finite number (0 leaves the speech's level)")
         generators = [torch.Generator().manual_seed(int(seed) + i) for i in range(int(samples))]
 
         def style(start: int, stop: int) -> torch.Tensor:
             return torch.from_numpy(plan.frames(start, stop)).to(self.device)
 
         given = None if root is None else self.root_features(root)
-        return Rollout(self.frame_step, self.initial_pose, generators, style, given, temperature)
+        return Rollout(self.frame_step, self.initial_pose, generators, style, given, temperature, level_shift)
 
     @staticmethod
     def rollout_checks(samples: int, temperature: float) -> None:
@@ -262,7 +286,11 @@ class Synthesizer:
             features = np.concatenate(list(blocks))
             poses = self._baseline_poses(features, samples, seed, temperature)
             return Generation(poses, features, style_values, path, seconds)
-        rollout = self.rollout(samples, seed, temperature, plan, path)
+        level_shift = 0.0
+        if self.matches_level:  # the whole speech's level sets the shift
+            blocks = list(blocks)
+            level_shift = self.level_shift(np.concatenate(blocks))
+        rollout = self.rollout(samples, seed, temperature, plan, path, level_shift)
         piece = max(1, round(self.fps)) if progress else None  # frames between progress calls
         features, poses = [], []
         with progress_bar(frames, seconds, samples) as bar:
@@ -277,7 +305,8 @@ class Synthesizer:
             poses.append(rollout.flush())
             bar.update(len(poses[-1]))
         poses = torch.cat(poses)
-        return Generation(poses.transpose(0, 1).cpu().numpy(), np.concatenate(features), style_values, path, seconds)
+        motion = poses.transpose(0, 1).cpu().numpy()
+        return Generation(motion, np.concatenate(features), style_values, path, seconds, level_shift)
 
     def speech_blocks(self, speech: Speech) -> tuple[int, float, Iterator[np.ndarray]]:
         """(frames T, seconds, feature blocks (k, Da) totalling T frames): a long speech file
@@ -383,6 +412,7 @@ class Synthesizer:
             "samples": samples,
             "seed": seed,
             "temperature": temperature,
+            "level_shift": generation.level_shift,
             "style": {name: _describe(value) for name, value in (style or {}).items()},
             "style_defaults": {name: "50%" for name in self.style_names if name not in (style or {})},
             "style_values": {
@@ -410,9 +440,13 @@ class Synthesizer:
         style: Mapping[str, StyleValue] | None = None,
         root: str | Path | RootPath | None = None,
         sample_rate: int | None = None,
+        level_shift: float = 0.0,
     ):
         """A `StreamingSynthesizer` fed audio chunks at `sample_rate` Hz (default: the
-        checkpoint's); the same seed gives the same motion as `synthesize`."""
+        checkpoint's); the same seed gives the same motion as `synthesize`, for a model with
+        speech_dynamics when given the level_shift that `synthesize` applied (`level_shift` of
+        the whole recording; a stream's level is not known before it ends, and 0 leaves it as
+        it is)."""
         if self.baseline:
             raise ConfigError(
                 f"the checkpoint {self.source} is the {self.checkpoint.kind} baseline, which predicts a "
@@ -420,7 +454,7 @@ class Synthesizer:
             )
         from moglow.synthesis.streaming import StreamingSynthesizer
 
-        return StreamingSynthesizer(self, samples, seed, temperature, style, root, sample_rate)
+        return StreamingSynthesizer(self, samples, seed, temperature, style, root, sample_rate, level_shift)
 
 
 def _torch_device(device: str | torch.device) -> torch.device:
