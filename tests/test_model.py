@@ -389,8 +389,9 @@ def test_speech_drive_is_loudness_and_onset_strength_and_the_fit_sees_the_models
 
 
 def test_least_squares_recovers_a_speech_driven_process_and_its_gate():
-    """x_t = A1 x_{t-1} + A2 x_{t-2} + E d_t + F d_t,0 (x_{t-1} - x_{t-2}) + exp(g . d_t) noise:
-    the prediction's drive and drive-movement columns and the gate g are recovered."""
+    """x_t = A1 x_{t-1} + A2 x_{t-2} + E d_t + F d_t,0 (x_{t-1} - x_{t-2}) + exp(g . d_t + h s_t)
+    noise, s_t a piecewise constant style: the prediction's drive and drive-movement columns
+    (and a style column of 0) and the gate [g, h] (style_scale; g alone without) are recovered."""
     rng = torch.Generator().manual_seed(0)
     a1, a2 = torch.tensor([[1.2, 0.1], [-0.1, 1.1]]), torch.tensor([[-0.4, 0.0], [0.1, -0.3]])
     e = 0.1 * torch.randn(2, DRIVE_DIM, generator=rng)
@@ -399,24 +400,34 @@ def test_least_squares_recovers_a_speech_driven_process_and_its_gate():
     sequences = []
     for _ in range(4):
         drive = torch.randn(4000, DRIVE_DIM, generator=rng)
+        style = torch.randn(20, 1, generator=rng).repeat_interleave(200, dim=0)  # (4000, 1)
         x = torch.zeros(4000, 2)
         for t in range(2, 4000):
             move = x[t - 1] - x[t - 2]
-            noise = 0.1 * torch.exp(gate @ drive[t]) * torch.randn(2, generator=rng)
+            noise = 0.1 * torch.exp(gate @ drive[t] + 0.5 * style[t, 0]) * torch.randn(2, generator=rng)
             x[t] = a2 @ x[t - 2] + a1 @ x[t - 1] + e @ drive[t] + drive[t, 0] * (f @ move) + noise
-        sequences.append((x, None, drive))
+        sequences.append((x, style, drive))
     weight, bias = fit_least_squares(sequences, tau=2)
     products = torch.zeros(2, DRIVE_DIM * 2)
     products[:, :2] = f  # columns ordered drive channel by channel
-    torch.testing.assert_close(weight, torch.cat([a2, a1, e, products], dim=1), rtol=0, atol=0.03)
-    torch.testing.assert_close(fit_gate(sequences, 2, weight, bias), gate, rtol=0, atol=0.05)
+    expected = torch.cat([a2, a1, torch.zeros(2, 1), e, products], dim=1)
+    torch.testing.assert_close(weight, expected, rtol=0, atol=0.03)
+    torch.testing.assert_close(
+        fit_gate(sequences, 2, weight, bias, style_scale=True),
+        torch.cat([gate, torch.tensor([0.5])]),
+        rtol=0,
+        atol=0.05,
+    )
+    torch.testing.assert_close(fit_gate(sequences, 2, weight, bias), gate, rtol=0, atol=0.05)  # the drive alone
 
 
-def test_speech_dynamics_density_against_brute_force():
+@pytest.mark.parametrize("style_scale", [False, True])
+def test_speech_dynamics_density_against_brute_force(style_scale):
     """log p(x_t) = log N(z) + log |det dz/dx_t| (the Jacobian by autograd) where z is the flow
-    of (x_t - m_t) exp(-g . d_t), m_t = W [past, s, d, d (x) move] + b with d computed here
-    (the first frame of a window, whose recurrent state starts from zeros)."""
-    model = _model(linear_dynamics=True, speech_dynamics=True)
+    of (x_t - m_t) exp(-g . d_t) (style_scale: exp(-g . [d_t, s_t])), m_t = W [past, s, d,
+    d (x) move] + b with d computed here (the first frame of a window, whose recurrent state
+    starts from zeros)."""
+    model = _model(linear_dynamics=True, speech_dynamics=True, dynamics_style_scale=style_scale)
     assert model.dynamics.gate.abs().sum() > 0 and model.dynamics.drive_std.ne(1).all()  # fitted
     motion, speech, style = _windows(seed=2)
     t = TAU
@@ -425,11 +436,12 @@ def test_speech_dynamics_density_against_brute_force():
         model.dynamics.drive_std
     )
     move = past[:, -1] - past[:, -2]
-    inputs = torch.cat(
-        [past.flatten(1), model._style(style[:, t]), drive, (drive[:, :, None] * move[:, None]).flatten(1)], 1
-    )
+    s_t = model._style(style[:, t])
+    inputs = torch.cat([past.flatten(1), s_t, drive, (drive[:, :, None] * move[:, None]).flatten(1)], 1)
     mean = inputs @ model.dynamics.weight.T + model.dynamics.bias
-    scale = torch.exp(drive @ model.dynamics.gate)
+    scaled_by = torch.cat([drive, s_t], 1) if style_scale else drive
+    assert model.dynamics.gate.shape == (scaled_by.shape[1],) and model.dynamics.gate[DRIVE_DIM:].ne(0).all()
+    scale = torch.exp(scaled_by @ model.dynamics.gate)
     cond = model.frame_control(past, window, style[:, t])
 
     def latent(x_t, b):
@@ -463,5 +475,7 @@ def test_the_fit_records_the_speech_levels_and_the_shift_matches_a_recording_to_
 def test_speech_dynamics_needs_linear_dynamics_and_the_frames_it_reads():
     with pytest.raises(ConfigError, match="speech_dynamics.*linear_dynamics"):
         MoGlowConfig(speech_dynamics=True)
+    with pytest.raises(ConfigError, match="dynamics_style_scale.*speech_dynamics"):
+        MoGlowConfig(linear_dynamics=True, dynamics_style_scale=True)
     with pytest.raises(ConfigError, match="tau >= 2 and lookahead >= 1"):
         MoGlowConfig(linear_dynamics=True, speech_dynamics=True, lookahead=0)

@@ -691,3 +691,15 @@ def test_interaction_styles_choose_the_runs_with_style_modulated_dynamics():
         assert replace(config, style=style).model_config(45, 27, len(style)).dynamics_style_interaction is expected
     paper = replace(preset_config("paper"), style=("symmetry",), interaction_styles=("symmetry",))
     assert not paper.model_config(45, 27, 1).dynamics_style_interaction  # no linear dynamics: no interaction
+
+
+def test_scale_styles_choose_the_runs_whose_style_scales_the_residual():
+    from dataclasses import replace
+
+    config = preset_config("cpu-small")
+    assert config.scale_styles == ("speed",) and config.moglow.speech_dynamics
+    for style, expected in ((("speed",), True), (("height",), False), ((), False)):
+        assert replace(config, style=style).model_config(45, 27, len(style)).dynamics_style_scale is expected
+    assert apply_overrides(config, ["scale_styles=height,speed"]).scale_styles == ("height", "speed")
+    plain = apply_overrides(replace(config, style=("speed",)), ["speech_dynamics=false"])
+    assert not plain.model_config(45, 27, 1).dynamics_style_scale  # no speech drive: no scale gate

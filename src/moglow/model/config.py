@@ -32,7 +32,8 @@ class MoGlowConfig:
     so the style modulates the dynamics (docs/motion-quality.md, section 5); speech_dynamics:
     the speech's loudness and onset strength at t-1, t, t+1 enter that prediction (with their
     products with the last movement) and scale its residual, so the motion's timing follows the
-    speech (section 8; needs tau >= 2 and lookahead >= 1).
+    speech (section 8; needs tau >= 2 and lookahead >= 1); dynamics_style_scale: the style scales
+    that residual too (section 8: a speed request scales the motion's innovations).
     speech_window_centred: each frame's standardised speech window (tau + r + 1 frames) enters the
     control minus its own mean per channel, so a constant per-band offset of the speech (another
     speaker, microphone or loudness) does not move the control off the training distribution.
@@ -59,6 +60,7 @@ class MoGlowConfig:
     linear_dynamics: bool = False
     dynamics_style_interaction: bool = False
     speech_dynamics: bool = False
+    dynamics_style_scale: bool = False
     speech_window_centred: bool = False
 
     def __post_init__(self) -> None:
@@ -85,6 +87,11 @@ class MoGlowConfig:
                     f"model config field {name!r} = True needs linear_dynamics = True "
                     "(it is part of the linear prediction)"
                 )
+        if self.dynamics_style_scale and not self.speech_dynamics:
+            raise ConfigError(
+                "model config field 'dynamics_style_scale' = True needs speech_dynamics = True "
+                "(the style joins the speech drive's scale of the residual)"
+            )
         if self.speech_dynamics and (self.tau < 2 or self.lookahead < 1):
             raise ConfigError(
                 f"model config field 'speech_dynamics' = True reads the speech of frames t-2 .. t+1 and the "

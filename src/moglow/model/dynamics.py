@@ -20,6 +20,8 @@ standardised on the training split) enters the prediction with its products with
 movement, d_t (x) (x_{t-1} - x_{t-2}) (D * P more columns), and sets the scale of the residual:
 the flow models u_t = (x_t - m_t) exp(-g . d_t), log-determinant -P g . d_t, with g fitted by
 least squares on the log residual energy, so the motion's innovations grow with loud speech.
+With `style_scale` the scale reads the style too, exp(g . [d_t, s_t]): a style of more movement
+(speed) scales the innovations, which an offset in the prediction cannot.
 The drive's loudness is absolute, so a recording louder or quieter than the training speech
 would move the hands faster or slower; `levels` holds the training split's pause and speaking
 levels, and synthesis shifts the drive's loudness by `level_shift` of its own speech (section 8).
@@ -56,20 +58,28 @@ def loudness_levels(speech: torch.Tensor) -> torch.Tensor:
 class LinearDynamics(nn.Linear):
     """The prediction's weights (P, tau*P + S [+ S*(tau-1)*P] [+ D + D*P]) and bias (P,), zero
     until fitted; `interaction`: whether the inputs hold the style-past products; `speech`:
-    whether the speech drive enters them and scales the residual (`gate` (D,), the drive's
-    standardisation `drive_mean`, `drive_std` (D,), and the training speech's `levels` (2,) from
-    `loudness_levels`)."""
+    whether the speech drive enters them and scales the residual (`gate` (D,), or (D + S,) over
+    [drive, style] with `style_scale`, the drive's standardisation `drive_mean`, `drive_std`
+    (D,), and the training speech's `levels` (2,) from `loudness_levels`)."""
 
-    def __init__(self, tau: int, pose_dim: int, style_dim: int, interaction: bool = False, speech: bool = False):
+    def __init__(
+        self,
+        tau: int,
+        pose_dim: int,
+        style_dim: int,
+        interaction: bool = False,
+        speech: bool = False,
+        style_scale: bool = False,
+    ):
         past = tau * pose_dim
         moves = (tau - 1) * pose_dim
         drive = DRIVE_DIM * (1 + pose_dim) if speech else 0
         super().__init__(past + style_dim + (style_dim * moves if interaction else 0) + drive, pose_dim)
-        self.interaction, self.speech = interaction, speech
+        self.interaction, self.speech, self.style_scale = interaction, speech, style_scale
         nn.init.zeros_(self.weight)
         nn.init.zeros_(self.bias)
         if speech:
-            self.gate = nn.Parameter(torch.zeros(DRIVE_DIM))
+            self.gate = nn.Parameter(torch.zeros(DRIVE_DIM + (style_dim if style_scale else 0)))
             self.register_buffer("drive_mean", torch.zeros(DRIVE_DIM))
             self.register_buffer("drive_std", torch.ones(DRIVE_DIM))
             self.register_buffer("levels", torch.zeros(2))
@@ -154,8 +164,18 @@ def condition(
         dtype = dynamics.weight.dtype
         drive = dynamics.drive(frames) if dynamics.speech else None
         inputs = regressors(past.flatten(-2).to(dtype), style, past.shape[-2], dynamics.interaction, drive)
-        log_scale = (drive @ dynamics.gate)[..., None] if dynamics.speech else 0.0
+        scaled_by = gated(drive, style if dynamics.style_scale else None) if dynamics.speech else None
+        log_scale = (scaled_by @ dynamics.gate)[..., None] if dynamics.speech else 0.0
         return dynamics(inputs), log_scale
+
+
+def gated(drive: torch.Tensor, style: torch.Tensor | None) -> torch.Tensor:
+    """What the residual's log scale reads (..., D + S): the standardised speech drive (..., D)
+    and the standardised style (..., S) (None or S = 0: the drive alone)."""
+    if style is None or not style.shape[-1]:
+        return drive
+    lead = torch.broadcast_shapes(drive.shape[:-1], style.shape[:-1])
+    return torch.cat([drive.expand(*lead, -1), style.to(drive.dtype).expand(*lead, -1)], dim=-1)
 
 
 Sequence3 = tuple[torch.Tensor, torch.Tensor | None, torch.Tensor | None]
@@ -173,7 +193,7 @@ def fit_least_squares(
     consecutive poses are nearly collinear, and a ridge of 1e-3 already damps the fitted dynamics
     into slow, jittery motion), solved in float64."""
     xtx = xty = None
-    for x, y, _ in _rows(sequences, tau, interaction):
+    for x, y, *_ in _rows(sequences, tau, interaction):
         xtx = x.T @ x if xtx is None else xtx + x.T @ x
         xty = x.T @ y if xty is None else xty + x.T @ y
     if xtx is None:
@@ -186,16 +206,22 @@ def fit_least_squares(
 
 
 def fit_gate(
-    sequences: Sequence[Sequence3], tau: int, weight: torch.Tensor, bias: torch.Tensor, interaction: bool = False
+    sequences: Sequence[Sequence3],
+    tau: int,
+    weight: torch.Tensor,
+    bias: torch.Tensor,
+    interaction: bool = False,
+    style_scale: bool = False,
 ) -> torch.Tensor:
-    """The residual scale's gate (D,): half the least-squares slopes of the log of each frame's
-    mean squared residual of the prediction (weight, bias) on the standardised speech drive and a
-    constant (which ActNorm absorbs), over sequences as in `fit_least_squares`, each with its
-    drive (the log of a variance is twice the log scale)."""
+    """The residual scale's gate (D,) (with style_scale (D + S,)): half the least-squares slopes
+    of the log of each frame's mean squared residual of the prediction (weight, bias) on the
+    standardised speech drive (and the standardised style: `gated`) and a constant (which ActNorm
+    absorbs), over sequences as in `fit_least_squares`, each with its drive (the log of a variance
+    is twice the log scale)."""
     ata = aty = None
-    for x, y, drive in _rows(sequences, tau, interaction):
+    for x, y, drive, style in _rows(sequences, tau, interaction):
         log_energy = torch.log(((y - x[:, :-1] @ weight.double().T - bias.double()) ** 2).mean(1, keepdim=True) + 1e-12)
-        a = torch.cat([drive, torch.ones(len(x), 1, dtype=x.dtype)], dim=1)
+        a = torch.cat([gated(drive, style if style_scale else None), torch.ones(len(x), 1, dtype=x.dtype)], dim=1)
         ata = a.T @ a if ata is None else ata + a.T @ a
         aty = a.T @ log_energy if aty is None else aty + a.T @ log_energy
     if ata is None:
@@ -205,10 +231,11 @@ def fit_gate(
 
 def _rows(sequences: Sequence[Sequence3], tau: int, interaction: bool):
     """Per sequence longer than tau, in float64: (inputs and a column of ones (N, columns + 1),
-    targets (N, P), the drive of the predicted frames (N, D) or None)."""
+    targets (N, P), the drive and the style of the predicted frames (N, D) and (N, S), each or None)."""
     for pose, style, drive in sequences:
         if len(pose) <= tau:
             continue
         style, drive = (None if v is None else v.double() for v in (style, drive))
         x, y = lagged_inputs(pose.double(), style, tau, interaction, drive)
-        yield torch.cat([x, torch.ones(len(x), 1, dtype=x.dtype)], dim=1), y, None if drive is None else drive[tau:]
+        later = [None if v is None else v[tau:] for v in (drive, style)]
+        yield torch.cat([x, torch.ones(len(x), 1, dtype=x.dtype)], dim=1), y, *later

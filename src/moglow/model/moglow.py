@@ -15,7 +15,7 @@ style (`moglow.model.dynamics`; fitted by `fit_dynamics` before training, then t
 config.dynamics_style_interaction it also takes the products of the style and the past
 movements, so the style changes how the motion continues; with config.speech_dynamics the
 speech's loudness and onsets enter the prediction and scale its residual (the flow models
-(x_t - m_t) exp(-g . d_t); `moglow.model.dynamics`).
+(x_t - m_t) exp(-g . d_t), with config.dynamics_style_scale exp(-g . [d_t, s_t]); `moglow.model.dynamics`).
 
 With config.speech_window_centred, each frame's standardised speech window enters the control
 minus its own mean per channel (`moglow.model.control.centre_windows`).
@@ -63,7 +63,9 @@ class MoGlow(nn.Module):
         )
         self.prior = GaussianPrior(c.pose_dim) if c.prior == "gaussian" else StudentTPrior(c.pose_dim, c.student_t_dof)
         self.dynamics = (  # zero: no prediction until fit_dynamics
-            LinearDynamics(c.tau, c.pose_dim, c.style_dim, c.dynamics_style_interaction, c.speech_dynamics)
+            LinearDynamics(
+                c.tau, c.pose_dim, c.style_dim, c.dynamics_style_interaction, c.speech_dynamics, c.dynamics_style_scale
+            )
             if c.linear_dynamics
             else None
         )
@@ -178,7 +180,7 @@ class MoGlow(nn.Module):
         self.dynamics.weight.copy_(weight)
         self.dynamics.bias.copy_(bias)
         if self.dynamics.speech:
-            self.dynamics.gate.copy_(fit_gate(triples, tau, weight, bias, interaction))
+            self.dynamics.gate.copy_(fit_gate(triples, tau, weight, bias, interaction, self.dynamics.style_scale))
 
     def log_likelihood(
         self, motion, speech, style, dropout: bool = False, generator: Generators = None

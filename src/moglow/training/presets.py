@@ -41,9 +41,11 @@ class TrainConfig:
 
     Model: `moglow`, a MoGlowConfig without feature sizes (num_steps K, hidden H, conditioner_layers,
     conditioner, linear, prior, student_t_dof, tau, lookahead r, data_dropout p, speech_dropout,
-    linear_dynamics, dynamics_style_interaction, speech_window_centred; see there), its fields set by flat keys
-    (`--set hidden=512`, `from_dict`); interaction_styles: style channels whose runs (with
-    linear_dynamics) set dynamics_style_interaction, e.g. symmetry (docs/motion-quality.md);
+    linear_dynamics, dynamics_style_interaction, speech_dynamics, dynamics_style_scale,
+    speech_window_centred; see there), its fields set by flat keys (`--set hidden=512`,
+    `from_dict`); interaction_styles: style channels whose runs (with linear_dynamics) set
+    dynamics_style_interaction, e.g. symmetry (docs/motion-quality.md); scale_styles: style
+    channels whose runs (with speech_dynamics) set dynamics_style_scale, e.g. speed (section 8);
     root_control: on a full-body corpus, take the root motion as an input instead of sampling
     it (the paper's FB-C; synthesis then follows a given path). Optimisation:
     batch_size windows of window_frames frames, max_steps, micro_batch windows per forward/backward
@@ -81,6 +83,7 @@ class TrainConfig:
     root_control: bool = False
     moglow: MoGlowConfig = field(default_factory=MoGlowConfig)
     interaction_styles: tuple[str, ...] = ()
+    scale_styles: tuple[str, ...] = ()
     batch_size: int = 60
     micro_batch: int = 0
     window_frames: int = 95
@@ -221,6 +224,8 @@ class TrainConfig:
         moglow = self.moglow
         if moglow.linear_dynamics and any(name in self.interaction_styles for name in self.style):
             moglow = replace(moglow, dynamics_style_interaction=True)
+        if moglow.speech_dynamics and any(name in self.scale_styles for name in self.style):
+            moglow = replace(moglow, dynamics_style_scale=True)
         return moglow.sized(motion_dim, speech_dim, style_dim, root_dim if self.root_control else 0)
 
     def baseline_config(self, motion_dim: int, speech_dim: int):
@@ -263,6 +268,7 @@ class TrainConfig:
                 **d,
                 "style": tuple(d.get("style", ())),
                 "interaction_styles": tuple(d.get("interaction_styles", ())),
+                "scale_styles": tuple(d.get("scale_styles", ())),
                 **({"iqr_styles": tuple(d["iqr_styles"])} if "iqr_styles" in d else {}),
                 "moglow": MoGlowConfig.from_dict(model, source=f"{source}: moglow"),
             }
@@ -299,7 +305,9 @@ PRESETS: dict[str, TrainConfig] = {
         linear_dynamics=True,
         speech_dropout=0.5,  # the small-corpus recipe: docs/motion-quality.md
         speech_window_centred=True,  # ... section 5: speech of other speakers
+        speech_dynamics=True,  # ... section 8: the speech's loudness drives the dynamics (the hands follow it)
         interaction_styles=("symmetry",),
+        scale_styles=("speed",),  # ... section 8: a speed request scales the innovations
         select_by="motion",
         motion_samples=3,  # ... section 7: three 20 s samples per level make the IQR verdict steady enough
         lr=5e-4,
