@@ -466,6 +466,9 @@ def test_the_fit_records_the_speech_levels_and_the_shift_matches_a_recording_to_
     assert model.level_shift(fit) == pytest.approx(0.0, abs=1e-5)
     louder = fit + 0.3 * model.speech_std  # every standardised channel 0.3 up: the loudness too
     assert model.level_shift(louder) == pytest.approx(-0.3, abs=1e-5)
+    assert model.level_shift(fit - 0.3 * model.speech_std) == pytest.approx(0.3, abs=1e-5)  # quieter: raised
+    all_pause = (model.speech_mean + pause * model.speech_std).expand_as(fit)  # every frame at the training pauses
+    assert model.level_shift(all_pause) == pytest.approx(0.0, abs=1e-5)  # pauses are not raised to speech
     reach = speaking - pause  # never more than the training speech's pauses-to-speaking range
     assert model.level_shift(fit - 10 * reach * model.speech_std) == pytest.approx(reach, abs=1e-5)
     assert model.level_shift(fit + 10 * reach * model.speech_std) == pytest.approx(-reach, abs=1e-5)
@@ -477,5 +480,8 @@ def test_speech_dynamics_needs_linear_dynamics_and_the_frames_it_reads():
         MoGlowConfig(speech_dynamics=True)
     with pytest.raises(ConfigError, match="dynamics_style_scale.*speech_dynamics"):
         MoGlowConfig(linear_dynamics=True, dynamics_style_scale=True)
-    with pytest.raises(ConfigError, match="tau >= 2 and lookahead >= 1"):
-        MoGlowConfig(linear_dynamics=True, speech_dynamics=True, lookahead=0)
+    with pytest.raises(ConfigError, match="dynamics_style_scale.*a style.*style_dim = 0"):
+        MoGlowConfig(motion_dim=9, speech_dim=4, linear_dynamics=True, speech_dynamics=True, dynamics_style_scale=True)
+    for short in ({"lookahead": 0}, {"tau": 1}):
+        with pytest.raises(ConfigError, match="tau >= 2 and lookahead >= 1"):
+            MoGlowConfig(linear_dynamics=True, speech_dynamics=True, **short)

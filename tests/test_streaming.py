@@ -7,6 +7,7 @@ import warnings
 import numpy as np
 import pytest
 import soundfile as sf
+import torch
 from conftest import SPEECH
 from synthesis_checkpoints import speech_clip, tiny_checkpoint
 
@@ -208,7 +209,12 @@ def test_a_stream_given_the_level_shift_equals_offline(level_synth):
 
 def test_silence_is_raised_to_pauses_at_most_and_other_models_match_nothing(level_synth, synth):
     pause, speaking = level_synth.model.dynamics.levels.tolist()
-    assert level_synth.level_shift((np.zeros(16000, np.float32), 16000)) == pytest.approx(speaking - pause)
+    assert speaking > pause  # the levels survive the checkpoint file
+    silence = (np.zeros(16000, np.float32), 16000)
+    features = torch.from_numpy(np.concatenate(list(level_synth.speech_blocks(silence)[2])))
+    floor = level_synth.model._speech(features).mean(-1).max().item()  # silence's loudness
+    shift = level_synth.level_shift(silence)
+    assert 0 <= shift and floor + shift <= pause + 1e-5  # raised to the pauses at most (here: at them), not to speech
     samples, rate = speech_clip(seconds=2.6)
     assert synth.level_shift((samples, rate)) == 0.0
     assert synth.generate((samples, rate)).level_shift == 0.0

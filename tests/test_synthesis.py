@@ -454,7 +454,7 @@ def _random_model(
 ):
     """A small MoGlow of 7 motion channels (the first `given_dim` given) with every parameter
     moved by `scale` * N(0, 1) (larger makes MLPs diverge); linear_dynamics "speech": with
-    speech_dynamics."""
+    speech_dynamics, "speech-style": with the style in the residual's scale too."""
     from moglow.model.moglow import MoGlow
 
     config = MoGlowConfig(
@@ -469,7 +469,8 @@ def _random_model(
         conditioner_layers=layers,
         conditioner=conditioner,
         linear_dynamics=bool(linear_dynamics),
-        speech_dynamics=linear_dynamics == "speech",
+        speech_dynamics=linear_dynamics in ("speech", "speech-style"),
+        dynamics_style_scale=linear_dynamics == "speech-style",
         prior=prior,
     )
     model = MoGlow(config, generator=1).eval()
@@ -528,6 +529,7 @@ def _step_loop(model, speech, style, start, generator, given=None):
         ("lstm", 0.2, 0, True, "gaussian", 0),
         ("lstm", 0.2, 3, "speech", "gaussian", 2),
         ("gru", 0.2, 0, "speech", "student-t", 0),
+        ("lstm", 0.2, 3, "speech-style", "gaussian", 2),
     ],
 )
 def test_rollout_equals_the_models_step_loop_per_sample(
@@ -561,7 +563,9 @@ def test_rollout_equals_the_models_step_loop_per_sample(
     assert not torch.allclose(got[0], got[1])
 
 
-@pytest.mark.parametrize("given_dim, linear_dynamics", [(0, False), (3, False), (0, True), (3, "speech")])
+@pytest.mark.parametrize(
+    "given_dim, linear_dynamics", [(0, False), (3, False), (0, True), (3, "speech"), (3, "speech-style")]
+)
 def test_fast_log_likelihood_equals_the_models_and_int8_stays_close(given_dim, linear_dynamics):
     from moglow.synthesis.frame_step import FrameStep
 

@@ -85,12 +85,12 @@ class MoGlowConfig:
             if getattr(self, name) and not self.linear_dynamics:
                 raise ConfigError(
                     f"model config field {name!r} = True needs linear_dynamics = True "
-                    "(it is part of the linear prediction)"
+                    f"(it is part of the linear prediction; without linear dynamics, set {name}=false too)"
                 )
-        if self.dynamics_style_scale and not self.speech_dynamics:
+        if self.dynamics_style_scale and (not self.speech_dynamics or (sized and not self.style_dim)):
             raise ConfigError(
-                "model config field 'dynamics_style_scale' = True needs speech_dynamics = True "
-                "(the style joins the speech drive's scale of the residual)"
+                "model config field 'dynamics_style_scale' = True needs speech_dynamics = True and a style "
+                f"(the style joins the speech drive's scale of the residual; style_dim = {self.style_dim})"
             )
         if self.speech_dynamics and (self.tau < 2 or self.lookahead < 1):
             raise ConfigError(

@@ -87,13 +87,18 @@ class LinearDynamics(nn.Linear):
     def level_shift(self, speech: torch.Tensor) -> float:
         """The loudness shift (standardised units) that brings standardised speech (T, Da) to the
         training speech's speaking level: the difference of their 90th percentiles, at most the
-        training speech's range from pauses to speaking either way (silence is raised to the
-        level of pauses, never to speech); 0 without speech."""
+        training speech's range from pauses to speaking either way; upwards also at most the
+        recording's own range (90th - 10th percentile) or as far as brings its pauses to the
+        training pauses, whichever is more: silence, or a recording mostly silent, is raised to
+        the training pauses at most, never to speech. 0 without speech."""
         if not self.speech:
             return 0.0
         pause, speaking = self.levels.tolist()
-        reach = speaking - pause
-        return min(reach, max(-reach, speaking - float(loudness_levels(speech)[1])))
+        own_pause, own_speaking = loudness_levels(speech).tolist()
+        shift = max(pause - speaking, speaking - own_speaking)
+        if shift <= 0:
+            return shift
+        return min(shift, speaking - pause, max(own_speaking - own_pause, pause - own_pause))
 
     def drive(self, frames: torch.Tensor) -> torch.Tensor:
         """The standardised speech drive (..., D) of standardised speech frames (..., 4, Da)."""
@@ -153,7 +158,7 @@ def sequence_drive(speech: torch.Tensor) -> torch.Tensor:
 def condition(
     dynamics: LinearDynamics | None, past: torch.Tensor, style: torch.Tensor | None, frames: torch.Tensor | None
 ) -> tuple[torch.Tensor | float, torch.Tensor | float]:
-    """(m_t (..., P), log scale (..., 1)) of `dynamics` from past poses (..., tau, P),
+    """(m_t (..., P), log scale (..., 1), broadcasting against m_t) of `dynamics` from past poses (..., tau, P),
     standardised style (..., S) (or None) and standardised speech frames t-2 .. t+1 (..., 4, Da)
     (used with speech); (0, 0) without dynamics, a log scale of 0 without speech. Runs in the
     weights' precision with autocast off: the flow models the residual, so m_t must be as exact

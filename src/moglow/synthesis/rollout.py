@@ -98,7 +98,7 @@ class Rollout:
         return draws[0] if len(draws) == 1 else torch.cat(draws)
 
     @torch.inference_mode()
-    def _frame(self, prepared_t: torch.Tensor, style_t: torch.Tensor, given_t: torch.Tensor) -> torch.Tensor:
+    def _frame(self, prepared_t: tuple, style_t: torch.Tensor, given_t: torch.Tensor) -> torch.Tensor:
         """Frame t from its `FrameStep.prepare` rows, raw style (S,) and given channels (g,):
         x_t = [given_t, sampled pose], (B, Dm)."""
         batch = self.past.shape[0]
@@ -136,10 +136,12 @@ def sample(
     seeds: Sequence[int],
     given: torch.Tensor | None = None,
     temperature: float = 1.0,
+    level_shift: float = 0.0,
 ) -> torch.Tensor:
     """Motion features (B, T, Dm) for whole sequences: raw speech (T, Da), raw style (T, S),
     the given standardised channels (T, g) (FB-C) or None; sample i with noise from a CPU
-    torch.Generator seeded with seeds[i]."""
+    torch.Generator seeded with seeds[i]; level_shift: the speech drive's loudness shift
+    (`MoGlow.level_shift(speech)` samples as offline synthesis does)."""
     generators = [torch.Generator().manual_seed(int(s)) for s in seeds]
     rollout = Rollout(
         step,
@@ -148,5 +150,6 @@ def sample(
         lambda a, b: style[a:b],
         None if given is None else (lambda a, b: given[a:b]),
         temperature,
+        level_shift,
     )
     return torch.cat([rollout.push(speech), rollout.flush()]).transpose(0, 1)

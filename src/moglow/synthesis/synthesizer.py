@@ -186,18 +186,15 @@ class Synthesizer:
 
         return frames
 
-    def level_shift(self, speech: Speech | np.ndarray) -> float:
+    def level_shift(self, speech: Speech) -> float:
         """The speech drive's loudness shift that brings a whole recording (as in
-        `speech_features`, or its raw features (T, Da) as a 2-D float array) to the training
-        speech's speaking level (`moglow.model.dynamics.LinearDynamics.level_shift`; 0 for a
-        model without speech_dynamics). Offline synthesis applies it by itself; a stream, whose
-        level is not known until it ends, takes it as an argument."""
+        `speech_features`) to the training speech's speaking level
+        (`moglow.model.dynamics.LinearDynamics.level_shift`; 0 for a model without
+        speech_dynamics). Offline synthesis applies it by itself; a stream, whose level is not
+        known until it ends, takes it as an argument."""
         if not self.matches_level:
             return 0.0
-        features = speech if isinstance(speech, np.ndarray) and speech.ndim == 2 else None
-        if features is None:
-            features = np.concatenate(list(self.speech_blocks(speech)[2]))
-        return self.model.level_shift(torch.from_numpy(features))
+        return self.model.level_shift(torch.from_numpy(np.concatenate(list(self.speech_blocks(speech)[2]))))
 
     @property
     def matches_level(self) -> bool:
@@ -289,7 +286,7 @@ class Synthesizer:
         level_shift = 0.0
         if self.matches_level:  # the whole speech's level sets the shift
             blocks = list(blocks)
-            level_shift = self.level_shift(np.concatenate(blocks))
+            level_shift = self.model.level_shift(torch.from_numpy(np.concatenate(blocks)))
         rollout = self.rollout(samples, seed, temperature, plan, path, level_shift)
         piece = max(1, round(self.fps)) if progress else None  # frames between progress calls
         features, poses = [], []

@@ -203,7 +203,7 @@ class RunMonitor(pl.Callback):
         raw speech (T, Da), style (T, S), the true motion (T, Dm) (an FB-C model's root)."""
         given = model.split(truth)[0] if model.config.given_dim else None
         start = torch.from_numpy(start_pose(self.pipeline)).to(speech.device)
-        return sample(FrameStep(model), speech, style, start, [seed], given)[0]
+        return sample(FrameStep(model), speech, style, start, [seed], given, level_shift=model.level_shift(speech))[0]
 
 
 def dev_sample_seed(seed: int, k: int) -> int:

@@ -105,12 +105,12 @@ class MotionCheck:
         from moglow.evaluation.kinematics import kinematic_ratios, kinematic_stats
         from moglow.evaluation.style_accuracy import channel_accuracy, level_stats, realised_style
 
-        step = FrameStep(model)
+        step, level_shift = FrameStep(model), model.level_shift(self.speech)  # the speech's level, as synthesis
         start = torch.from_numpy(start_pose(self.pipeline)).to(self.speech)
         motions, realised = [], {}
         for name, level, style in self.requests():
             curve = torch.from_numpy(style).expand(len(self.speech), -1)
-            features = sample(step, self.speech, curve, start, self.seeds)
+            features = sample(step, self.speech, curve, start, self.seeds, level_shift=level_shift)
             takes = [self.pipeline.inverse(f.numpy()) for f in features]
             motions += takes
             if name is not None:
