@@ -703,3 +703,15 @@ def test_scale_styles_choose_the_runs_whose_style_scales_the_residual():
     assert apply_overrides(config, ["scale_styles=height,speed"]).scale_styles == ("height", "speed")
     plain = apply_overrides(replace(config, style=("speed",)), ["speech_dynamics=false"])
     assert not plain.model_config(45, 27, 1).dynamics_style_scale  # no speech drive: no scale gate
+
+
+def test_no_speech_dynamics_styles_leave_the_speech_out_of_those_runs_dynamics():
+    from dataclasses import replace
+
+    config = preset_config("cpu-small")
+    assert config.no_speech_dynamics_styles == ("radius",)
+    for style, expected in ((("radius",), False), (("height",), True), ((), True), (("radius", "speed"), False)):
+        model = replace(config, style=style).model_config(45, 27, len(style))
+        assert model.speech_dynamics is expected and model.linear_dynamics
+        assert not model.dynamics_style_scale or expected  # no speech drive: no scale gate either
+    assert apply_overrides(config, ["no_speech_dynamics_styles="]).no_speech_dynamics_styles == ()

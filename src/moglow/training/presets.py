@@ -46,6 +46,8 @@ class TrainConfig:
     `from_dict`); interaction_styles: style channels whose runs (with linear_dynamics) set
     dynamics_style_interaction, e.g. symmetry (docs/motion-quality.md); scale_styles: style
     channels whose runs (with speech_dynamics) set dynamics_style_scale, e.g. speed (section 8);
+    no_speech_dynamics_styles: style channels whose runs turn speech_dynamics off, e.g. radius
+    (section 8: the speech drive widens the realised radius past the Figure 4 criterion);
     root_control: on a full-body corpus, take the root motion as an input instead of sampling
     it (the paper's FB-C; synthesis then follows a given path). Optimisation:
     batch_size windows of window_frames frames, max_steps, micro_batch windows per forward/backward
@@ -84,6 +86,7 @@ class TrainConfig:
     moglow: MoGlowConfig = field(default_factory=MoGlowConfig)
     interaction_styles: tuple[str, ...] = ()
     scale_styles: tuple[str, ...] = ()
+    no_speech_dynamics_styles: tuple[str, ...] = ()
     batch_size: int = 60
     micro_batch: int = 0
     window_frames: int = 95
@@ -224,6 +227,8 @@ class TrainConfig:
         moglow = self.moglow
         if moglow.linear_dynamics and any(name in self.interaction_styles for name in self.style):
             moglow = replace(moglow, dynamics_style_interaction=True)
+        if any(name in self.no_speech_dynamics_styles for name in self.style):
+            moglow = replace(moglow, speech_dynamics=False)
         if moglow.speech_dynamics and any(name in self.scale_styles for name in self.style):
             moglow = replace(moglow, dynamics_style_scale=True)
         return moglow.sized(motion_dim, speech_dim, style_dim, root_dim if self.root_control else 0)
@@ -269,6 +274,7 @@ class TrainConfig:
                 "style": tuple(d.get("style", ())),
                 "interaction_styles": tuple(d.get("interaction_styles", ())),
                 "scale_styles": tuple(d.get("scale_styles", ())),
+                "no_speech_dynamics_styles": tuple(d.get("no_speech_dynamics_styles", ())),
                 **({"iqr_styles": tuple(d["iqr_styles"])} if "iqr_styles" in d else {}),
                 "moglow": MoGlowConfig.from_dict(model, source=f"{source}: moglow"),
             }
@@ -308,6 +314,7 @@ PRESETS: dict[str, TrainConfig] = {
         speech_dynamics=True,  # ... section 8: the speech's loudness drives the dynamics (the hands follow it)
         interaction_styles=("symmetry",),
         scale_styles=("speed",),  # ... section 8: a speed request scales the innovations
+        no_speech_dynamics_styles=("radius",),  # ... section 8: the speech drive widens the realised radius
         select_by="motion",
         motion_samples=3,  # ... section 7: three 20 s samples per level make the IQR verdict steady enough
         lr=5e-4,
