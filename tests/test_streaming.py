@@ -214,7 +214,8 @@ def test_silence_is_raised_to_pauses_at_most_and_other_models_match_nothing(leve
     features = torch.from_numpy(np.concatenate(list(level_synth.speech_blocks(silence)[2])))
     floor = level_synth.model._speech(features).mean(-1).max().item()  # silence's loudness
     shift = level_synth.level_shift(silence)
-    assert 0 <= shift and floor + shift <= pause + 1e-5  # raised to the pauses at most (here: at them), not to speech
+    assert shift == pytest.approx(min(speaking - pause, max(0.0, pause - floor)), abs=1e-5)  # to the pauses at most
+    assert floor + shift <= pause + 1e-5  # not to speech
     samples, rate = speech_clip(seconds=2.6)
     assert synth.level_shift((samples, rate)) == 0.0
     assert synth.generate((samples, rate)).level_shift == 0.0

@@ -169,9 +169,9 @@ def condition(
         dtype = dynamics.weight.dtype
         drive = dynamics.drive(frames) if dynamics.speech else None
         inputs = regressors(past.flatten(-2).to(dtype), style, past.shape[-2], dynamics.interaction, drive)
-        scaled_by = gated(drive, style if dynamics.style_scale else None) if dynamics.speech else None
-        log_scale = (scaled_by @ dynamics.gate)[..., None] if dynamics.speech else 0.0
-        return dynamics(inputs), log_scale
+        if not dynamics.speech:
+            return dynamics(inputs), 0.0
+        return dynamics(inputs), (gated(drive, style if dynamics.style_scale else None) @ dynamics.gate)[..., None]
 
 
 def gated(drive: torch.Tensor, style: torch.Tensor | None) -> torch.Tensor:

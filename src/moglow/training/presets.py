@@ -271,11 +271,7 @@ class TrainConfig:
         return cls(
             **{
                 **d,
-                "style": tuple(d.get("style", ())),
-                "interaction_styles": tuple(d.get("interaction_styles", ())),
-                "scale_styles": tuple(d.get("scale_styles", ())),
-                "no_speech_dynamics_styles": tuple(d.get("no_speech_dynamics_styles", ())),
-                **({"iqr_styles": tuple(d["iqr_styles"])} if "iqr_styles" in d else {}),
+                **{f.name: tuple(d[f.name]) for f in fields(cls) if f.type.startswith("tuple") and f.name in d},
                 "moglow": MoGlowConfig.from_dict(model, source=f"{source}: moglow"),
             }
         )
