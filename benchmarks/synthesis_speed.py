@@ -6,7 +6,7 @@
 For the `preferred` and `cpu-small` presets (randomly initialised weights of the preset's
 size: speed does not depend on their values) it samples `--frames` frames frame by frame at
 batch 1 and 8 with 1 and 2 threads, through the synthesis rollout
-(`moglow.synthesis.rollout.Rollout` over `moglow.synthesis.frame_step.FrameStep`, on
+(`moglow.synthesis.rollout.Rollout` over `MoGlow.step` through its frame flow, on
 `moglow.flows.FrameFlow`) in float32 and int8 (dynamic quantisation), and through a loop of
 `MoGlow.step` (the model's own step, on its FlowStack) for reference, and streaming at batch 1 with audio in
 chunks of one frame (each frame's speech inputs then cost a product of their own). A frame
@@ -32,7 +32,6 @@ from moglow.audio import SpeechFeatureConfig
 from moglow.data.corpus import Corpus
 from moglow.model.moglow import MoGlow
 from moglow.synthesis.checkpoint import load_checkpoint
-from moglow.synthesis.frame_step import FrameStep
 from moglow.synthesis.rollout import Rollout
 from moglow.synthesis.speech_stream import StreamingSpeechFeatures
 from moglow.training.presets import PRESETS
@@ -48,53 +47,43 @@ def preset_model(preset: str) -> MoGlow:
     return MoGlow(config, generator=0).eval()
 
 
-def time_fast(sampler: FrameStep, batch: int, frames: int, warmup: int = 5) -> float:
+def time_fast(model: MoGlow, frame_flow, batch: int, frames: int, warmup: int = 5) -> float:
     """Seconds per frame step of the offline frame loop (speech inputs prepared in one block)."""
-    speech = torch.randn(warmup + frames + sampler.config.lookahead, SPEECH_DIM)
+    speech = torch.randn(warmup + frames + model.config.lookahead, SPEECH_DIM)
     style = torch.zeros(len(speech), STYLE_DIM)
     generators = [torch.Generator().manual_seed(i) for i in range(batch)]
-    rollout = Rollout(sampler, torch.zeros(MOTION_DIM), generators, lambda a, b: style[a:b])
-    rollout.push(speech[: warmup + sampler.config.lookahead])
-    start = time.perf_counter()
-    rollout.push(speech[warmup + sampler.config.lookahead :])
-    return (time.perf_counter() - start) / frames
+    rollout = Rollout(model, frame_flow, torch.zeros(MOTION_DIM), generators, lambda a, b: style[a:b])
+    rollout.push(speech[: warmup + model.config.lookahead])
+    with model.sampling():
+        start = time.perf_counter()
+        rollout.push(speech[warmup + model.config.lookahead :])
+        return (time.perf_counter() - start) / frames
 
 
-def time_stream(sampler: FrameStep, frames: int, warmup: int = 5) -> float:
+def time_stream(model: MoGlow, frame_flow, frames: int, warmup: int = 5) -> float:
     """Seconds per frame when streaming audio in chunks of one frame (800 samples at 16 kHz):
     incremental speech features, then one frame's speech inputs and step."""
     config = SpeechFeatureConfig()
     hop = int(config.hop_length)
     audio = 0.1 * torch.randn(
-        (warmup + frames + sampler.config.lookahead + 2) * hop, generator=torch.Generator().manual_seed(0)
+        (warmup + frames + model.config.lookahead + 2) * hop, generator=torch.Generator().manual_seed(0)
     )
     audio = audio.numpy()
     features = StreamingSpeechFeatures(config, config.sample_rate)
     rollout = Rollout(
-        sampler, torch.zeros(MOTION_DIM), [torch.Generator().manual_seed(0)], lambda a, b: torch.zeros(b - a, STYLE_DIM)
+        model,
+        frame_flow,
+        torch.zeros(MOTION_DIM),
+        [torch.Generator().manual_seed(0)],
+        lambda a, b: torch.zeros(b - a, STYLE_DIM),
     )
     chunks = [audio[i : i + hop] for i in range(0, len(audio), hop)]
-    for chunk in chunks[: warmup + sampler.config.lookahead + 2]:
+    for chunk in chunks[: warmup + model.config.lookahead + 2]:
         rollout.push(torch.from_numpy(features.push(chunk)))
     start, done = time.perf_counter(), rollout.frames_done
-    for chunk in chunks[warmup + sampler.config.lookahead + 2 :]:
+    for chunk in chunks[warmup + model.config.lookahead + 2 :]:
         rollout.push(torch.from_numpy(features.push(chunk)))
     return (time.perf_counter() - start) / (rollout.frames_done - done)
-
-
-def time_model(model: MoGlow, batch: int, frames: int, warmup: int = 2) -> float:
-    """Seconds per frame step of a loop of MoGlow.step (one speech window for every frame)."""
-    c = model.config
-    window = torch.randn(batch, c.speech_window, SPEECH_DIM, generator=torch.Generator().manual_seed(0))
-    style, past = torch.zeros(batch, STYLE_DIM), torch.zeros(batch, c.tau, MOTION_DIM)
-    generator, state = torch.Generator().manual_seed(0), model.begin(batch)
-    with torch.no_grad(), model.sampling():
-        for t in range(warmup + frames):
-            if t == warmup:
-                start = time.perf_counter()
-            x, state = model.step(past, window, style, state, generator)
-            past = torch.cat([past[:, 1:], x[:, None]], dim=1)
-    return (time.perf_counter() - start) / frames
 
 
 def speed_table(presets: list[str], threads: list[int], frames: int, repeats: int = 1) -> None:
@@ -110,14 +99,19 @@ def speed_table(presets: list[str], threads: list[int], frames: int, repeats: in
     for preset in presets:
         model = preset_model(preset)
         lookahead = model.config.lookahead / FPS
-        samplers = {"float32": FrameStep(model), "int8": FrameStep(model, quantize=True)}
+        samplers = {"float32": model.frame_flow(), "int8": model.frame_flow("int8")}
+        reference = model.frame_flow("reference")
         for n in threads:
             torch.set_num_threads(n)
             for batch in (1, 8):
-                timings = {name: best(time_fast, s, batch, frames) for name, s in samplers.items()}
-                timings["float32, MoGlow.step loop"] = best(time_model, model, batch, max(10, frames // 5))
+                timings = {name: best(time_fast, model, s, batch, frames) for name, s in samplers.items()}
+                timings["float32, reference (StackFrames)"] = best(
+                    time_fast, model, reference, batch, max(10, frames // 5)
+                )
                 if batch == 1:
-                    timings.update({f"{name}, streaming": best(time_stream, s, frames) for name, s in samplers.items()})
+                    timings.update(
+                        {f"{name}, streaming": best(time_stream, model, s, frames) for name, s in samplers.items()}
+                    )
                 for name, seconds in timings.items():
                     latency = f"{1000 * (lookahead + audio_latency + seconds):.0f}" if "streaming" in name else ""
                     print(
@@ -145,14 +139,14 @@ def likelihood_table(checkpoint_path: str, corpus_dir: str, window: int) -> list
     if not windows:
         return [f"(no test windows of {window} frames in {corpus_dir})"]
     model = checkpoint.model
-    samplers = {"float32": FrameStep(model), "int8": FrameStep(model, quantize=True)}
+    samplers = {"float32": model.frame_flow(), "int8": model.frame_flow("int8")}
     per_frame = {name: [] for name in ["MoGlow.log_likelihood", *samplers]}
     with torch.inference_mode():
         for w in windows:
             style = w["style"][..., columns]
             per_frame["MoGlow.log_likelihood"].append(model.log_likelihood(w["motion"], w["speech"], style))
             for name, sampler in samplers.items():
-                per_frame[name].append(sampler.log_likelihood(w["motion"], w["speech"], style))
+                per_frame[name].append(model.log_likelihood(w["motion"], w["speech"], style, frames=sampler))
     ll = {name: torch.cat(v, dim=1) for name, v in per_frame.items()}
     gap = ll["int8"] - ll["float32"]
     frames = ll["float32"].numel()

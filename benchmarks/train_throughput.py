@@ -44,8 +44,9 @@ def run_one(args) -> dict:
     from moglow.data.windows import WindowDataset
     from moglow.model.moglow import MoGlow
     from moglow.training.module import MoGlowModule
+    from moglow.training.overrides import apply_overrides
     from moglow.training.precision import check_precision, resolve_precision
-    from moglow.training.presets import apply_overrides, preset_config
+    from moglow.training.presets import preset_config
 
     torch.set_num_threads(args.threads)
     torch.set_flush_denormal(True)  # as `moglow.training.train` does

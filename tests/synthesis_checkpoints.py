@@ -11,7 +11,6 @@ from conftest import ZEGGS_067, ZEGGS_9J
 
 from moglow.audio import SpeechFeatureConfig, load_wav, speech_features
 from moglow.model.config import MoGlowConfig
-from moglow.model.dynamics import loudness_levels, sequence_drive
 from moglow.model.moglow import MoGlow
 from moglow.motion.bvh import read_bvh
 from moglow.motion.pipeline import MotionPipeline, PipelineConfig
@@ -90,12 +89,10 @@ def tiny_checkpoint(
             features.mean(0), features.std(0) + 1e-3, [0.0] * config.style_dim, [5.0] * config.style_dim
         )
         if speech_dynamics:
-            standardised = model._speech(torch.from_numpy(features))
-            drive = sequence_drive(standardised)
-            model.dynamics.drive_mean.copy_(drive.mean(0))
-            model.dynamics.drive_std.copy_(drive.std(0))
+            standardised = model.standardised_speech(torch.from_numpy(features))
+            frames = standardised.unfold(0, 4, 1).transpose(-1, -2)  # every frame's t-2 .. t+1
+            model.dynamics.fit_drive(standardised, frames)
             model.dynamics.gate.copy_(0.3 * torch.randn(model.dynamics.gate.shape, generator=generator))
-            model.dynamics.levels.copy_(loudness_levels(standardised))
     names = STYLE if style else {"names": [], "channels": [], "percentiles": {}, "window_seconds": 4.0}
     return Checkpoint(
         model=model.eval(),

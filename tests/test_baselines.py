@@ -17,7 +17,9 @@ from moglow.model.baselines.smoothing import smooth_features
 from moglow.motion.bvh import read_bvh
 from moglow.synthesis import Synthesizer
 from moglow.synthesis.checkpoint import describe_checkpoint, load_checkpoint
-from moglow.training.presets import PRESETS, TrainConfig, apply_overrides
+from moglow.training.config import TrainConfig
+from moglow.training.overrides import apply_overrides
+from moglow.training.presets import PRESETS
 from moglow.training.train import train
 
 QUIET = ["--set", "progress_bar=false"]

@@ -1,17 +1,21 @@
 """`moglow evaluate` end to end on a slice of the demo corpus, the NLL bottom lines, FGD, bad inputs."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
 import soundfile as sf
+import torch
 from conftest import ZEGGS_9J
 
 from moglow.audio import load_wav
 from moglow.cli import main
+from moglow.data.corpus import Corpus
 from moglow.evaluation import bottom_lines, flow_nll, gesture_encoder
-from moglow.evaluation.fgd import fgd
+from moglow.evaluation.fgd import WINDOW, fgd, fgd_of_positions, real_floor
 from moglow.motion.bvh import read_bvh, write_bvh
+from moglow.motion.skeleton import Motion
 
 TAKE = ZEGGS_9J / "003_Neutral_2_x_1_0"
 SPLIT = "val=003_Neutral_2_x_1_0:70-90,test=003_Neutral_2_x_1_0:90-130"  # the demo's split
@@ -104,6 +108,55 @@ def test_fgd_encoder_is_reproducible_and_identical_sets_score_zero(corpus, encod
     np.testing.assert_allclose(codes[0], codes[1], rtol=1e-5, atol=1e-5)
 
 
+def _shuffled(positions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """positions (T, J, 3) cut to whole WINDOW-frame blocks, the frames of each block in random order."""
+    blocks = positions[: len(positions) // WINDOW * WINDOW].reshape(-1, WINDOW, *positions.shape[1:])
+    order = np.argsort(rng.random(blocks.shape[:2]), axis=1)
+    return np.take_along_axis(blocks, order[:, :, None, None], axis=1).reshape(-1, *positions.shape[1:])
+
+
+def test_fgd_ranks_held_out_real_motion_below_degraded_motion(corpus, encoder_file):
+    """Issue 22: against the val split (003 70-90 s), the test split's real stretches (90-130,
+    90-110, 110-130 s) score lower than the mean pose held still, the test truth with 2 cm
+    Gaussian jitter and with its frames shuffled inside each window; FGD rises with jitter of
+    0.5, 1, 2 and 4 cm. The floor (val against test from the corpus) lies below the mean pose."""
+    encoder = gesture_encoder(corpus, encoder_file)
+    take = read_bvh(TAKE.with_suffix(".bvh"))
+
+    def stretch(start: float, end: float) -> np.ndarray:
+        return encoder.positions(take.slice(round(start * take.fps), round(end * take.fps)))
+
+    reference, truth = [stretch(70, 90)], stretch(90, 130)
+
+    def score(positions: np.ndarray) -> float:
+        return fgd_of_positions(encoder, [positions], reference)["fgd"]
+
+    mean = Corpus.load(corpus).pipeline.mean_pose()
+    hold = np.zeros(len(truth), dtype=np.int64)
+    still = score(encoder.positions(Motion(mean.skeleton, mean.fps, mean.rotations[hold], mean.positions[hold])))
+    rng = np.random.default_rng(0)
+    jitter = [score(truth + rng.normal(0.0, cm, truth.shape)) for cm in (0.5, 1.0, 2.0, 4.0)]
+    real = [score(p) for p in (truth, stretch(90, 110), stretch(110, 130))]
+    assert max(real) < min(still, jitter[2], score(_shuffled(truth, rng)))
+    assert np.all(np.diff(jitter) > 0), jitter
+    floor = real_floor(encoder, Corpus.load(corpus))
+    assert floor["fgd"] < still and floor["generated"] == "val: 003_Neutral_2_x_1_0 70-90 s"
+    assert floor["reference"].startswith("test: 003_Neutral_2_x_1_0 90-")
+
+
+def test_a_cached_encoder_of_the_old_format_is_fitted_again(corpus, encoder_file, tmp_path, monkeypatch):
+    from moglow.evaluation.fgd import FORMAT_VERSION, default_cache
+
+    monkeypatch.setenv("MOGLOW_CACHE", str(tmp_path))
+    fitted = gesture_encoder(corpus, encoder_file)
+    stale = default_cache(fitted.fingerprint)
+    stale.parent.mkdir(parents=True)
+    torch.save({"format_version": 1, "corpus_sha256": fitted.fingerprint, "state_dict": {}}, stale)
+    again = gesture_encoder(corpus)
+    np.testing.assert_array_equal(again.components, fitted.components)
+    assert torch.load(stale, weights_only=True)["format_version"] == FORMAT_VERSION
+
+
 def _evaluate(capsys, *args):
     code = main(["evaluate", *map(str, args)])
     captured = capsys.readouterr()
@@ -135,7 +188,7 @@ def test_evaluate_end_to_end(generated, slice_files, corpus, run, encoder_file, 
     ratio = report["kinematics"]["groups"]["height15"]["ratio"]["hip-centric"]["hands"]
     assert all(v > 0 for v in ratio.values())
     assert 0 <= report["histograms"]["height85"]["hands"]["speed"]["hellinger"] <= 1
-    assert report["fgd"]["groups"]["height15"]["fgd"] > 0
+    assert report["fgd"]["groups"]["height15"]["fgd"] > 0 and report["fgd"]["floor"]["fgd"] > 0
     assert 0 <= report["beats"]["reference"]["score"] <= 1 and report["beats"]["sigma_seconds"] == 0.1
     assert report["diversity"]["height15"]["between_samples"] > 0 and report["diversity"]["height15"]["to_truth"] > 0
     assert set(report["nll"]["splits"]) == {"val", "test"}
@@ -146,7 +199,7 @@ def test_evaluate_end_to_end(generated, slice_files, corpus, run, encoder_file, 
     assert {"report.json", "report.md", "kinematics_height15.png", style["plot"]} <= files
     md = (out / "report.md").read_text()
     assert "## Held-out negative log-likelihood" in md and "linear AR" in md and "sigma = 0.1 s" in md
-    assert "p shifted" in md
+    assert "p shifted" in md and "| floor: real vs real |" in md and "val: 003_Neutral_2_x_1_0 70-90 s" in md
 
 
 def test_truth_against_itself(slice_files, tmp_path, capsys):
@@ -175,7 +228,7 @@ def _refused(capsys, tmp_path, *args, expect: str):
     return text
 
 
-def test_bad_inputs_exit_2_and_write_nothing(slice_files, generated, corpus, tmp_path, capsys, data_dir):
+def test_bad_inputs_exit_2_and_write_nothing(slice_files, generated, corpus, encoder_file, tmp_path, capsys, data_dir):
     truth = slice_files / "truth"
     other = data_dir / "fixtures" / "bvh" / "beat_10_kieks_0_96_96_1.bvh"
     _refused(capsys, tmp_path, other, "--reference", truth, expect=str(other))
@@ -192,19 +245,21 @@ def test_bad_inputs_exit_2_and_write_nothing(slice_files, generated, corpus, tmp
     sf.write(short / "test.wav", samples[: rate * 2], rate)
     _refused(capsys, tmp_path, generated[0], "--reference", truth, "--speech", short, expect="s of speech for")
     foreign = tmp_path / "foreign.pt"
-    from moglow.evaluation.fgd import GestureEncoder, _autoencoder
-
-    GestureEncoder("another corpus", [0], 20.0, np.zeros(3), np.ones(3), _autoencoder(3)).save(foreign)
-    text = _refused(
-        capsys,
-        tmp_path,
-        generated[0],
-        "--reference",
-        truth,
-        "--corpus",
-        corpus,
-        "--fgd-encoder",
-        foreign,
-        expect=str(foreign),
-    )
-    assert "another corpus" in text
+    encoder = gesture_encoder(corpus, encoder_file)
+    replace(encoder, fingerprint="another corpus").save(foreign)
+    old = tmp_path / "version1.pt"  # an encoder saved before the format changed
+    torch.save({"format_version": 1, "corpus_sha256": encoder.fingerprint, "state_dict": {}}, old)
+    for path in (foreign, old):
+        text = _refused(
+            capsys,
+            tmp_path,
+            generated[0],
+            "--reference",
+            truth,
+            "--corpus",
+            corpus,
+            "--fgd-encoder",
+            path,
+            expect=str(path),
+        )
+        assert "another corpus (or another version)" in text

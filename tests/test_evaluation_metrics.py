@@ -213,3 +213,12 @@ def test_fgd_windows_are_consecutive_frames():
     assert w.shape == (2, WINDOW * 6)
     np.testing.assert_array_equal(w[1], positions[STRIDE:].ravel())
     assert windows(positions[: WINDOW - 1]).shape == (0, WINDOW * 6)
+
+
+def test_fgd_features_are_positions_then_velocities_of_the_kept_coordinates():
+    from moglow.evaluation.fgd import WINDOW, window_features
+
+    positions = np.random.default_rng(0).normal(size=(WINDOW + 1, 2, 3))
+    [w] = window_features(positions, np.array([1, 4]), fps=20.0)
+    x = positions.reshape(WINDOW + 1, 6)[:, [1, 4]]
+    np.testing.assert_allclose(w.reshape(WINDOW, 4), np.concatenate([x[1:], np.diff(x, axis=0) * 20.0], axis=1))

@@ -399,6 +399,29 @@ def test_frame_flow_equals_the_stack_frame_by_frame(kind, layers):
             torch.testing.assert_close(forward_logdet, -logdet, atol=1e-5, rtol=0)
 
 
+@pytest.mark.parametrize("fast", [False, True], ids=["StackFrames", "FrameFlow"])
+def test_frame_flows_share_one_interface_and_sequence_forward_is_the_stack(fast):
+    """StackFrames (the stack behind the frame interface) and FrameFlow give the stack's frames,
+    and `sequence_forward` through either equals the stack's forward over the sequence."""
+    from moglow.flows import StackFrames, sequence_forward
+
+    stack = _frame_stack("lstm", 2)
+    groups = [[0, 1, 5, 6], [2, 3, 4]]
+    frames = FrameFlow(stack, groups) if fast else StackFrames(stack, groups)
+    x, cond = (torch.randn(3, 6, d, generator=torch.Generator().manual_seed(5)) for d in (5, FRAME_COND))
+    with cached_weights(stack):
+        y, logdet, _ = stack(x, cond)
+        got, got_logdet = sequence_forward(frames, x, [cond[..., g] for g in groups])
+        torch.testing.assert_close(got, y, atol=1e-5, rtol=0)
+        torch.testing.assert_close(got_logdet, logdet, atol=1e-5, rtol=0)
+        control = frames.project(cond[:, 0, groups[1]], 1, frames.project(cond[:, 0, groups[0]], 0))
+        back, back_logdet, _ = frames.reverse(y[:, 0], control, frames.begin(3))
+        torch.testing.assert_close(back, x[:, 0], atol=1e-5, rtol=0)
+        torch.testing.assert_close(back_logdet, -logdet[:, 0], atol=1e-5, rtol=0)
+    with pytest.raises(ValueError, match="exactly once"):
+        StackFrames(stack, [[0, 1], [2, 3]])
+
+
 def test_frame_flow_projects_blocks_of_frames_and_broadcasts_over_the_batch():
     stack = _frame_stack("lstm", 2)
     fast = FrameFlow(stack, [[0, 1, 2], [3, 4, 5, 6]])

@@ -5,8 +5,9 @@ import torch
 
 from moglow.errors import ConfigError
 from moglow.model.config import MoGlowConfig
-from moglow.model.control import assemble, centre_windows, window_blocks
-from moglow.model.dynamics import LinearDynamics, condition, fit_least_squares
+from moglow.model.control import centre_windows, window_blocks
+from moglow.model.dynamics import LinearDynamics, fit_least_squares
+from moglow.model.moglow import MoGlow
 
 B, W, DM, DA, S, TAU, R = 2, 30, 4, 3, 2, 5, 4
 N = W - TAU - R
@@ -44,9 +45,26 @@ def test_config_errors_name_the_field():
         MoGlowConfig(motion_dim=4, speech_dim=3, conditioner="transformer")
 
 
+def _plain(style_dim=S, **choices):
+    """A MoGlow with unit normalisation (raw inputs are the standardised ones)."""
+    cfg = MoGlowConfig(motion_dim=DM, speech_dim=DA, style_dim=style_dim, tau=TAU, lookahead=R, num_steps=2, hidden=8)
+    return MoGlow(cfg if not choices else MoGlowConfig(**{**cfg.to_dict(), **choices}), generator=0)
+
+
+def _conditioning(model, motion, speech, style, dropout=False, generator=None):
+    """c_t (B, N, C) of the windows' target frames."""
+    return model.window_control(motion, speech, style, dropout, generator)[0].joined()
+
+
+def _frame_control(model, past, window, style_t, given_window=None):
+    """c_t (B, C) of one frame from its past poses, raw speech window and style."""
+    window = window if given_window is None else torch.cat([window, given_window], -1)
+    return model.control(past, model.external(window), style_t).joined()
+
+
 def test_window_control_layout():
     motion, speech, style = _windows()
-    cond = assemble(*window_blocks(motion, speech, style, TAU, R))
+    cond = _conditioning(_plain(), motion, speech, style)
     assert cond.shape == (B, N, TAU * DM + (TAU + R + 1) * DA + S)
     for i in (0, 7, N - 1):
         t = TAU + i
@@ -58,34 +76,34 @@ def test_window_control_layout():
 
 def test_single_frame_control_matches_window_control():
     motion, speech, style = _windows()
-    cond = assemble(*window_blocks(motion, speech, style, TAU, R))
+    model = _plain()
+    cond = _conditioning(model, motion, speech, style)
     t = TAU + 3
-    one = assemble(motion[:, None, t - TAU : t], speech[:, None, t - TAU : t + R + 1], style[:, None, t])
-    torch.testing.assert_close(one[:, 0], cond[:, 3], rtol=0, atol=0)
+    one = _frame_control(model, motion[:, t - TAU : t], speech[:, t - TAU : t + R + 1], style[:, t])
+    torch.testing.assert_close(one, cond[:, 3], rtol=0, atol=0)
 
 
 def test_speech_only_control_has_no_style_block():
     motion, speech, style = _windows(style_dim=0)
-    cond = assemble(*window_blocks(motion, speech, style, TAU, R))
+    cond = _conditioning(_plain(style_dim=0), motion, speech, style)
     assert cond.shape[-1] == TAU * DM + (TAU + R + 1) * DA
 
 
 def test_data_dropout_p0_p1_and_whole_frames():
     motion, speech, style = _windows()
-    blocks = window_blocks(motion, speech, style, TAU, R)
-    clean = assemble(*blocks)
-    torch.testing.assert_close(assemble(*blocks, dropout=0.0), clean)
-    dropped = assemble(*blocks, dropout=1.0)
+    clean = _conditioning(_plain(), motion, speech, style)
+    torch.testing.assert_close(_conditioning(_plain(data_dropout=0.0), motion, speech, style, True), clean)
+    dropped = _conditioning(_plain(data_dropout=1.0), motion, speech, style, True)
     assert torch.all(dropped[..., : TAU * DM] == 0)
     torch.testing.assert_close(dropped[..., TAU * DM :], clean[..., TAU * DM :])
 
-    half = assemble(*blocks, dropout=0.5, generator=torch.Generator().manual_seed(3))
+    half = _conditioning(_plain(data_dropout=0.5), motion, speech, style, True, torch.Generator().manual_seed(3))
     frames = half[..., : TAU * DM].reshape(B, N, TAU, DM)
     zero = (frames == 0).all(-1)
     kept = (frames == clean[..., : TAU * DM].reshape(B, N, TAU, DM)).all(-1)
     assert torch.all(zero | kept), "dropout must zero whole pose frames"
     assert 0.3 < zero.float().mean() < 0.7
-    again = assemble(*blocks, dropout=0.5, generator=torch.Generator().manual_seed(3))
+    again = _conditioning(_plain(data_dropout=0.5), motion, speech, style, True, torch.Generator().manual_seed(3))
     torch.testing.assert_close(again, half, rtol=0, atol=0)
 
 
@@ -96,8 +114,6 @@ def test_short_windows_are_rejected():
 
 
 # --- the network -------------------------------------------------------------------------------
-
-from moglow.model.moglow import MoGlow  # noqa: E402
 
 
 def _model(style_dim=S, conditioner="lstm", prior="gaussian", seed=0, given_dim=0, linear_dynamics=False, **choices):
@@ -139,7 +155,7 @@ def _model(style_dim=S, conditioner="lstm", prior="gaussian", seed=0, given_dim=
 def test_normalisation_applies_to_speech_and_style():
     model = _model()
     motion, speech, style = _windows()
-    cond = model.conditioning(motion, speech, style)
+    cond = _conditioning(model, motion, speech, style)
     t = TAU
     sp = (speech[:, 0 : TAU + R + 1] - model.speech_mean) / model.speech_std
     torch.testing.assert_close(cond[:, 0, TAU * DM : TAU * DM + sp[0].numel()], sp.flatten(1))
@@ -153,10 +169,10 @@ def test_teacher_forcing_equals_stepwise_densities(conditioner):
     with torch.no_grad():
         ll = model.log_likelihood(motion, speech, style)
         assert ll.shape == (B, N) and torch.isfinite(ll).all()
-        state = model.begin(B, "cpu")
+        state = None
         stepwise = []
         for t in range(TAU, W - R):
-            cond = model.frame_control(motion[:, t - TAU : t], speech[:, t - TAU : t + R + 1], style[:, t])
+            cond = _frame_control(model, motion[:, t - TAU : t], speech[:, t - TAU : t + R + 1], style[:, t])[:, None]
             z, logdet, state = model.flow(motion[:, t : t + 1], cond, state)
             stepwise.append(model.prior.log_prob(z) + logdet)
     torch.testing.assert_close(torch.cat(stepwise, 1), ll, rtol=0, atol=1e-4)
@@ -164,7 +180,7 @@ def test_teacher_forcing_equals_stepwise_densities(conditioner):
 
 @pytest.mark.parametrize("given_dim,linear_dynamics", [(0, False), (3, False), (3, True), (3, "speech")])
 def test_step_inverts_the_teacher_forced_path(given_dim, linear_dynamics):
-    """step at temperature 0 gives the pose whose latent is 0, with the same next state."""
+    """step from a zero latent gives the pose whose latent is 0, with the same next state."""
     model = _model(
         given_dim=given_dim, linear_dynamics=bool(linear_dynamics), speech_dynamics=linear_dynamics == "speech"
     )
@@ -172,20 +188,24 @@ def test_step_inverts_the_teacher_forced_path(given_dim, linear_dynamics):
     given, pose = model.split(motion)
     t = TAU + 4
     past, window, style_t = pose[:, t - TAU : t], speech[:, t - TAU : t + R + 1], style[:, t]
-    given_window = given[:, t - TAU : t + R + 1] if given_dim else None
+    window = torch.cat([window, given[:, t - TAU : t + R + 1]], -1) if given_dim else window
+    frames = model.frame_flow("reference")
     with torch.no_grad():
-        state0 = model.begin(B, "cpu")
-        x_t, state = model.step(past, window, style_t, state0, temperature=0.0, given_window=given_window)
-        mean, log_scale = model.dynamics_of(past, model._style(style_t), model._speech(window))
-        z, _, state_fwd = model.flow(
-            ((x_t - mean) * torch.exp(-torch.as_tensor(log_scale)))[:, None],
-            model.frame_control(past, window, style_t, given_window),
-            state0,
-        )
+        rows = model.prepare(window, frames)
+        x_t, state = [], []
+        for b in range(B):
+            x, _, s = model.step(past[b : b + 1], rows.row(b), style_t[b : b + 1], torch.zeros(1, DM), None, frames)
+            x_t.append(x)
+            state.append(s)
+        x_t = torch.cat(x_t)
+        control = model.control(past, model.external(window), style_t)
+        u = model.dynamics(x_t, control.dynamics)[0]
+        z, _, state_fwd = model.flow(u[:, None], control.joined()[:, None], None)
     torch.testing.assert_close(z, torch.zeros_like(z), rtol=0, atol=1e-4)
-    for (h, c), (h2, c2) in zip(state, state_fwd):
-        torch.testing.assert_close(h, h2)
-        torch.testing.assert_close(c, c2)
+    for b in range(B):
+        for (h, c), (h2, c2) in zip(state[b], state_fwd):
+            torch.testing.assert_close(h, h2[:, b : b + 1])
+            torch.testing.assert_close(c, c2[:, b : b + 1])
 
 
 def test_given_channels_are_controls_not_samples():
@@ -195,7 +215,7 @@ def test_given_channels_are_controls_not_samples():
     assert model.config.pose_dim == DM and model.config.control_dim == TAU * DM + (TAU + R + 1) * (DA + 3) + S
     motion, speech, style = _windows(seed=9, given_dim=3)
     with torch.no_grad():
-        cond = model.conditioning(motion, speech, style)
+        cond = _conditioning(model, motion, speech, style)
         t = TAU + 2
         external = torch.cat([(speech - model.speech_mean) / model.speech_std, motion[..., :3]], -1)
         expected = torch.cat(
@@ -216,12 +236,10 @@ def test_given_channels_are_controls_not_samples():
     torch.testing.assert_close(ll_moved[:, :first_seen], ll[:, :first_seen], rtol=0, atol=0)
     assert (ll_moved[:, first_seen] - ll[:, first_seen]).abs().min() > 1e-4
     past, window = motion[:, :TAU, 3:], speech[:, : TAU + R + 1]
-    with pytest.raises(ValueError, match="given"):
-        model.frame_control(past, window, style[:, 0])
-    with pytest.raises(ValueError, match="2 channels; this model takes 3"):
-        model.frame_control(past, window, style[:, 0], given_window=motion[:, : TAU + R + 1, :2])
-    with pytest.raises(ValueError, match="this model takes 0"):
-        _model().frame_control(past, window, style[:, 0], given_window=motion[:, : TAU + R + 1, :3])
+    with pytest.raises(ValueError, match="0 given"):
+        _frame_control(_model(), past, window, style[:, 0], given_window=motion[:, : TAU + R + 1, :3])
+    with pytest.raises(ValueError, match="3 given"):
+        _frame_control(model, past, window, style[:, 0], given_window=motion[:, : TAU + R + 1, :2])
     with pytest.raises(ConfigError, match="given_dim"):
         MoGlowConfig(motion_dim=4, speech_dim=3, given_dim=3)
 
@@ -247,6 +265,26 @@ def test_training_gradient_reaches_every_parameter():
     assert not missing
 
 
+def _rows(sequences, tau, interaction=False):
+    """Per sequence of (poses (T, P), style (T, S) or None, drive (T, D) or None): (contexts
+    (T - tau, R), next poses) in the layout of `moglow.model.dynamics` (past poses, style,
+    style (x) moves, drive, drive (x) move), for `fit_least_squares`."""
+    rows = []
+    for x, style, drive in sequences:
+        past = x.unfold(0, tau, 1)[:-1].transpose(-1, -2)  # (T - tau, tau, P), oldest first
+        parts = [past.flatten(1)]
+        if style is not None:
+            parts.append(style[tau:])
+            if interaction:
+                moves = (past[:, :-1] - past[:, -1:]).flatten(1)
+                parts.append((style[tau:, :, None] * moves[:, None]).flatten(1))
+        if drive is not None:
+            move = past[:, -1] - past[:, -2]
+            parts += [drive[tau:], (drive[tau:, :, None] * move[:, None]).flatten(1)]
+        rows.append((torch.cat(parts, 1), x[tau:]))
+    return rows
+
+
 def test_least_squares_recovers_a_linear_process():
     """A 2-channel process x_t = A1 x_{t-1} + A2 x_{t-2} + B s_t + b + noise is recovered."""
     rng = torch.Generator().manual_seed(0)
@@ -259,11 +297,11 @@ def test_least_squares_recovers_a_linear_process():
         for t in range(2, 3000):
             x[t] = a2 @ x[t - 2] + a1 @ x[t - 1] + b_style @ style[t] + bias + 0.1 * torch.randn(2, generator=rng)
         sequences.append((x, style, None))
-    weight, fitted_bias = fit_least_squares(sequences, tau=2, ridge=1e-6)
+    weight, fitted_bias = fit_least_squares(_rows(sequences, 2), 5, ridge=1e-6)
     torch.testing.assert_close(weight, torch.cat([a2, a1, b_style], dim=1), rtol=0, atol=0.02)
     torch.testing.assert_close(fitted_bias, bias, rtol=0, atol=0.01)
     with pytest.raises(ValueError, match="longer than tau"):
-        fit_least_squares([(x[:2], None, None)], tau=2)
+        fit_least_squares([], 5)
 
 
 def test_least_squares_recovers_a_style_modulated_process():
@@ -286,18 +324,21 @@ def test_least_squares_recovers_a_style_modulated_process():
             x[t] = a2 @ x[t - 2] + a1 @ x[t - 1] + b_style @ style[t] + style[t] * (c_style @ move) + bias
             x[t] += 0.1 * torch.randn(2, generator=rng)
         sequences.append((x, style, None))
-    weight, fitted_bias = fit_least_squares(sequences, tau=2, interaction=True)
+    weight, fitted_bias = fit_least_squares(_rows(sequences, 2, True), 9)
     torch.testing.assert_close(weight, torch.cat([a2, a1, b_style, c_style], dim=1), rtol=0, atol=0.03)
     torch.testing.assert_close(fitted_bias, bias, rtol=0, atol=0.01)
     x, style, _ = sequences[0]
     past = x.unfold(0, 2, 1)[:-1].transpose(-1, -2)  # (T - 2, 2 frames, 2 channels)
     errors = {}
     for interaction in (True, False):
-        dynamics = LinearDynamics(tau=2, pose_dim=2, style_dim=1, interaction=interaction)
+        parts = ("style", "style_moves") if interaction else ("style",)
+        dynamics = LinearDynamics(tau=2, pose_dim=2, style_dim=1, prediction=parts)
+        weight, fitted_bias = fit_least_squares(_rows(sequences, 2, interaction), dynamics.in_features)
         with torch.no_grad():
-            dynamics.weight.copy_(fit_least_squares(sequences, tau=2, interaction=interaction)[0])
-            dynamics.bias.copy_(fit_least_squares(sequences, tau=2, interaction=interaction)[1])
-            errors[interaction] = float(((condition(dynamics, past, style[2:], None)[0] - x[2:]) ** 2).mean())
+            dynamics.weight.copy_(weight)
+            dynamics.bias.copy_(fitted_bias)
+            residual = dynamics(x[2:], dynamics.context(past, style[2:], None))[0]  # x - m (no scale)
+            errors[interaction] = float((residual**2).mean())
     assert errors[True] < 0.011 and errors[False] > 1.15 * errors[True]  # noise variance 0.01; C unexplained
 
 
@@ -313,24 +354,24 @@ def test_linear_dynamics_density_is_the_flow_of_the_residual():
     motion, speech, style = _windows(seed=2)
     with torch.no_grad():
         ll = model.log_likelihood(motion, speech, style)
-        state, stepwise = model.begin(B, "cpu"), []
+        state, stepwise = None, []
         for t in range(TAU, W - R):
             past = motion[:, t - TAU : t]
-            inputs = torch.cat([past.flatten(1), model._style(style[:, t])], dim=1)
+            inputs = torch.cat([past.flatten(1), (style[:, t] - model.style_mean) / model.style_std], dim=1)
             residual = motion[:, t] - inputs @ model.dynamics.weight.T - model.dynamics.bias
-            cond = model.frame_control(past, speech[:, t - TAU : t + R + 1], style[:, t])
+            cond = _frame_control(model, past, speech[:, t - TAU : t + R + 1], style[:, t])[:, None]
             z, logdet, state = model.flow(residual[:, None], cond, state)
             stepwise.append(model.prior.log_prob(z) + logdet)
     torch.testing.assert_close(torch.cat(stepwise, 1), ll, rtol=0, atol=1e-4)
     plain = _model(linear_dynamics=False)
-    assert plain.dynamics is None and plain.dynamics_of(motion[:, :TAU], None, None) == (0.0, 0.0)
+    assert plain.window_control(motion, speech, style)[0].dynamics is None
+    x = motion[:, :3]
+    assert torch.equal(plain.dynamics(x, None)[0], x) and not plain.dynamics(x, None)[1].any()
 
 
 def test_centred_speech_windows_ignore_a_constant_offset_per_band():
     """With speech_window_centred, a per-band offset of the speech (another microphone or
     loudness) leaves the likelihood and the frame step's control unchanged; without, it does not."""
-    from moglow.synthesis.frame_step import FrameStep
-
     offset = torch.linspace(-3.0, 5.0, DA)
     motion, speech, style = _windows(seed=4, given_dim=2)
     for centred in (True, False):
@@ -338,10 +379,10 @@ def test_centred_speech_windows_ignore_a_constant_offset_per_band():
         with torch.no_grad():
             same = model.log_likelihood(motion, speech, style)
             shifted = model.log_likelihood(motion, speech + offset, style)
-            stepped = FrameStep(model).log_likelihood(motion, speech + offset, style)
+            stepped = model.log_likelihood(motion, speech + offset, style, frames=model.frame_flow())
             controls = [
-                model.frame_control(
-                    motion[:, :TAU, 2:], a[:, : TAU + R + 1], style[:, TAU], motion[:, : TAU + R + 1, :2]
+                _frame_control(
+                    model, motion[:, :TAU, 2:], a[:, : TAU + R + 1], style[:, TAU], motion[:, : TAU + R + 1, :2]
                 )
                 for a in (speech, speech + offset)
             ]
@@ -360,8 +401,8 @@ def test_speech_dropout_zeroes_whole_speech_frames():
     )
     model = MoGlow(cfg, generator=0)
     motion, speech, _ = _windows(seed=3)
-    clean = model.conditioning(motion, speech, None)
-    dropped = model.conditioning(motion, speech, None, dropout=True, generator=torch.Generator().manual_seed(1))
+    clean = _conditioning(model, motion, speech, None)
+    dropped = _conditioning(model, motion, speech, None, dropout=True, generator=torch.Generator().manual_seed(1))
     torch.testing.assert_close(dropped[..., : TAU * DM], clean[..., : TAU * DM])  # past poses untouched
     frames = dropped[..., TAU * DM :].unflatten(-1, (TAU + R + 1, DA))
     zeroed = (frames == 0).all(-1)
@@ -374,18 +415,20 @@ def test_speech_dropout_zeroes_whole_speech_frames():
 
 # --- speech-driven dynamics ----------------------------------------------------------------------
 
-from moglow.model.dynamics import DRIVE_DIM, fit_gate, sequence_drive, speech_drive  # noqa: E402
+from moglow.model.dynamics import DRIVE_DIM, fit_gate, speech_drive  # noqa: E402
 
 
 def test_speech_drive_is_loudness_and_onset_strength_and_the_fit_sees_the_models_frames():
     frames = torch.tensor([[0.0, 0.0], [1.0, 3.0], [0.0, 5.0], [2.0, 2.0]])  # t-2 .. t+1, 2 channels
     torch.testing.assert_close(speech_drive(frames), torch.tensor([2.0, 2.5, 2.0, 4.0, 2.0, 2.0]))
-    speech = torch.randn(40, DA, generator=torch.Generator().manual_seed(0))
-    drive = sequence_drive(speech)
-    assert drive.shape == (40, DRIVE_DIM)
-    for t in range(2, 39):  # where frames t-2 .. t+1 exist, the fit's drive is the frames' drive
-        torch.testing.assert_close(drive[t], speech_drive(speech[t - 2 : t + 2]))
-    torch.testing.assert_close(drive[39], speech_drive(torch.cat([speech[37:], speech[-1:]])))  # end padded
+    model = _model(linear_dynamics=True, speech_dynamics=True)
+    motion, speech, style = (x[0] for x in _windows(seed=5))
+    model.fit_dynamics([(motion, speech, style)])  # the drive's statistics: over every frame
+    standardised = model.standardised_speech(speech)
+    padded = torch.cat([standardised[:1], standardised[:1], standardised, standardised[-1:]])  # as the rollout pads
+    drives = torch.stack([speech_drive(padded[t : t + 4]) for t in range(W)])
+    torch.testing.assert_close(model.dynamics.drive_mean, drives.mean(0))
+    torch.testing.assert_close(model.dynamics.drive_std, drives.std(0))
 
 
 def test_least_squares_recovers_a_speech_driven_process_and_its_gate():
@@ -407,18 +450,18 @@ def test_least_squares_recovers_a_speech_driven_process_and_its_gate():
             noise = 0.1 * torch.exp(gate @ drive[t] + 0.5 * style[t, 0]) * torch.randn(2, generator=rng)
             x[t] = a2 @ x[t - 2] + a1 @ x[t - 1] + e @ drive[t] + drive[t, 0] * (f @ move) + noise
         sequences.append((x, style, drive))
-    weight, bias = fit_least_squares(sequences, tau=2)
+    rows = _rows(sequences, 2)  # [past, style, drive, drive (x) move]
+    scaled = [(torch.cat([c, d[2:], s[2:]], 1), y) for (c, y), (_, s, d) in zip(rows, sequences)]  # + [drive, style]
+    weight, bias = fit_least_squares(rows, 5 + DRIVE_DIM * 3)
     products = torch.zeros(2, DRIVE_DIM * 2)
     products[:, :2] = f  # columns ordered drive channel by channel
     expected = torch.cat([a2, a1, torch.zeros(2, 1), e, products], dim=1)
     torch.testing.assert_close(weight, expected, rtol=0, atol=0.03)
     torch.testing.assert_close(
-        fit_gate(sequences, 2, weight, bias, style_scale=True),
-        torch.cat([gate, torch.tensor([0.5])]),
-        rtol=0,
-        atol=0.05,
+        fit_gate(scaled, weight, bias), torch.cat([gate, torch.tensor([0.5])]), rtol=0, atol=0.05
     )
-    torch.testing.assert_close(fit_gate(sequences, 2, weight, bias), gate, rtol=0, atol=0.05)  # the drive alone
+    unscaled = [(c[:, :-1], y) for c, y in scaled]
+    torch.testing.assert_close(fit_gate(unscaled, weight, bias), gate, rtol=0, atol=0.05)  # the drive alone
 
 
 @pytest.mark.parametrize("style_scale", [False, True])
@@ -432,20 +475,19 @@ def test_speech_dynamics_density_against_brute_force(style_scale):
     motion, speech, style = _windows(seed=2)
     t = TAU
     past, window = motion[:, t - TAU : t], speech[:, t - TAU : t + R + 1]
-    drive = (speech_drive(model._speech(window)[:, TAU - 2 : TAU + 2]) - model.dynamics.drive_mean) / (
-        model.dynamics.drive_std
-    )
+    standardised = (window - model.speech_mean) / model.speech_std
+    drive = (speech_drive(standardised[:, TAU - 2 : TAU + 2]) - model.dynamics.drive_mean) / model.dynamics.drive_std
     move = past[:, -1] - past[:, -2]
-    s_t = model._style(style[:, t])
+    s_t = (style[:, t] - model.style_mean) / model.style_std
     inputs = torch.cat([past.flatten(1), s_t, drive, (drive[:, :, None] * move[:, None]).flatten(1)], 1)
     mean = inputs @ model.dynamics.weight.T + model.dynamics.bias
     scaled_by = torch.cat([drive, s_t], 1) if style_scale else drive
     assert model.dynamics.gate.shape == (scaled_by.shape[1],) and model.dynamics.gate[DRIVE_DIM:].ne(0).all()
     scale = torch.exp(scaled_by @ model.dynamics.gate)
-    cond = model.frame_control(past, window, style[:, t])
+    cond = _frame_control(model, past, window, style[:, t])[:, None]
 
     def latent(x_t, b):
-        return model.flow(((x_t - mean[b]) / scale[b])[None, None], cond[b : b + 1], model.begin(1))[0][0, 0]
+        return model.flow(((x_t - mean[b]) / scale[b])[None, None], cond[b : b + 1], None)[0][0, 0]
 
     with torch.no_grad():
         ll = model.log_likelihood(motion[:, : t + R + 1], speech[:, : t + R + 1], style[:, : t + R + 1])[:, 0]
@@ -456,23 +498,30 @@ def test_speech_dynamics_density_against_brute_force(style_scale):
         torch.testing.assert_close(ll[b], expected.detach(), rtol=0, atol=1e-4)
 
 
+def _shift(model, speech):
+    """The loudness shift `match_level` finds for raw speech (T, Da)."""
+    return model.match_level(speech)[1]
+
+
 def test_the_fit_records_the_speech_levels_and_the_shift_matches_a_recording_to_them():
     model = _model(linear_dynamics=True, speech_dynamics=True)
     fit = torch.cat([_windows(seed=10 + k)[1] for k in range(6)]).flatten(0, 1)  # the fit's speech, raw
-    loudness = model._speech(fit).mean(-1)
+    loudness = ((fit - model.speech_mean) / model.speech_std).mean(-1)
     pause, speaking = model.dynamics.levels.tolist()
     assert pause == pytest.approx(float(loudness.quantile(0.1)), abs=1e-5)
     assert speaking == pytest.approx(float(loudness.quantile(0.9)), abs=1e-5)
-    assert model.level_shift(fit) == pytest.approx(0.0, abs=1e-5)
+    assert _shift(model, fit) == pytest.approx(0.0, abs=1e-5)
     louder = fit + 0.3 * model.speech_std  # every standardised channel 0.3 up: the loudness too
-    assert model.level_shift(louder) == pytest.approx(-0.3, abs=1e-5)
-    assert model.level_shift(fit - 0.3 * model.speech_std) == pytest.approx(0.3, abs=1e-5)  # quieter: raised
+    assert _shift(model, louder) == pytest.approx(-0.3, abs=1e-5)
+    assert _shift(model, fit - 0.3 * model.speech_std) == pytest.approx(0.3, abs=1e-5)  # quieter: raised
     all_pause = (model.speech_mean + pause * model.speech_std).expand_as(fit)  # every frame at the training pauses
-    assert model.level_shift(all_pause) == pytest.approx(0.0, abs=1e-5)  # pauses are not raised to speech
+    assert _shift(model, all_pause) == pytest.approx(0.0, abs=1e-5)  # pauses are not raised to speech
     reach = speaking - pause  # never more than the training speech's pauses-to-speaking range
-    assert model.level_shift(fit - 10 * reach * model.speech_std) == pytest.approx(reach, abs=1e-5)
-    assert model.level_shift(fit + 10 * reach * model.speech_std) == pytest.approx(-reach, abs=1e-5)
-    assert _model(linear_dynamics=True).level_shift(fit) == 0.0 == _model().level_shift(fit)
+    assert _shift(model, fit - 10 * reach * model.speech_std) == pytest.approx(reach, abs=1e-5)
+    assert _shift(model, fit + 10 * reach * model.speech_std) == pytest.approx(-reach, abs=1e-5)
+    assert _shift(_model(linear_dynamics=True), fit) == 0.0 == _shift(_model(), fit)
+    shifted, shift = model.match_level(louder)
+    torch.testing.assert_close(shifted, louder + shift * model.speech_std)  # the features move, in raw units
 
 
 def test_speech_dynamics_needs_linear_dynamics_and_the_frames_it_reads():

@@ -11,7 +11,6 @@ from moglow.data.prepare import prepare_corpus
 from moglow.evaluation import kinematic_ratios, kinematic_stats
 from moglow.model.config import MoGlowConfig
 from moglow.model.moglow import MoGlow
-from moglow.synthesis.frame_step import FrameStep
 from moglow.synthesis.rollout import sample
 
 SPLIT = "val=003_Neutral_2_x_1_0:70-90,test=003_Neutral_2_x_1_0:90-130"
@@ -68,7 +67,7 @@ def test_untrained_linear_dynamics_move_like_the_truth(corpus, linear_dynamics):
     height = [corpus.style_names.index("height")]
     start = torch.from_numpy(corpus.pipeline.transform(corpus.pipeline.mean_pose())[0])
     features = sample(
-        FrameStep(model), torch.from_numpy(test["speech"]), torch.from_numpy(test["style"][:, height]), start, [0, 1]
+        model, torch.from_numpy(test["speech"]), torch.from_numpy(test["style"][:, height]), start, [0, 1]
     )
     generated = [corpus.pipeline.inverse(f.numpy()) for f in features]
     truth = [corpus.pipeline.inverse(test["motion"])]

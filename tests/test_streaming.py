@@ -212,7 +212,8 @@ def test_silence_is_raised_to_pauses_at_most_and_other_models_match_nothing(leve
     assert speaking > pause  # the levels survive the checkpoint file
     silence = (np.zeros(16000, np.float32), 16000)
     features = torch.from_numpy(np.concatenate(list(level_synth.speech_blocks(silence)[2])))
-    floor = level_synth.model._speech(features).mean(-1).max().item()  # silence's loudness
+    model = level_synth.model
+    floor = model.standardised_speech(features).mean(-1).max().item()  # silence's loudness
     shift = level_synth.level_shift(silence)
     assert shift == pytest.approx(min(speaking - pause, max(0.0, pause - floor)), abs=1e-5)  # to the pauses at most
     assert floor + shift <= pause + 1e-5  # not to speech

@@ -490,30 +490,28 @@ def _random_model(
 
 
 def _step_loop(model, speech, style, start, generator, given=None):
-    """The reference: MoGlow.step frame by frame, speech and given padded with their first
-    frame tau times before and their last r times after; (T, Dm) with the given channels first."""
+    """The reference: MoGlow.step through the FlowStack itself (`StackFrames`) frame by frame,
+    speech and given padded with their first frame tau times before and their last r times
+    after; (T, Dm) with the given channels first."""
     tau, r = model.config.tau, model.config.lookahead
 
     def padded(x):
-        return torch.cat([x[:1].expand(tau, -1), x, x[-1:].expand(r, -1)])[None]
+        return torch.cat([x[:1].expand(tau, -1), x, x[-1:].expand(r, -1)])
 
     g = model.config.given_dim
-    speech_p, given_p = padded(speech), padded(given) if g else None
-    past, state, frames = start[g:].expand(1, tau, -1), model.begin(1), []
+    external = torch.cat([padded(speech), padded(given)], 1) if g else padded(speech)
+    frames = model.frame_flow("reference")
+    past, state, poses = start[g:].expand(1, tau, -1), frames.begin(1), []
     with torch.no_grad(), model.sampling():
         for t in range(len(speech)):
-            window = slice(t, t + tau + r + 1)
-            x, state = model.step(
-                past,
-                speech_p[:, window],
-                style[t : t + 1] if model.config.style_dim else None,
-                state,
-                generator,
-                given_window=None if given_p is None else given_p[:, window],
+            window = model.prepare(external[None, t : t + tau + r + 1], frames).row(0)
+            z = model.prior.sample((1,), generator, 1.0, dtype=past.dtype)
+            x, _, state = model.step(
+                past, window, style[t : t + 1] if model.config.style_dim else None, z, state, frames
             )
-            frames.append(x[0])
+            poses.append(x[0])
             past = torch.cat([past[:, 1:], x[:, None]], 1)
-    poses = torch.stack(frames)
+    poses = torch.stack(poses)
     return torch.cat([given, poses], 1) if g else poses
 
 
@@ -535,7 +533,6 @@ def _step_loop(model, speech, style, start, generator, given=None):
 def test_rollout_equals_the_models_step_loop_per_sample(
     conditioner, scale, given_dim, linear_dynamics, prior, style_dim
 ):
-    from moglow.synthesis.frame_step import FrameStep
     from moglow.synthesis.rollout import Rollout, sample
 
     model = _random_model(
@@ -547,7 +544,12 @@ def test_rollout_equals_the_models_step_loop_per_sample(
     )
     generators = [torch.Generator().manual_seed(9 + i) for i in range(3)]
     loop = Rollout(
-        FrameStep(model), start, generators, lambda a, b: style[a:b], (lambda a, b: given[a:b]) if given_dim else None
+        model,
+        model.frame_flow(),
+        start,
+        generators,
+        lambda a, b: style[a:b],
+        (lambda a, b: given[a:b]) if given_dim else None,
     )
     got = torch.cat([loop.push(speech[:4]), loop.push(speech[4:]), loop.flush()]).transpose(0, 1)
     assert got.shape == (3, 25, 7) and torch.isfinite(got).all()
@@ -556,7 +558,7 @@ def test_rollout_equals_the_models_step_loop_per_sample(
             model, speech, style, start, torch.Generator().manual_seed(9 + i), given if given_dim else None
         )
         torch.testing.assert_close(got[i], expected, rtol=0, atol=1e-5)
-    whole = sample(FrameStep(model), speech, style, start, [9, 10, 11], given if given_dim else None)
+    whole = sample(model, speech, style, start, [9, 10, 11], given if given_dim else None)
     # the speech inputs of a chunk are projected in one product, whose rounding depends on the
     # chunk's length on some CPUs (MKL): chunked and whole pushes agree to float32 rounding
     torch.testing.assert_close(whole, got, rtol=0, atol=1e-5)
@@ -566,22 +568,47 @@ def test_rollout_equals_the_models_step_loop_per_sample(
 @pytest.mark.parametrize(
     "given_dim, linear_dynamics", [(0, False), (3, False), (0, True), (3, "speech"), (3, "speech-style")]
 )
-def test_fast_log_likelihood_equals_the_models_and_int8_stays_close(given_dim, linear_dynamics):
-    from moglow.synthesis.frame_step import FrameStep
-
+def test_frame_flows_give_the_models_likelihood_and_int8_stays_close(given_dim, linear_dynamics):
     model = _random_model(given_dim=given_dim, linear_dynamics=linear_dynamics)
     generator = torch.Generator().manual_seed(3)
     motion, speech, style = (torch.randn(2, 30, d, generator=generator) for d in (7, 4, 2))
     reference = model.log_likelihood(motion, speech, style)
-    torch.testing.assert_close(FrameStep(model).log_likelihood(motion, speech, style), reference, rtol=1e-6, atol=1e-4)
-    int8 = FrameStep(model, quantize=True).log_likelihood(motion, speech, style)
+    for kind in ("reference", "fast"):
+        frames = model.frame_flow(kind)
+        torch.testing.assert_close(
+            model.log_likelihood(motion, speech, style, frames=frames), reference, atol=1e-4, rtol=1e-6
+        )
+    int8 = model.log_likelihood(motion, speech, style, frames=model.frame_flow("int8"))
     assert (int8 - reference).abs().mean() < 0.01 * reference.abs().mean()
     assert not torch.equal(int8, reference)
 
 
+@pytest.mark.parametrize("kind", ["reference", "fast"])
+@pytest.mark.parametrize("given_dim, linear_dynamics", [(0, False), (3, "speech"), (0, "speech-style")])
+def test_the_step_samples_what_the_density_scores(given_dim, linear_dynamics, kind):
+    """Frames tau .. W-r-1 of windows sampled by MoGlow.step from noise z score
+    log p(z) - log|det dx/dz| under MoGlow.log_likelihood of the finished windows."""
+    model = _random_model(given_dim=given_dim, linear_dynamics=linear_dynamics)
+    c, generator = model.config, torch.Generator().manual_seed(4)
+    speech, given = (torch.randn(1, 16, d, generator=generator).expand(3, -1, -1) for d in (4, given_dim))
+    motion = torch.cat([given, torch.randn(3, 16, 7 - given_dim, generator=generator)], -1)
+    style = torch.randn(3, 16, 2, generator=generator)
+    frames = model.frame_flow(kind)
+    external = torch.cat([speech, given], -1)[0]
+    state, expected = frames.begin(3), []
+    with torch.no_grad(), model.sampling():
+        for t in range(c.tau, 16 - c.lookahead):
+            window = model.prepare(external[None, t - c.tau : t + c.lookahead + 1], frames).row(0)
+            z = model.prior.sample((3,), generator, 1.0)
+            x, logdet, state = model.step(motion[:, t - c.tau : t, given_dim:], window, style[:, t], z, state, frames)
+            motion[:, t, given_dim:] = x
+            expected.append(model.prior.log_prob(z) - logdet)
+        scored = model.log_likelihood(motion, speech, style)
+    torch.testing.assert_close(scored, torch.stack(expected, 1), atol=2e-4, rtol=1e-5)
+
+
 def test_rollout_checks_its_given_source_and_survives_a_failed_push():
     from moglow.errors import ConfigError as Uncovered
-    from moglow.synthesis.frame_step import FrameStep
     from moglow.synthesis.rollout import Rollout
 
     model = _random_model(given_dim=3)
@@ -595,7 +622,12 @@ def test_rollout_checks_its_given_source_and_survives_a_failed_push():
 
     def rollout(source):
         return Rollout(
-            FrameStep(model), torch.zeros(7), [torch.Generator().manual_seed(1)], lambda a, b: style[a:b], source
+            model,
+            model.frame_flow(),
+            torch.zeros(7),
+            [torch.Generator().manual_seed(1)],
+            lambda a, b: style[a:b],
+            source,
         )
 
     with pytest.raises(ValueError, match="3 given channels"):

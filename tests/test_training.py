@@ -14,10 +14,11 @@ from moglow.formats.checkpoint import FORMAT_VERSION
 from moglow.model.moglow import MoGlow
 from moglow.motion.bvh import read_bvh
 from moglow.synthesis.checkpoint import describe_checkpoint, load_checkpoint
-from moglow.synthesis.frame_step import FrameStep
 from moglow.synthesis.rollout import sample
+from moglow.training.config import TrainConfig
 from moglow.training.module import StepBatchSampler, TrainingDiverged
-from moglow.training.presets import PRESETS, TrainConfig, apply_overrides, parse_style, preset_config
+from moglow.training.overrides import apply_overrides, parse_style
+from moglow.training.presets import PRESETS, preset_config
 from moglow.training.schedule import NoamFactor
 from moglow.training.train import train
 
@@ -100,7 +101,7 @@ def test_lightning_options_are_checked_as_lightning_takes_them():
     from lightning.fabric import connector
     from lightning.pytorch.accelerators import AcceleratorRegistry
 
-    from moglow.training.presets import ACCELERATORS, PRECISIONS
+    from moglow.training.config import ACCELERATORS, PRECISIONS
 
     assert set(ACCELERATORS) == set(AcceleratorRegistry.available_accelerators()) | {"auto", "gpu"}
     assert set(PRECISIONS) == {
@@ -197,7 +198,7 @@ def test_checkpoint_round_trip(tiny_run, corpus):
     # The loaded model samples.
     speech = torch.zeros(1, 12, ckpt.model_config.speech_dim)
     style = torch.zeros(1, 12, 2)
-    out = sample(FrameStep(ckpt.model), speech[0], style[0], torch.zeros(24), [0])
+    out = sample(ckpt.model, speech[0], style[0], torch.zeros(24), [0])
     assert out.shape == (1, 12, 24) and torch.isfinite(out).all()
 
 
@@ -281,7 +282,7 @@ def test_run_errors(tiny_run, corpus, tmp_path):
 def test_resume_refuses_a_corpus_prepared_again(tiny_run, corpus, tmp_path):
     import shutil
 
-    from moglow.training.train import corpus_fingerprint
+    from moglow.data.fingerprint import corpus_fingerprint
 
     run = shutil.copytree(tiny_run[0], tmp_path / "run")
     assert json.loads((run / "config.json").read_text())["corpus_sha256"] == corpus_fingerprint(corpus)
@@ -577,10 +578,10 @@ def test_under_autocast_the_linear_dynamics_and_likelihood_stay_float32():
         torch.nn.init.normal_(parameter, std=0.3, generator=generator)
     motion, speech = torch.randn(3, 12, 6), torch.randn(3, 12, 4)
     full = model.log_likelihood(motion, speech, None)
-    past = motion.unfold(1, 2, 1).transpose(-1, -2)[:, :-1]
-    mean = model.dynamics_of(past, None, None)[0]
+    control, x = model.window_control(motion, speech, None)
+    residual = model.dynamics(x, control.dynamics)[0]
     with torch.autocast("cpu", dtype=torch.bfloat16):
-        assert torch.equal(model.dynamics_of(past, None, None)[0], mean)  # exact: float32 with autocast off
+        assert torch.equal(model.dynamics(x, control.dynamics)[0], residual)  # exact: float32 with autocast off
         mixed = model.log_likelihood(motion, speech, None)
     assert mixed.dtype == torch.float32
     torch.testing.assert_close(mixed, full, rtol=0.02, atol=0.5)  # only the conditioners ran in bf16
@@ -682,36 +683,38 @@ def test_motion_check_scores_the_style_iqr_against_the_gaps_between_requests(cor
     assert unchecked.score(model, -1.0).iqr_narrower  # a channel held to its order only
 
 
-def test_interaction_styles_choose_the_runs_with_style_modulated_dynamics():
+def test_style_overrides_set_the_model_of_the_runs_with_that_channel():
     from dataclasses import replace
 
-    config = apply_overrides(preset_config("cpu-small"), ["interaction_styles=symmetry,radius"])
-    assert config.interaction_styles == ("symmetry", "radius")
-    for style, expected in ((("symmetry",), True), (("speed",), False), ((), False)):
+    config = apply_overrides(preset_config("cpu-small"), ["style.radius.dynamics_style_interaction=true"])
+    assert config.style_overrides["radius"] == {"speech_dynamics": False, "dynamics_style_interaction": True}
+    for style, expected in ((("symmetry",), True), (("radius",), True), (("speed",), False), ((), False)):
         assert replace(config, style=style).model_config(45, 27, len(style)).dynamics_style_interaction is expected
-    paper = replace(preset_config("paper"), style=("symmetry",), interaction_styles=("symmetry",))
+    paper = replace(preset_config("paper"), style=("symmetry",), style_overrides=config.style_overrides)
     assert not paper.model_config(45, 27, 1).dynamics_style_interaction  # no linear dynamics: no interaction
 
 
-def test_scale_styles_choose_the_runs_whose_style_scales_the_residual():
+def test_a_style_scale_needs_the_speech_drive():
     from dataclasses import replace
 
     config = preset_config("cpu-small")
-    assert config.scale_styles == ("speed",) and config.moglow.speech_dynamics
-    for style, expected in ((("speed",), True), (("height",), False), ((), False)):
+    for style, expected in ((("speed",), True), (("height",), False), ((), False), (("speed", "radius"), False)):
         assert replace(config, style=style).model_config(45, 27, len(style)).dynamics_style_scale is expected
-    assert apply_overrides(config, ["scale_styles=height,speed"]).scale_styles == ("height", "speed")
     plain = apply_overrides(replace(config, style=("speed",)), ["speech_dynamics=false"])
     assert not plain.model_config(45, 27, 1).dynamics_style_scale  # no speech drive: no scale gate
+    back = apply_overrides(replace(config, style=("radius",)), ["style.radius.speech_dynamics=true"])
+    assert back.model_config(45, 27, 1).speech_dynamics
 
 
-def test_no_speech_dynamics_styles_leave_the_speech_out_of_those_runs_dynamics():
+def test_style_overrides_are_checked():
     from dataclasses import replace
 
-    config = preset_config("cpu-small")
-    assert config.no_speech_dynamics_styles == ("radius",)
-    for style, expected in ((("radius",), False), (("height",), True), ((), True), (("radius", "speed"), False)):
-        model = replace(config, style=style).model_config(45, 27, len(style))
-        assert model.speech_dynamics is expected and model.linear_dynamics
-        assert not model.dynamics_style_scale or expected  # no speech drive: no scale gate either
-    assert apply_overrides(config, ["no_speech_dynamics_styles="]).no_speech_dynamics_styles == ()
+    with pytest.raises(ConfigError, match="style.CHANNEL.FIELD"):
+        apply_overrides(preset_config("cpu-small"), ["style.radius.batch_size=3"])
+    with pytest.raises(ConfigError, match="style.radius.speech_dynamics=false"):
+        apply_overrides(preset_config("cpu-small"), ["no_speech_dynamics_styles=radius"])
+    clash = apply_overrides(
+        replace(preset_config("cpu-small"), style=("radius", "height")), ["style.height.speech_dynamics=true"]
+    )
+    with pytest.raises(ConfigError, match="'radius' sets speech_dynamics = False and 'height' sets True"):
+        clash.model_config(45, 27, 2)

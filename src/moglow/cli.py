@@ -15,7 +15,7 @@ from pathlib import Path
 import moglow
 from moglow.errors import ConfigError, MoglowError
 from moglow.folderlock import secondary_rank
-from moglow.training.presets import CONFIG_KEYS, MODELS
+from moglow.training.config import CONFIG_KEYS, MODELS
 
 PRESET_NAMES = ["tiny", "cpu-small", "preferred", "paper", "paper-full-body"]  # moglow.training.presets.PRESETS
 
@@ -133,7 +133,7 @@ def _evaluate(args: argparse.Namespace) -> None:
 
 
 def _experiment(args: argparse.Namespace) -> None:
-    from moglow.evaluation.experiment import run_experiment
+    from moglow.experiment import run_experiment
 
     systems = [s.strip() for s in args.systems.split(",") if s.strip()] if args.systems else None
     report = run_experiment(
@@ -145,6 +145,9 @@ def _experiment(args: argparse.Namespace) -> None:
         samples=args.samples,
         seed=args.seed,
         overrides=args.set,
+        folds=args.folds,
+        seeds=args.seeds,
+        speech=args.speech,
     )
     print(f"experiment report: {report}")
 
@@ -324,7 +327,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", default="cpu-small", choices=PRESET_NAMES, help="training preset of every system")
     p.add_argument("--systems", default=None, help="comma-separated subset, e.g. MG,MG-H (default: all)")
     p.add_argument("--samples", type=int, default=5, help="samples per system and style level")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="the first seed: seed index i trains and samples with SEED + i")
+    p.add_argument(
+        "--folds", type=int, default=1, help="contiguous cross-validation folds over the takes (1: the corpus's split)"
+    )
+    p.add_argument("--seeds", type=int, default=1, help="training seeds per system and fold")
+    p.add_argument("--speech", default=None, metavar="WAV_DIR", help="held-out speakers' WAVs every system samples too")
     p.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="training config override for every system"
     )
@@ -404,7 +412,7 @@ FLAGS = {
     name: "--" + name.replace("_", "-")
     for name in (
         "bottom_line_count clip_seconds checkpoint corpus device fgd_encoder fps host joints labels metadata "
-        "mismatched model out port preset quantize question reference resume root root_control samples seed "
+        "folds mismatched model out port preset quantize question reference resume root root_control samples seed seeds "
         "speech split style systems training wav workdir"
     ).split()
 } | {

@@ -5,7 +5,7 @@ Knows nothing of torch or motion: arrays in, float32 (time, features) arrays out
 
 from moglow.audio.features import (
     SpeechFeatureConfig,
-    spectral_flux,
+    onset_strength,
     speech_features,
     warn_if_band_limited,
     wav_features,
@@ -16,7 +16,7 @@ __all__ = [
     "SpeechFeatureConfig",
     "as_mono_float",
     "load_wav",
-    "spectral_flux",
+    "onset_strength",
     "speech_features",
     "warn_if_band_limited",
     "wav_features",

@@ -211,13 +211,15 @@ def speech_features(
     if config.onset:
         lag = int(round(ONSET_LAG_SECONDS * config.sample_rate))
         earlier = _log_mel(np.concatenate([np.zeros(lag, x.dtype), x]), centres, config)  # centred lag earlier
-        parts.append(spectral_flux(earlier, log_mel)[:, None])
+        parts.append(onset_strength(earlier.astype(np.float64), log_mel.astype(np.float64))[:, None])
     return np.concatenate(parts, axis=1).astype(np.float32)
 
 
-def spectral_flux(earlier: np.ndarray, later: np.ndarray) -> np.ndarray:
-    """(T,) sum over bands of the rise max(0, later - earlier) of log-mel frames (T, bands)."""
-    return np.maximum(later.astype(np.float64) - earlier.astype(np.float64), 0.0).sum(axis=1)
+def onset_strength(earlier, later):
+    """The onset strength (spectral flux) (...,) of log-mel frames (..., bands): the sum over
+    bands of each rise max(0, later - earlier). moglow's one definition, for numpy arrays and
+    torch tensors alike (it uses only operations both have), in the inputs' precision."""
+    return (later - earlier).clip(min=0).sum(-1)
 
 
 def warn_if_band_limited(sample_rate: int, config: SpeechFeatureConfig, source: str) -> None:

@@ -2,6 +2,7 @@
 
 from moglow.data.corpus import Corpus, Segment
 from moglow.data.describe import describe_corpus
+from moglow.data.fingerprint import corpus_fingerprint
 from moglow.data.manifest import FORMAT_VERSION
 from moglow.data.prepare import prepare_corpus
 from moglow.data.splits import SplitRange, parse_split
@@ -16,6 +17,7 @@ __all__ = [
     "SplitRange",
     "Take",
     "WindowDataset",
+    "corpus_fingerprint",
     "describe_corpus",
     "find_takes",
     "parse_split",

@@ -19,7 +19,7 @@ import numpy as np
 
 from moglow.data.describe import describe_corpus
 from moglow.data.manifest import MANIFEST, PIPELINE, STREAMS, malformed, read_manifest
-from moglow.data.splits import SPLITS
+from moglow.data.splits import HELD_OUT, SPLITS
 from moglow.data.windows import OrderedWindowDataset, WindowDataset
 from moglow.errors import CorpusError
 from moglow.motion.pipeline import MotionPipeline
@@ -152,11 +152,44 @@ class Corpus:
         """Widths of the three streams: {'motion': Dm, 'speech': Da, 'style': S}."""
         return {stream: len(names) for stream, names in self.feature_names.items()}
 
-    def segments(self, split: str) -> list[Segment]:
-        """The segments of `split` ('train', 'val' or 'test'), in manifest order."""
+    def segments(self, split: str, gap_frames: int = 0) -> list[Segment]:
+        """The segments of `split` ('train', 'val' or 'test'), in manifest order. gap_frames:
+        training frames within that many frames (at the corpus fps) of a held-out interval of
+        their take are cut away, so a training segment may shrink, split or vanish."""
         if split not in SPLITS:
             raise CorpusError(f"unknown split {split!r}: use one of {', '.join(SPLITS)}")
-        return [s for s in self._segments if s.split == split]
+        chosen = [s for s in self._segments if s.split == split]
+        if split != "train" or gap_frames <= 0:
+            return chosen
+        return [piece for s in chosen for piece in self._outside_gaps(s, gap_frames)]
+
+    def held_out(self, take: str) -> np.ndarray:
+        """(N, 2) [start, end) seconds of the take's val and test intervals."""
+        pieces = [(a, b) for split, a, b in self.manifest["takes"][take]["splits"] if split in HELD_OUT]
+        return np.array(pieces, dtype=np.float64).reshape(-1, 2)
+
+    def _outside_gaps(self, segment: Segment, gap_frames: int) -> list[Segment]:
+        """The runs of `segment`'s frames lying at least `gap_frames` frames from every
+        held-out interval of its take (frame k is at start_seconds + k / fps)."""
+        held = self.held_out(segment.take)
+        times = segment.start_seconds + np.arange(segment.length) / self.fps
+        gap, eps = gap_frames / self.fps, 1e-6
+        near = (times[:, None] >= held[:, 0] - gap - eps) & (times[:, None] < held[:, 1] + gap - eps)
+        keep = np.concatenate([[False], ~near.any(axis=1), [False]])
+        edges = np.flatnonzero(np.diff(keep.astype(np.int8)))
+        return [
+            Segment(
+                segment.file,
+                segment.take,
+                segment.variant,
+                segment.split,
+                segment.start + a,
+                segment.start + b,
+                segment.start_seconds + a / self.fps,
+                segment.start_seconds + b / self.fps,
+            )
+            for a, b in zip(edges[::2], edges[1::2])
+        ]
 
     def window(self, segment: Segment, offset: int, frames: int) -> dict[str, np.ndarray]:
         """Frames [offset, offset + frames) of `segment`: {'motion', 'speech', 'style'} views."""

@@ -18,10 +18,10 @@ if TYPE_CHECKING:  # corpus.py re-exports these datasets, so it cannot be import
     from moglow.data.corpus import Corpus, Segment
 
 
-def _long_enough(corpus: Corpus, split: str, window_frames: int) -> list[Segment]:
+def _long_enough(corpus: Corpus, split: str, window_frames: int, gap_frames: int = 0) -> list[Segment]:
     if window_frames < 1:
         raise CorpusError(f"window_frames must be at least 1, got {window_frames}")
-    segments = corpus.segments(split)
+    segments = corpus.segments(split, gap_frames)
     usable = [s for s in segments if s.length >= window_frames]
     if not usable:
         longest = max((s.length for s in segments), default=0)
@@ -43,18 +43,21 @@ class WindowDataset(Dataset):
     (so segments are weighted by their number of window positions), with k from a generator
     seeded by (seed, e, i): the same seed, epoch and index give the same window, in any
     worker. An epoch has (split frames // window_frames) items. Call `set_epoch(e)` before
-    each epoch (with DataLoader workers that are not persistent).
+    each epoch (with DataLoader workers that are not persistent). gap_frames: no window holds
+    a training frame within that many frames of a held-out interval (`Corpus.segments`); train
+    passes tau + r, the context a frame's control reads.
     """
 
-    def __init__(self, corpus: Corpus, split: str, window_frames: int, seed: int):
+    def __init__(self, corpus: Corpus, split: str, window_frames: int, seed: int, gap_frames: int = 0):
         self.corpus = corpus
         self.window_frames = int(window_frames)
         self.seed = int(seed)
+        self.gap_frames = int(gap_frames)
         self.epoch = 0
-        self._segments = _long_enough(corpus, split, self.window_frames)
+        self._segments = _long_enough(corpus, split, self.window_frames, self.gap_frames)
         positions = np.array([s.length - self.window_frames + 1 for s in self._segments])
         self._first = np.concatenate([[0], np.cumsum(positions)])  # first window number per segment
-        frames = sum(s.length for s in corpus.segments(split))
+        frames = sum(s.length for s in corpus.segments(split, self.gap_frames))
         self._len = max(1, frames // self.window_frames)
 
     def set_epoch(self, epoch: int) -> None:

@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-from moglow.audio import SpeechFeatureConfig, spectral_flux, speech_features
+from moglow.audio import SpeechFeatureConfig, onset_strength, speech_features
 from moglow.motion.kinematics import derivative_magnitudes
 
 SIGMA_SECONDS = 0.1
@@ -46,7 +46,8 @@ def _window_reduce(x: np.ndarray, half: int, reduce) -> np.ndarray:
 def onset_curve(samples: np.ndarray, sample_rate: int) -> np.ndarray:
     """(T,) spectral flux of the log-mel spectrogram at `ONSET_FPS`, max 1 (0 for silence)."""
     mel = speech_features(samples, sample_rate, SpeechFeatureConfig(fps=ONSET_FPS), source="speech onsets")
-    flux = np.concatenate([[0.0], spectral_flux(mel[:-1], mel[1:])])
+    mel = mel.astype(np.float64)
+    flux = np.concatenate([[0.0], onset_strength(mel[:-1], mel[1:])])
     top = flux.max(initial=0.0)
     return flux / top if top > 0 else flux
 

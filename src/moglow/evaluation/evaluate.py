@@ -21,7 +21,7 @@ from moglow.data.corpus import Corpus
 from moglow.errors import ConfigError
 from moglow.evaluation import beats as beat_metrics
 from moglow.evaluation.diversity import diversity
-from moglow.evaluation.fgd import fgd, gesture_encoder
+from moglow.evaluation.fgd import fgd, gesture_encoder, real_floor
 from moglow.evaluation.histograms import histogram_distance
 from moglow.evaluation.inputs import Group, check_takes, load_group, unique_names
 from moglow.evaluation.kinematics import (
@@ -142,8 +142,13 @@ def _metrics(
         reference_motions = [t.motion for t in truth]
         report["fgd"] = {
             "corpus": str(corpus.directory),
+            "floor": real_floor(encoder, corpus),
             "groups": {g.name: fgd(encoder, [t.motion for t in g.takes], reference_motions) for g in groups},
         }
+        if report["fgd"]["floor"] is None:
+            report["notes"].append(
+                "FGD floor: not computed (the corpus needs a val and a test split of 2 windows each)."
+            )
     else:
         report["notes"].append("FGD: not computed (it needs --corpus, whose training split trains its encoder).")
     if checkpoint is not None:

@@ -45,16 +45,18 @@ def joint_groups(skeleton: Skeleton) -> dict[str, list[int]]:
     return {"hands": hands, "arms": sorted(set(arms)), "all": every}
 
 
+def at_rate(motion: Motion, fps: float, rate: str, fix: str) -> Motion:
+    """`motion` resampled to `fps`; a take below it is refused (upsampling would invent
+    motion) with a ConfigError naming the `rate` ("the evaluation rate") and the `fix`."""
+    if motion.fps < fps * (1 - 1e-6):
+        raise ConfigError(f"a take at {motion.fps:g} fps is below {rate} of {fps:g} fps; {fix}")
+    return resample(motion, fps) if abs(motion.fps - fps) > 1e-9 * fps else motion
+
+
 def evaluation_positions(motion: Motion, fps: float = 20.0) -> dict[str, np.ndarray]:
     """{'hip-centric': (T, J, 3), 'full-body': (T, J, 3)} float64 positions of `motion`
-    resampled to `fps` (a take below `fps` is refused: upsampling would invent motion)."""
-    if motion.fps < fps * (1 - 1e-6):
-        raise ConfigError(
-            f"a take at {motion.fps:g} fps is below the evaluation rate of {fps:g} fps; evaluate at its rate or "
-            f"lower (`fps={motion.fps:g}`)"
-        )
-    if abs(motion.fps - fps) > 1e-9 * fps:
-        motion = resample(motion, fps)
+    resampled to `fps` (`at_rate`)."""
+    motion = at_rate(motion, fps, "the evaluation rate", f"evaluate at its rate or lower (`fps={motion.fps:g}`)")
     pipeline = MotionPipeline(PipelineConfig(fps=fps, joints=[motion.skeleton.names[0]]), motion.skeleton)
     return {"hip-centric": pipeline.hip_centric_positions(motion), "full-body": forward_kinematics(motion)}
 

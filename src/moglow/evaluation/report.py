@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from moglow.errors import ConfigError
+from moglow.evaluation.fgd import STRIDE, WINDOW
 from moglow.formats.atomic import atomic_folder
 
 REPORT_JSON, REPORT_MD = "report.json", "report.md"
@@ -180,18 +181,25 @@ def _histograms(report: dict) -> list[str]:
 def _fgd(report: dict) -> list[str]:
     if not report.get("fgd"):
         return []
+    floor = report["fgd"].get("floor")
+    rows = [[n, f["fgd"], f["generated_windows"], f["reference_windows"]] for n, f in report["fgd"]["groups"].items()]
+    if floor:
+        rows.append(["floor: real vs real", floor["fgd"], floor["generated_windows"], floor["reference_windows"]])
     lines = ["## Frechet Gesture Distance", ""]
-    lines += table(
-        ["group", "FGD", "windows", "reference windows"],
-        [[n, f["fgd"], f["generated_windows"], f["reference_windows"]] for n, f in report["fgd"]["groups"].items()],
-    )
+    lines += table(["group", "FGD", "windows", "reference windows"], rows)
     lines += [
-        f"- FGD: Frechet distance between Gaussians fitted to the autoencoder codes of 1.6 s windows (stride 0.4 s) of "
-        f"the group and of the reference; the autoencoder was trained on the training split of "
-        f"{report['fgd']['corpus']}. 0: indistinguishable; lower is better.",
-        "",
+        f"- FGD: Frechet distance between Gaussians fitted to the codes of {WINDOW}-frame windows (stride {STRIDE}, "
+        "at the corpus rate) of hip-centric joint positions and velocities, of the group and of the reference; the "
+        f"linear encoder (principal components) was fitted to the training split of {report['fgd']['corpus']}, each "
+        "code scaled to unit "
+        "variance there. 0: indistinguishable; lower is better.",
     ]
-    return lines
+    if floor:
+        lines.append(
+            f"- floor: the same distance between two disjoint held-out stretches of real motion, "
+            f"{floor['generated']} against {floor['reference']}: a system near it moves like other real stretches."
+        )
+    return lines + [""]
 
 
 def _beats(report: dict) -> list[str]:

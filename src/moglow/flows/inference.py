@@ -39,6 +39,7 @@ from torch.ao.quantization.qconfig import default_dynamic_qconfig
 
 from moglow.flows.coupling import scale_constants
 from moglow.flows.frame_loop import FrameLoop, frame_loop
+from moglow.flows.frames import check_groups
 from moglow.flows.stack import FlowStack
 
 STATE_PARTS = {"lstm": 2, "gru": 1, "mlp": 0}  # (h, -2c), (h,), stateless
@@ -136,7 +137,8 @@ def _add_step(loop: FrameLoop, step) -> None:
 
 
 class FrameFlow(nn.Module):
-    """A FlowStack (of x (B, D), control (B, C)) rearranged for one frame at a time.
+    """A FlowStack (of x (B, D), control (B, C)) rearranged for one frame at a time, with the
+    interface of `moglow.flows.frames` (its reference: `StackFrames`).
 
     groups: the control channels of each projection group (indices into C, together each
     channel exactly once); None: one group of all C channels (none if C = 0: pass control
@@ -153,10 +155,7 @@ class FrameFlow(nn.Module):
     def __init__(self, stack: FlowStack, groups: Sequence[Sequence[int]] | None = None, quantize: bool = False):
         super().__init__()
         self.dim, self.cond_dim = stack.dim, stack.cond_dim
-        groups = ([range(self.cond_dim)] if self.cond_dim else []) if groups is None else groups
-        self.groups = [list(map(int, g)) for g in groups]
-        if sorted(c for g in self.groups for c in g) != list(range(self.cond_dim)):
-            raise ValueError(f"groups must hold each of the {self.cond_dim} control channels exactly once")
+        self.groups = check_groups(groups, self.cond_dim)
         conditioners = [step.coupling.conditioner for step in stack.steps]
         shapes = {(_cell(c), len(c.layers()), c.hidden_size) for c in conditioners}
         if len(shapes) > 1:

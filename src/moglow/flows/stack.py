@@ -43,6 +43,16 @@ class FlowStep(nn.Module):
         return y, logdet_coupling + logdet_linear + logdet_norm, state
 
 
+class Identity(nn.Module):
+    """The identity transform (logdet 0), where a flow has no transform in a place: x (B, T, D)."""
+
+    def forward(self, x, cond=None, state=None):
+        return x, x.new_zeros(x.shape[:-1]), state
+
+    def reverse(self, y, cond=None, state=None):
+        return y, y.new_zeros(y.shape[:-1]), state
+
+
 class FlowStack(nn.Module):
     """`num_steps` FlowSteps on x (B, T, dim) with control cond (B, T, cond_dim) or None.
 

@@ -29,11 +29,11 @@ class MoGlowConfig:
     flow models the residual of a linear prediction of the pose from the tau past poses and the
     style (`moglow.model.dynamics`; for small corpora); dynamics_style_interaction: that
     prediction also takes the products of the style and the past movements (x_{t-k} - x_{t-1}),
-    so the style modulates the dynamics (docs/motion-quality.md, section 5); speech_dynamics:
+    so the style modulates the dynamics (docs/motion-quality.md, "Style interactions"); speech_dynamics:
     the speech's loudness and onset strength at t-1, t, t+1 enter that prediction (with their
     products with the last movement) and scale its residual, so the motion's timing follows the
-    speech (section 8; needs tau >= 2 and lookahead >= 1); dynamics_style_scale: the style scales
-    that residual too (section 8: a speed request scales the motion's innovations).
+    speech ("The speech drive"; needs tau >= 2 and lookahead >= 1); dynamics_style_scale: the style
+    scales that residual too (a speed request scales the motion's innovations).
     speech_window_centred: each frame's standardised speech window (tau + r + 1 frames) enters the
     control minus its own mean per channel, so a constant per-band offset of the speech (another
     speaker, microphone or loudness) does not move the control off the training distribution.
@@ -118,6 +118,16 @@ class MoGlowConfig:
     def choices(self) -> dict:
         """The fields that are not feature sizes, as a JSON-able dict."""
         return {k: v for k, v in asdict(self).items() if k not in SIZES}
+
+    @property
+    def dynamics_parts(self) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """The parts of the linear dynamics' context (prediction, scale) that these choices make
+        (`moglow.model.dynamics.LinearDynamics`)."""
+        style = ("style",) if self.style_dim else ()
+        moves = ("style_moves",) if self.dynamics_style_interaction and self.style_dim else ()
+        if not self.speech_dynamics:
+            return style + moves, ()
+        return style + moves + ("drive",), ("drive",) + (style if self.dynamics_style_scale else ())
 
     @property
     def pose_dim(self) -> int:

@@ -1,20 +1,65 @@
-"""The control c_t of MoGlow: tau past poses, a speech window and the style at t.
+"""The control of MoGlow: what frame t is conditioned on, built one way for training windows
+and for single frames alike.
 
-Layout of c_t (C = tau*P + (tau+r+1)*A + S channels), oldest frame first within each block:
+Layout of the flow's control c_t (C = tau*P + (tau+r+1)*A + S channels), oldest frame first
+within each block:
     [x_{t-tau}, ..., x_{t-1} | a_{t-tau}, ..., a_{t+r} | s_t]
-x are the P sampled pose channels and a the A external channels of a frame: its speech
-features, followed, for a model with g given channels (FB-C's root motion), by those
-(a_k = [speech_k, given_k], A = Da + g). These functions see only P and A.
-Training windows and the step-by-step sampler build it with the same `assemble` function.
+x are the P sampled pose channels and a the A external channels of a frame: its standardised
+speech features, followed, for a model with g given channels (FB-C's root motion), by those
+(a_k = [speech_k, given_k], A = Da + g). The external window does not depend on the samples,
+so a sampler builds it for many frames ahead (`External`), and the past poses and style at
+each frame (`Control`). The linear dynamics' context comes with them (`Control.dynamics`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import torch
 
 Generators = torch.Generator | Sequence[torch.Generator] | None
+
+
+@dataclass
+class External:
+    """The sample-independent part of n frames' controls: `flow` (..., (tau+r+1)*A) the
+    flattened external windows as the flow reads them (or a frame flow's projection of them:
+    `moglow.flows.frames`), `speech` (..., 4, Da) standardised speech frames t-2 .. t+1 for the
+    dynamics' drive (None without it). `row(i)` is frame i's."""
+
+    flow: torch.Tensor
+    speech: torch.Tensor | None = None
+
+    def row(self, i: int) -> External:
+        return External(self.flow[i], None if self.speech is None else self.speech[i])
+
+
+@dataclass
+class Control:
+    """The control of frames (...): `past` (..., tau*P) flattened past poses, `external`
+    (`External.flow`), `style` (..., S) standardised (None when S = 0), and `dynamics` the
+    linear dynamics' context (None without them)."""
+
+    past: torch.Tensor
+    external: torch.Tensor
+    style: torch.Tensor | None
+    dynamics: torch.Tensor | None
+
+    def context(self) -> torch.Tensor:
+        """[past poses | style] (..., tau*P + S): the channels known only at the frame."""
+        return self.past if self.style is None else torch.cat([self.past, self.style.to(self.past)], dim=-1)
+
+    def joined(self) -> torch.Tensor:
+        """c_t (..., C) in the layout of the module doc (external not projected)."""
+        blocks = [self.past, self.external] + ([] if self.style is None else [self.style.to(self.past)])
+        return torch.cat(blocks, dim=-1)
+
+
+def groups(tau: int, pose_dim: int, external_dim: int, window: int, style_dim: int) -> list[list[int]]:
+    """The control's channel groups for a frame flow: [past poses and style, external window]."""
+    past, external = tau * pose_dim, window * external_dim
+    return [[*range(past), *range(past + external, past + external + style_dim)], list(range(past, past + external))]
 
 
 def uniform(shape: tuple[int, ...], generator: Generators, device: torch.device) -> torch.Tensor:
@@ -49,25 +94,6 @@ def centre_windows(windows: torch.Tensor, channels: int) -> torch.Tensor:
     speech = windows[..., :channels]
     centred = speech - speech.mean(dim=-2, keepdim=True)
     return torch.cat([centred, windows[..., channels:]], dim=-1) if channels < windows.shape[-1] else centred
-
-
-def assemble(
-    past: torch.Tensor,
-    speech: torch.Tensor,
-    style: torch.Tensor | None,
-    dropout: float = 0.0,
-    generator: Generators = None,
-) -> torch.Tensor:
-    """Concatenate the control blocks of N frames.
-
-    past (B, N, tau, P), speech (B, N, tau+r+1, A), style (B, N, S) or None -> (B, N, C).
-    `dropout` is the data-dropout probability applied to `past`.
-    """
-    past = drop_frames(past, dropout, generator)
-    blocks = [past.flatten(2), speech.flatten(2)]
-    if style is not None and style.shape[-1] > 0:
-        blocks.append(style.to(past.dtype))
-    return torch.cat(blocks, dim=-1)
 
 
 def window_blocks(

@@ -1,51 +1,57 @@
-"""Linear dynamics: a least-squares prediction of the next pose from the tau past poses and
-the style, the mean around which a MoGlow with `linear_dynamics` models its residual.
+"""Linear dynamics: the transform at the base of a MoGlow's flow, for small corpora.
 
 A flow trained on a few minutes of motion memorises the speech windows of its training takes
-before it learns how a pose continues the previous ones (docs/motion-quality.md): samples jitter.
-Shifting x_t by a linear prediction m_t = W [x_{t-tau..t-1}, s_t] + b is invertible with a unit
-Jacobian (m_t depends only on the past and the control), so the likelihood stays exact; fitted
-by least squares before training, it gives the flow the continuity of the data from step 0.
+before it learns how a pose continues the previous ones: samples jitter. `LinearDynamics` is a
+conditional affine transform (as nflows and zuko compose them) from the pose x_t to
 
-With `interaction`, the inputs also hold the products of the style and the past movements,
-s_t (x) (x_{t-k} - x_{t-1}) for k = 2 .. tau (S * (tau - 1) * P more columns), so the style changes
-how the motion continues (e.g. the left hand mirroring the right), not only where it settles:
-m_t = W [past, s_t, s_t (x) moves] + b. Products with the poses themselves (s_t (x) x_{t-k}) would
-also scale the pull towards the rest pose, and their fit explodes at low style levels (measured:
-hand jerk 170x at the 15 % radius request; docs/motion-quality.md, section 5).
+    u_t = (x_t - m_t) exp(-log s_t),   log |det| = -P log s_t,
 
-With `speech`, the speech drives the dynamics too (docs/motion-quality.md, section 8): the
-speech drive d_t (`speech_drive`: the loudness and onset strength of frames t-1, t, t+1,
-standardised on the training split) enters the prediction with its products with the last
-movement, d_t (x) (x_{t-1} - x_{t-2}) (D * P more columns), and sets the scale of the residual:
-the flow models u_t = (x_t - m_t) exp(-g . d_t), log-determinant -P g . d_t, with g fitted by
-least squares on the log residual energy, so the motion's innovations grow with loud speech.
-With `style_scale` the scale reads the style too, exp(g . [d_t, s_t]): a style of more movement
-(speed) scales the innovations, which an offset in the prediction cannot.
-The drive's loudness is absolute, so a recording louder or quieter than the training speech
-would move the hands faster or slower; `levels` holds the training split's pause and speaking
-levels, and synthesis shifts the drive's loudness by `level_shift` of its own speech (section 8).
+which the Glow steps above it model. m_t = W r_t + b is a linear prediction of the next pose and
+log s_t = g . q_t a log scale, both from the transform's context [r_t, q_t] (`context`), built
+from what precedes frame t: the tau past poses, the standardised style s_t and the speech.
+Because m_t and s_t do not depend on x_t the transform is invertible and its log-determinant
+exact. W, b and g are fitted by least squares before training (`fit_least_squares`,
+`fit_gate`), which gives the flow the continuity of the data from step 0, then trained.
+
+The context is composed of parts (`PREDICTION_PARTS`, `SCALE_PARTS`), chosen by the model's
+config; r_t always starts with the tau past poses (oldest first):
+- "style": s_t (S);
+- "style_moves": the products s_t (x) (x_{t-k} - x_{t-1}), k = tau .. 2 (S (tau-1) P), so the
+  style changes how the motion continues (the left hand mirroring the right), not only where
+  it settles (products with the poses themselves would also scale the pull towards the rest
+  pose, and their fit explodes at low style levels);
+- "drive": the speech drive d_t (D = 6: the loudness and onset strength of speech frames t-1,
+  t, t+1, `speech_drive`, standardised on the training split), and in r_t also its products
+  with the last movement, d_t (x) (x_{t-1} - x_{t-2}) (D P);
+- q_t reads "drive" and "style": a loud stretch of speech, or a style of more movement (speed),
+  scales the motion's innovations, which an offset in the prediction cannot.
+The drive's loudness is absolute: `levels` keeps the training speech's pause and speaking
+levels, and `level_shift` says how far a recording's loudness is from them
+(`moglow.model.moglow.MoGlow.match_level` applies it to the speech features).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable
 
 import torch
 from torch import nn
 
+from moglow.audio.features import onset_strength
+
 DRIVE_FRAMES = 4  # speech frames t-2 .. t+1 that `speech_drive` reads
 DRIVE_DIM = 6  # loudness and onset strength of frames t-1, t, t+1
 LEVEL_QUANTILES = (0.1, 0.9)  # a recording's pause and speaking levels: quantiles of its frames' loudness
+PREDICTION_PARTS = ("style", "style_moves", "drive")  # what r_t may hold beyond the past poses
+SCALE_PARTS = ("drive", "style")  # what q_t may hold
 
 
 def speech_drive(frames: torch.Tensor) -> torch.Tensor:
     """The speech drive (..., 6) of frame t from standardised speech frames t-2 .. t+1
-    (..., 4, Da): [loudness of t-1, t, t+1 (the mean over channels), onset strength of t-1, t,
-    t+1 (the sum over channels of each rise since the previous frame)]."""
+    (..., 4, Da): [loudness of t-1, t, t+1 (the mean over channels), their onset strength
+    (`moglow.audio.features.onset_strength` of each frame against the one before)]."""
     loudness = frames[..., 1:, :].mean(-1)
-    onset = torch.relu(frames[..., 1:, :] - frames[..., :-1, :]).sum(-1)
-    return torch.cat([loudness, onset], dim=-1)
+    return torch.cat([loudness, onset_strength(frames[..., :-1, :], frames[..., 1:, :])], dim=-1)
 
 
 def loudness_levels(speech: torch.Tensor) -> torch.Tensor:
@@ -56,33 +62,96 @@ def loudness_levels(speech: torch.Tensor) -> torch.Tensor:
 
 
 class LinearDynamics(nn.Linear):
-    """The prediction's weights (P, tau*P + S [+ S*(tau-1)*P] [+ D + D*P]) and bias (P,), zero
-    until fitted; `interaction`: whether the inputs hold the style-past products; `speech`:
-    whether the speech drive enters them and scales the residual (`gate` (D,), or (D + S,) over
-    [drive, style] with `style_scale`, the drive's standardisation `drive_mean`, `drive_std`
-    (D,), and the training speech's `levels` (2,) from `loudness_levels`)."""
+    """The transform of the module doc for P pose channels, tau past poses and S style
+    channels; `prediction` and `scale`: the parts of its context (subsets of PREDICTION_PARTS
+    and SCALE_PARTS). weight (P, R) and bias (P,) of the prediction (zero until fitted); with a
+    scale, `gate` (Q,); with "drive", the drive's standardisation `drive_mean`, `drive_std`
+    (D,) and the training speech's `levels` (2,) (`loudness_levels`)."""
 
     def __init__(
         self,
         tau: int,
         pose_dim: int,
         style_dim: int,
-        interaction: bool = False,
-        speech: bool = False,
-        style_scale: bool = False,
+        prediction: tuple[str, ...] = (),
+        scale: tuple[str, ...] = (),
     ):
-        past = tau * pose_dim
-        moves = (tau - 1) * pose_dim
-        drive = DRIVE_DIM * (1 + pose_dim) if speech else 0
-        super().__init__(past + style_dim + (style_dim * moves if interaction else 0) + drive, pose_dim)
-        self.interaction, self.speech, self.style_scale = interaction, speech, style_scale
+        unknown = sorted(set(prediction) - set(PREDICTION_PARTS)) + sorted(set(scale) - set(SCALE_PARTS))
+        if unknown:
+            raise ValueError(f"unknown linear dynamics part(s) {', '.join(unknown)}")
+        self.tau, self.pose_dim, self.style_dim = tau, pose_dim, style_dim
+        self.prediction = tuple(p for p in PREDICTION_PARTS if p in prediction)  # the layout's order
+        self.scale = tuple(p for p in SCALE_PARTS if p in scale)
+        self.speech = "drive" in self.prediction + self.scale
+        widths = {
+            "style": style_dim,
+            "style_moves": style_dim * (tau - 1) * pose_dim,
+            "drive": DRIVE_DIM * (1 + pose_dim),
+        }
+        super().__init__(tau * pose_dim + sum(widths[p] for p in self.prediction), pose_dim)
+        self.scale_dim = sum({"drive": DRIVE_DIM, "style": style_dim}[p] for p in self.scale)
         nn.init.zeros_(self.weight)
         nn.init.zeros_(self.bias)
-        if speech:
-            self.gate = nn.Parameter(torch.zeros(DRIVE_DIM + (style_dim if style_scale else 0)))
+        if self.scale:
+            self.gate = nn.Parameter(torch.zeros(self.scale_dim))
+        if self.speech:
             self.register_buffer("drive_mean", torch.zeros(DRIVE_DIM))
             self.register_buffer("drive_std", torch.ones(DRIVE_DIM))
             self.register_buffer("levels", torch.zeros(2))
+
+    def context(self, past: torch.Tensor, style: torch.Tensor | None, frames: torch.Tensor | None) -> torch.Tensor:
+        """The context [r_t, q_t] (..., R + Q) of past poses (..., tau, P), standardised style
+        (..., S) (None when S = 0) and standardised speech frames t-2 .. t+1 (..., 4, Da) (read
+        with "drive"), in the inputs' precision; the parts ordered as in the module doc, the
+        products style (drive) channel by channel."""
+        poses, lead = past, past.shape[:-2]
+        blocks = {"style": style}
+        if "style_moves" in self.prediction:
+            moves = (poses[..., :-1, :] - poses[..., -1:, :]).flatten(-2)
+            blocks["style_moves"] = (style[..., :, None] * moves[..., None, :]).flatten(-2)
+        if self.speech:
+            drive = (speech_drive(frames) - self.drive_mean) / self.drive_std
+            blocks["drive"] = drive
+            move = poses[..., -1, :] - poses[..., -2, :]
+            drive_move = (drive[..., :, None] * move[..., None, :]).flatten(-2)
+        parts = [past.flatten(-2)]
+        for name in self.prediction:
+            parts += [blocks[name]] + ([drive_move] if name == "drive" else [])
+        parts += [blocks[name] for name in self.scale]
+        parts = [p.to(past.dtype).expand(*lead, -1) for p in parts]
+        return torch.cat(parts, dim=-1) if len(parts) > 1 else parts[0]
+
+    def _affine(self, context: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(m (..., P), log s (..., 1)) of a context, in the weights' precision with autocast
+        off: the flow models the residual, so m must be as exact as the poses."""
+        context = context.to(self.weight.dtype)
+        # contiguous: products on slices of the context round differently from products on whole tensors
+        regressors = context[..., : self.in_features].contiguous()
+        scaled_by = context[..., self.in_features :].contiguous()
+        mean = nn.functional.linear(regressors, self.weight, self.bias)
+        log_scale = (scaled_by @ self.gate)[..., None] if self.scale else mean.new_zeros(*mean.shape[:-1], 1)
+        return mean, log_scale
+
+    def forward(self, x: torch.Tensor, context: torch.Tensor, state=None):
+        """(u (..., P), logdet (...), state) of poses x (..., P) and their contexts (..., R + Q)."""
+        with torch.autocast(x.device.type, enabled=False):
+            mean, log_scale = self._affine(context)
+            return (x.to(mean.dtype) - mean) * torch.exp(-log_scale), -self.pose_dim * log_scale[..., 0], state
+
+    def reverse(self, u: torch.Tensor, context: torch.Tensor, state=None):
+        """(x (..., P), logdet (...), state): the inverse of `forward`."""
+        with torch.autocast(u.device.type, enabled=False):
+            mean, log_scale = self._affine(context)
+            return u.to(mean.dtype) * torch.exp(log_scale) + mean, self.pose_dim * log_scale[..., 0], state
+
+    @torch.no_grad()
+    def fit_drive(self, speech: torch.Tensor, frames: torch.Tensor) -> None:
+        """Set the drive's standardisation from the frames (N, 4, Da) it will be fitted on and
+        the speech levels from the training speech (T, Da), both standardised."""
+        drives = speech_drive(frames)
+        self.drive_mean.copy_(drives.mean(0))
+        self.drive_std.copy_(drives.std(0).nan_to_num(1.0).clamp_min(1e-6))  # one frame: unit std
+        self.levels.copy_(loudness_levels(speech))
 
     def level_shift(self, speech: torch.Tensor) -> float:
         """The loudness shift (standardised units) that brings standardised speech (T, Da) to the
@@ -90,7 +159,7 @@ class LinearDynamics(nn.Linear):
         training speech's range from pauses to speaking either way; upwards also at most the
         recording's own range (90th - 10th percentile) or as far as brings its pauses to the
         training pauses, whichever is more: silence, or a recording mostly silent, is raised to
-        the training pauses at most, never to speech. 0 without speech."""
+        the training pauses at most, never to speech. 0 without the drive."""
         if not self.speech:
             return 0.0
         pause, speaking = self.levels.tolist()
@@ -100,147 +169,49 @@ class LinearDynamics(nn.Linear):
             return shift
         return min(shift, speaking - pause, max(own_speaking - own_pause, pause - own_pause))
 
-    def drive(self, frames: torch.Tensor) -> torch.Tensor:
-        """The standardised speech drive (..., D) of standardised speech frames (..., 4, Da)."""
-        return (speech_drive(frames.to(self.drive_mean.dtype)) - self.drive_mean) / self.drive_std
+
+Rows = Iterable[tuple[torch.Tensor, torch.Tensor]]  # (contexts (N, R + Q), next poses (N, P)) per sequence
 
 
-def regressors(
-    past: torch.Tensor,
-    style: torch.Tensor | None,
-    tau: int,
-    interaction: bool = False,
-    drive: torch.Tensor | None = None,
-) -> torch.Tensor:
-    """The prediction's inputs (..., tau*P + S [+ S*(tau-1)*P] [+ D + D*P]) from flattened past
-    poses (..., tau*P, oldest first), standardised style (..., S) (None or S = 0: none) and
-    standardised speech drive (..., D) (or None): [past, s, s (x) moves, d, d (x) move],
-    moves = x_{t-k} - x_{t-1} for k = tau .. 2, move = x_{t-1} - x_{t-2}, the products ordered
-    style (drive) channel by channel."""
-    parts = [past]
-    if style is not None and style.shape[-1]:
-        style = style.to(past.dtype).expand(*past.shape[:-1], -1)
-        parts.append(style)
-        if interaction:
-            poses = past.unflatten(-1, (tau, -1))
-            moves = (poses[..., :-1, :] - poses[..., -1:, :]).flatten(-2)
-            parts.append((style[..., :, None] * moves[..., None, :]).flatten(-2))
-    if drive is not None:
-        poses = past.unflatten(-1, (tau, -1))
-        move = poses[..., -1, :] - poses[..., -2, :]
-        drive = drive.to(past.dtype).expand(*past.shape[:-1], -1)
-        parts += [drive, (drive[..., :, None] * move[..., None, :]).flatten(-2)]
-    return torch.cat(parts, dim=-1) if len(parts) > 1 else past
-
-
-def lagged_inputs(
-    pose: torch.Tensor,
-    style: torch.Tensor | None,
-    tau: int,
-    interaction: bool = False,
-    drive: torch.Tensor | None = None,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Regression inputs (T - tau, `regressors`) and targets (T - tau, P) of one sequence of
-    poses (T, P), standardised style (T, S) and speech drive (T, D) (or None): row i predicts
-    frame tau + i."""
-    past = pose.unfold(0, tau, 1)[:-1].transpose(-1, -2).flatten(1)  # frames i .. i+tau-1, oldest first
-    later = [None if x is None else x[tau:] for x in (style, drive)]
-    return regressors(past, later[0], tau, interaction, later[1]), pose[tau:]
-
-
-def sequence_drive(speech: torch.Tensor) -> torch.Tensor:
-    """The raw speech drive (T, D) of every frame of standardised speech (T, Da), the first
-    frame repeated before the start and the last after the end (as the rollout pads)."""
-    padded = torch.cat([speech[:1].expand(2, -1), speech, speech[-1:]])
-    return speech_drive(padded.unfold(0, DRIVE_FRAMES, 1).transpose(-1, -2))
-
-
-def condition(
-    dynamics: LinearDynamics | None, past: torch.Tensor, style: torch.Tensor | None, frames: torch.Tensor | None
-) -> tuple[torch.Tensor | float, torch.Tensor | float]:
-    """(m_t (..., P), log scale (..., 1), broadcasting against m_t) of `dynamics` from past poses (..., tau, P),
-    standardised style (..., S) (or None) and standardised speech frames t-2 .. t+1 (..., 4, Da)
-    (used with speech); (0, 0) without dynamics, a log scale of 0 without speech. Runs in the
-    weights' precision with autocast off: the flow models the residual, so m_t must be as exact
-    as the poses."""
-    if dynamics is None:
-        return 0.0, 0.0
-    with torch.autocast(past.device.type, enabled=False):
-        dtype = dynamics.weight.dtype
-        drive = dynamics.drive(frames) if dynamics.speech else None
-        inputs = regressors(past.flatten(-2).to(dtype), style, past.shape[-2], dynamics.interaction, drive)
-        if not dynamics.speech:
-            return dynamics(inputs), 0.0
-        return dynamics(inputs), (gated(drive, style if dynamics.style_scale else None) @ dynamics.gate)[..., None]
-
-
-def gated(drive: torch.Tensor, style: torch.Tensor | None) -> torch.Tensor:
-    """What the residual's log scale reads (..., D + S): the standardised speech drive (..., D)
-    and the standardised style (..., S) (None or S = 0: the drive alone)."""
-    if style is None or not style.shape[-1]:
-        return drive
-    lead = torch.broadcast_shapes(drive.shape[:-1], style.shape[:-1])
-    return torch.cat([drive.expand(*lead, -1), style.to(drive.dtype).expand(*lead, -1)], dim=-1)
-
-
-Sequence3 = tuple[torch.Tensor, torch.Tensor | None, torch.Tensor | None]
-
-
-def fit_least_squares(
-    sequences: Sequence[Sequence3],
-    tau: int,
-    ridge: float = 1e-6,
-    interaction: bool = False,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Weights (P, `regressors` columns) and bias (P,) minimising the squared error of the next
-    pose over sequences of (pose (T, P), style (T, S) or None, standardised speech drive (T, D)
-    or None), with a ridge penalty `ridge` (per input, relative to the mean input energy;
-    consecutive poses are nearly collinear, and a ridge of 1e-3 already damps the fitted dynamics
-    into slow, jittery motion), solved in float64."""
+def fit_least_squares(rows: Rows, regressors: int, ridge: float = 1e-6) -> tuple[torch.Tensor, torch.Tensor]:
+    """Weights (P, R) and bias (P,) minimising the squared error of the next pose from the first
+    `regressors` (R) context columns over `rows`, with a ridge penalty `ridge` (per input,
+    relative to the mean input energy; consecutive poses are nearly collinear, and a ridge of
+    1e-3 already damps the fitted dynamics into slow, jittery motion), solved in float64."""
     xtx = xty = None
-    for x, y, *_ in _rows(sequences, tau, interaction):
+    for context, y in rows:
+        x = _with_ones(context[:, :regressors])
         xtx = x.T @ x if xtx is None else xtx + x.T @ x
-        xty = x.T @ y if xty is None else xty + x.T @ y
+        xty = x.T @ y.double() if xty is None else xty + x.T @ y.double()
     if xtx is None:
-        raise ValueError(f"no sequence is longer than tau = {tau} frames: nothing to fit linear dynamics on")
+        raise ValueError("no sequence is longer than tau frames: nothing to fit linear dynamics on")
     penalty = ridge * torch.diagonal(xtx)[:-1].mean()
-    eye = torch.eye(len(xtx), dtype=xtx.dtype)
+    eye = torch.eye(len(xtx), dtype=xtx.dtype, device=xtx.device)
     eye[-1, -1] = 0.0  # the bias is not penalised
-    solution = torch.linalg.solve(xtx + penalty * eye, xty)  # (columns + 1, P)
+    solution = torch.linalg.solve(xtx + penalty * eye, xty)  # (R + 1, P)
     return solution[:-1].T.float(), solution[-1].float()
 
 
-def fit_gate(
-    sequences: Sequence[Sequence3],
-    tau: int,
-    weight: torch.Tensor,
-    bias: torch.Tensor,
-    interaction: bool = False,
-    style_scale: bool = False,
-) -> torch.Tensor:
-    """The residual scale's gate (D,) (with style_scale (D + S,)): half the least-squares slopes
-    of the log of each frame's mean squared residual of the prediction (weight, bias) on the
-    standardised speech drive (and the standardised style: `gated`) and a constant (which ActNorm
-    absorbs), over sequences as in `fit_least_squares`, each with its drive (the log of a variance
-    is twice the log scale)."""
+def fit_gate(rows: Rows, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+    """The scale's gate (Q,): half the least-squares slopes of the log of each frame's mean
+    squared residual of the prediction (weight (P, R), bias) on the last Q context columns and
+    a constant (which ActNorm absorbs), over `rows` (the log of a variance is twice the log
+    scale)."""
     ata = aty = None
-    for x, y, drive, style in _rows(sequences, tau, interaction):
-        log_energy = torch.log(((y - x[:, :-1] @ weight.double().T - bias.double()) ** 2).mean(1, keepdim=True) + 1e-12)
-        a = torch.cat([gated(drive, style if style_scale else None), torch.ones(len(x), 1, dtype=x.dtype)], dim=1)
+    regressors = weight.shape[1]
+    for context, y in rows:
+        context = context.double()
+        residual = y.double() - context[:, :regressors] @ weight.double().T - bias.double()
+        log_energy = torch.log((residual**2).mean(1, keepdim=True) + 1e-12)
+        a = _with_ones(context[:, regressors:])
         ata = a.T @ a if ata is None else ata + a.T @ a
         aty = a.T @ log_energy if aty is None else aty + a.T @ log_energy
     if ata is None:
-        raise ValueError(f"no sequence is longer than tau = {tau} frames: nothing to fit the speech gate on")
+        raise ValueError("no sequence is longer than tau frames: nothing to fit the scale's gate on")
     return 0.5 * torch.linalg.solve(ata, aty)[:-1, 0].float()
 
 
-def _rows(sequences: Sequence[Sequence3], tau: int, interaction: bool):
-    """Per sequence longer than tau, in float64: (inputs and a column of ones (N, columns + 1),
-    targets (N, P), the drive and the style of the predicted frames (N, D) and (N, S), each or None)."""
-    for pose, style, drive in sequences:
-        if len(pose) <= tau:
-            continue
-        style, drive = (None if v is None else v.double() for v in (style, drive))
-        x, y = lagged_inputs(pose.double(), style, tau, interaction, drive)
-        later = [None if v is None else v[tau:] for v in (drive, style)]
-        yield torch.cat([x, torch.ones(len(x), 1, dtype=x.dtype)], dim=1), y, *later
+def _with_ones(x: torch.Tensor) -> torch.Tensor:
+    """x (N, F) in float64 with a column of ones appended (N, F + 1)."""
+    x = x.double()
+    return torch.cat([x, x.new_ones(len(x), 1)], dim=1)

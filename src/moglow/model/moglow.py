@@ -5,20 +5,20 @@ come in their own units (log-mel, style units) and are standardised inside the m
 buffers set with `set_normalisation` (the training split's mean and std, saved in the state
 dict), so callers pass raw features. The recurrent state h is passed in and returned.
 
+The density is a chain of transforms, each returning its log-determinant:
+
+    x_t --dynamics--> u_t --Glow steps (FlowStack)--> z_t ~ prior
+
+`dynamics` is `LinearDynamics` with config.linear_dynamics (a conditional affine transform
+for small corpora, `moglow.model.dynamics`), else the identity. Both directions read one
+control per frame (`moglow.model.control`): `log_likelihood` builds it for training windows,
+`step` for one frame of a sampler, from the same two parts (`external`, `control`).
+`step` runs the flow through a frame flow (`frame_flow`): the compiled `FrameFlow` (float32
+or int8), or the reference `StackFrames` over the same weights.
+
 With config.given_dim = g > 0 (the paper's FB-C), the first g motion channels are not
 modelled: they are given, enter the control next to the speech, and only the other
-Dm - g channels (the pose) are sampled. Methods still take and return whole motion features.
-
-With config.linear_dynamics, the flow models the residual x_t - m_t of a linear prediction
-m_t = W [x_{t-tau..t-1}, s_t] + b from the (never dropped-out) past poses and the standardised
-style (`moglow.model.dynamics`; fitted by `fit_dynamics` before training, then trained); with
-config.dynamics_style_interaction it also takes the products of the style and the past
-movements, so the style changes how the motion continues; with config.speech_dynamics the
-speech's loudness and onsets enter the prediction and scale its residual (the flow models
-(x_t - m_t) exp(-g . d_t), with config.dynamics_style_scale exp(-g . [d_t, s_t]); `moglow.model.dynamics`).
-
-With config.speech_window_centred, each frame's standardised speech window enters the control
-minus its own mean per channel (`moglow.model.control.centre_windows`).
+Dm - g channels (the pose) are sampled.
 """
 
 from __future__ import annotations
@@ -28,18 +28,30 @@ from contextlib import contextmanager
 import torch
 from torch import nn
 
-from moglow.flows import FlowStack, GaussianPrior, StudentTPrior, cached_weights, data_init
-from moglow.model.config import MoGlowConfig
-from moglow.model.control import Generators, assemble, centre_windows, drop_frames, window_blocks
-from moglow.model.dynamics import (
-    DRIVE_FRAMES,
-    LinearDynamics,
-    condition,
-    fit_gate,
-    fit_least_squares,
-    loudness_levels,
-    sequence_drive,
+from moglow.flows import (
+    FlowStack,
+    FrameFlow,
+    GaussianPrior,
+    Identity,
+    StackFrames,
+    StudentTPrior,
+    cached_weights,
+    data_init,
+    sequence_forward,
 )
+from moglow.model.config import MoGlowConfig
+from moglow.model.control import (
+    Control,
+    External,
+    Generators,
+    centre_windows,
+    drop_frames,
+    groups,
+    window_blocks,
+)
+from moglow.model.dynamics import DRIVE_FRAMES, LinearDynamics, fit_gate, fit_least_squares
+
+FRAME_FLOWS = ("fast", "int8", "reference")  # `MoGlow.frame_flow` kinds
 
 
 class MoGlow(nn.Module):
@@ -49,8 +61,7 @@ class MoGlow(nn.Module):
         super().__init__()
         if not config.is_sized:
             raise ValueError("config has no motion_dim and speech_dim: give its feature sizes (MoGlowConfig.sized)")
-        self.config = config
-        c = config
+        self.config = c = config
         self.flow = FlowStack(
             c.pose_dim,
             c.control_dim,
@@ -62,12 +73,8 @@ class MoGlow(nn.Module):
             generator=generator,
         )
         self.prior = GaussianPrior(c.pose_dim) if c.prior == "gaussian" else StudentTPrior(c.pose_dim, c.student_t_dof)
-        self.dynamics = (  # zero: no prediction until fit_dynamics
-            LinearDynamics(
-                c.tau, c.pose_dim, c.style_dim, c.dynamics_style_interaction, c.speech_dynamics, c.dynamics_style_scale
-            )
-            if c.linear_dynamics
-            else None
+        self.dynamics = (
+            LinearDynamics(c.tau, c.pose_dim, c.style_dim, *c.dynamics_parts) if c.linear_dynamics else Identity()
         )
         self.register_buffer("speech_mean", torch.zeros(c.speech_dim))
         self.register_buffer("speech_std", torch.ones(c.speech_dim))
@@ -89,178 +96,221 @@ class MoGlow(nn.Module):
                 raise ValueError(f"{name} has {value.numel()} channels, the model {buffer.numel()}")
             buffer.copy_(value)
 
-    def _speech(self, speech: torch.Tensor) -> torch.Tensor:
-        return (speech - self.speech_mean) / self.speech_std
-
     def split(self, motion: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(given (..., g), pose (..., Dm - g)) channels of motion features (..., Dm)."""
         g = self.config.given_dim
         return motion[..., :g], motion[..., g:]
 
-    def _external(self, speech: torch.Tensor, given: torch.Tensor | None) -> torch.Tensor:
-        """Standardised speech (..., Da) with the given standardised channels (..., g) appended."""
-        g = self.config.given_dim
-        speech = self._speech(speech)
-        if given is None and g:
-            raise ValueError(f"this model takes its first {g} motion channels as inputs: pass them as `given`")
-        if given is not None and given.shape[-1] != g:
-            raise ValueError(f"`given` has {given.shape[-1]} channels; this model takes {g} (config.given_dim)")
-        return torch.cat([speech, given.to(speech).expand(*speech.shape[:-1], -1)], dim=-1) if g else speech
+    @property
+    def matches_level(self) -> bool:
+        """Whether `match_level` moves a recording's features (the dynamics read its loudness)."""
+        return self.config.speech_dynamics
+
+    def standardised_speech(self, speech: torch.Tensor) -> torch.Tensor:
+        """Raw speech features (..., Da) standardised by the training split's statistics."""
+        return (speech - self.speech_mean) / self.speech_std
 
     def _style(self, style: torch.Tensor | None) -> torch.Tensor | None:
-        if self.config.style_dim == 0:
-            return None
-        return (style - self.style_mean) / self.style_std
+        """Raw style (..., S) standardised; None when S = 0."""
+        return None if self.config.style_dim == 0 else (style - self.style_mean) / self.style_std
 
-    def conditioning(self, motion, speech, style, dropout: bool = False, generator: Generators = None) -> torch.Tensor:
-        """Controls (B, W - tau - r, C) of target frames tau .. W-r-1 of windows motion (B, W, Dm),
-        speech (B, W, Da), style (B, W, S) (None or S = 0 for speech only); `dropout` applies
-        data dropout (probability config.data_dropout per past pose frame, config.speech_dropout
-        per speech window frame) drawn with `generator` (one, or one per window: see
-        `moglow.model.control.uniform`)."""
-        return self._control(motion, speech, style, dropout, generator)[0]
+    def _drive_slice(self, windows: torch.Tensor) -> torch.Tensor | None:
+        """The speech frames t-2 .. t+1 (..., 4, Da) that the dynamics' drive reads, of windows
+        (..., tau+r+1, Da + g); None without the drive."""
+        c = self.config
+        return windows[..., c.tau - 2 : c.tau - 2 + DRIVE_FRAMES, : c.speech_dim] if self.matches_level else None
 
-    def _control(self, motion, speech, style, dropout=False, generator=None):
-        """(controls (B, N, C), the dynamics' (prediction (B, N, P), log scale (B, N, 1)) or 0s)
-        of windows' target frames."""
+    def _drive_frames(self, windows: torch.Tensor) -> torch.Tensor | None:
+        """`_drive_slice` of raw windows, standardised."""
+        frames = self._drive_slice(windows)
+        return None if frames is None else self.standardised_speech(frames)
+
+    # -- the control -------------------------------------------------------------------------
+    def external(self, windows: torch.Tensor, dropout: float = 0.0, generator: Generators = None) -> External:
+        """The `External` part of the controls of frames whose windows (..., tau+r+1, Da + g)
+        hold raw speech followed by the given standardised channels of frames t-tau .. t+r;
+        `dropout`: the probability that a frame of a window enters the flow as zeros
+        (speech dropout; (B, N, ...) windows)."""
+        c = self.config
+        if windows.shape[-2:] != (c.speech_window, c.external_dim):
+            raise ValueError(
+                f"external windows of shape {tuple(windows.shape)}: this model reads (..., {c.speech_window}, "
+                f"{c.external_dim}) (tau + r + 1 frames of {c.speech_dim} speech and {c.given_dim} given channels)"
+            )
+        speech = self.standardised_speech(windows[..., : c.speech_dim])
+        return self._external(self._with_given(speech, windows[..., c.speech_dim :]), dropout, generator)
+
+    def _with_given(self, speech: torch.Tensor, given: torch.Tensor) -> torch.Tensor:
+        """Standardised speech (..., Da) followed by the given channels (..., g) when g > 0."""
+        return torch.cat([speech, given.to(speech)], dim=-1) if self.config.given_dim else speech
+
+    def _external(self, windows: torch.Tensor, dropout: float, generator: Generators) -> External:
+        """`external` of windows whose speech is standardised already."""
+        flow = centre_windows(windows, self.config.speech_dim) if self.config.speech_window_centred else windows
+        return External(drop_frames(flow, dropout, generator).flatten(-2), self._drive_slice(windows))
+
+    def control(
+        self,
+        past: torch.Tensor,
+        external: External,
+        style: torch.Tensor | None,
+        dropout: float = 0.0,
+        generator: Generators = None,
+    ) -> Control:
+        """The `Control` of frames from their past poses (..., tau, P), external part and raw
+        style (..., S) (None when S = 0); `dropout`: data dropout of the past poses in the
+        flow's control ((B, N, ...) frames; the dynamics see them whole)."""
+        style = self._style(style)
+        dynamics = self.dynamics.context(past, style, external.speech) if self.config.linear_dynamics else None
+        dropped = drop_frames(past, dropout, generator) if dropout else past
+        return Control(dropped.flatten(-2), external.flow, style, dynamics)
+
+    def _blocks(self, motion, speech, style, dropout: bool, generator: Generators):
+        """(past poses (B, N, tau, P), `External`, raw style (B, N, S) or None, poses (B, N, P))
+        of the target frames tau .. W-r-1 of windows motion (B, W, Dm), raw speech (B, W, Da),
+        raw style (B, W, S) (None or S = 0 for none); `dropout`: with speech dropout."""
         c = self.config
         given, pose = self.split(motion)
-        style = self._style(style)
-        past, windows, style_t = window_blocks(pose, self._external(speech, given), style, c.tau, c.lookahead)
-        dynamics = self.dynamics_of(past, style_t, windows)
-        windows = self._centred(windows)
-        if dropout:
-            windows = drop_frames(windows, c.speech_dropout, generator)
-        cond = assemble(past, windows, style_t, dropout=c.data_dropout if dropout else 0.0, generator=generator)
-        return cond, dynamics
+        external = self._with_given(self.standardised_speech(speech), given)  # standardised, then windowed
+        past, windows, style_t = window_blocks(pose, external, style if c.style_dim else None, c.tau, c.lookahead)
+        ext = self._external(windows, c.speech_dropout if dropout else 0.0, generator)
+        return past, ext, style_t, pose[:, c.tau : c.tau + past.shape[1]]
 
-    def _centred(self, windows: torch.Tensor) -> torch.Tensor:
-        """Standardised external windows (..., tau+r+1, A), their speech centred per window when
-        config.speech_window_centred."""
-        return centre_windows(windows, self.config.speech_dim) if self.config.speech_window_centred else windows
-
-    def dynamics_of(self, past, style, windows) -> tuple:
-        """(linear prediction m_t (..., P), log scale of the residual (..., 1)) of the next pose
-        from past poses (..., tau, P), standardised style (..., S) (or None) and standardised
-        external windows (..., tau+r+1, A) (not centred; None without speech_dynamics); (0, 0)
-        for a model without linear_dynamics, a log scale of 0 without speech_dynamics."""
-        tau = self.config.tau
-        frames = None if windows is None else windows[..., tau - 2 : tau - 2 + DRIVE_FRAMES, : self.config.speech_dim]
-        return condition(self.dynamics, past, style, frames)
-
-    @torch.no_grad()
-    def level_shift(self, speech: torch.Tensor) -> float:
-        """The speech drive's loudness shift for a whole recording's raw speech features (T, Da)
-        (`LinearDynamics.level_shift`): 0 without speech_dynamics."""
-        if self.dynamics is None or not self.dynamics.speech:
-            return 0.0
-        return self.dynamics.level_shift(self._speech(speech.to(self.speech_mean)))
-
-    @torch.no_grad()
-    def fit_dynamics(self, sequences, ridge: float = 1e-6) -> None:
-        """Least-squares fit of the linear prediction (and with speech_dynamics the drive's
-        standardisation, the gate and the speech levels) on sequences of (motion (T, Dm), raw speech (T, Da), raw
-        style (T, S) or None) features, e.g. the whole training split; no-op without
-        linear_dynamics."""
-        if self.dynamics is None:
-            return
-        triples, speeches = [], []
-        for motion, speech, style in sequences:
-            speeches.append(self._speech(speech) if self.dynamics.speech else None)
-            drive = None if speeches[-1] is None else sequence_drive(speeches[-1])
-            triples.append((self.split(motion)[1], None if style is None else self._style(style), drive))
-        if self.dynamics.speech:
-            drives = torch.cat([d for _, _, d in triples])
-            self.dynamics.drive_mean.copy_(drives.mean(0))
-            self.dynamics.drive_std.copy_(drives.std(0).clamp_min(1e-6))
-            self.dynamics.levels.copy_(loudness_levels(torch.cat(speeches)))
-            triples = [(p, s, (d - self.dynamics.drive_mean) / self.dynamics.drive_std) for p, s, d in triples]
-        tau, interaction = self.config.tau, self.dynamics.interaction
-        weight, bias = fit_least_squares(triples, tau, ridge, interaction)
-        self.dynamics.weight.copy_(weight)
-        self.dynamics.bias.copy_(bias)
-        if self.dynamics.speech:
-            self.dynamics.gate.copy_(fit_gate(triples, tau, weight, bias, interaction, self.dynamics.style_scale))
-
-    def log_likelihood(
+    def window_control(
         self, motion, speech, style, dropout: bool = False, generator: Generators = None
+    ) -> tuple[Control, torch.Tensor]:
+        """(controls, poses (B, N, P)) of the target frames of windows (as `_blocks`)."""
+        past, external, style_t, x = self._blocks(motion, speech, style, dropout, generator)
+        control = self.control(past, external, style_t, self.config.data_dropout if dropout else 0.0, generator)
+        return control, x
+
+    # -- density ---------------------------------------------------------------------------
+    def log_likelihood(
+        self, motion, speech, style, dropout: bool = False, generator: Generators = None, frames=None
     ) -> torch.Tensor:
-        """log p(x_t | ...) in nats, (B, N), for frames t = tau .. W-r-1 (teacher forcing; the
-        recurrent state starts from zeros at frame tau of each window)."""
-        c = self.config
-        cond, (mean, log_scale) = self._control(motion, speech, style, dropout, generator)
-        x = self.split(motion)[1][:, c.tau : c.tau + cond.shape[1]]
-        z, logdet, _ = self.flow(_residual(x, mean, log_scale), cond)
-        return self.prior.log_prob(z.float()) + logdet.float() - c.pose_dim * _squeezed(log_scale)
+        """log p(x_t | ...) in nats, (B, N), for frames t = tau .. W-r-1 of windows (teacher
+        forcing; the recurrent state starts from zeros at frame tau of each window). dropout:
+        data dropout (config.data_dropout per past pose frame, config.speech_dropout per
+        speech window frame) drawn with `generator` (one, or one per window:
+        `moglow.model.control.uniform`); frames: a `frame_flow` to run the flow through frame by
+        frame (e.g. the int8 one; scoring only, no gradient), None: the FlowStack over the whole
+        window."""
+        control, x = self.window_control(motion, speech, style, dropout, generator)
+        u, logdet_dynamics, _ = self.dynamics(x, control.dynamics)
+        if frames is None:
+            z, logdet, _ = self.flow(u, control.joined())
+        else:
+            z, logdet = sequence_forward(frames, u, [control.context(), control.external])
+        return self.prior.log_prob(z.float()) + logdet.float() + logdet_dynamics.float()
 
     @torch.no_grad()
     def data_init(self, motion, speech, style) -> int:
         """Data-dependent ActNorm initialisation on a batch of windows (no data dropout);
         returns the number of ActNorms initialised (0 if all already were)."""
+        control, x = self.window_control(motion, speech, style, False, None)
+        return data_init(self.flow, self.dynamics(x, control.dynamics)[0], control.joined())
+
+    @torch.no_grad()
+    def fit_dynamics(self, sequences, ridge: float = 1e-6) -> None:
+        """Least-squares fit of the linear dynamics (with the speech drive also its
+        standardisation, the gate and the speech levels) on sequences of (motion (T, Dm), raw
+        speech (T, Da), raw style (T, S) or None) features, e.g. the whole training split, in
+        float64 (as `_fit_blocks` forms the rows), one sequence at a time; each sequence's end
+        padded as the rollout pads it. No-op without linear_dynamics."""
+        dynamics, c = self.dynamics, self.config
+        if not c.linear_dynamics:
+            return
+        sequences = list(sequences)
+        if dynamics.speech:  # over every frame, padded as the rollout pads (in the inputs' precision)
+            speech = torch.cat([self.standardised_speech(s) for _, s, _ in sequences])
+            dynamics.fit_drive(speech, torch.cat([self._rollout_drive_frames(s) for _, s, _ in sequences]))
+        sequences = [seq for seq in sequences if len(seq[0]) > c.tau]
+
+        def rows():
+            for seq in sequences:
+                past, frames, style, x = self._fit_blocks(seq)
+                yield dynamics.context(past, self._style(style), frames), x
+
+        weight, bias = fit_least_squares(rows(), dynamics.in_features, ridge)
+        dynamics.weight.copy_(weight)
+        dynamics.bias.copy_(bias)
+        if dynamics.scale:
+            dynamics.gate.copy_(fit_gate(rows(), weight, bias))
+
+    def _rollout_drive_frames(self, speech: torch.Tensor) -> torch.Tensor:
+        """The drive frames (T, 4, Da) of every frame of raw speech (T, Da), its first frame
+        repeated before the start and its last after the end, as the rollout pads them."""
         c = self.config
-        cond, (mean, log_scale) = self._control(motion, speech, style)
-        return data_init(
-            self.flow, _residual(self.split(motion)[1][:, c.tau : c.tau + cond.shape[1]], mean, log_scale), cond
-        )
+        padded = torch.cat([speech[:1].expand(c.tau, -1), speech, speech[-1:].expand(c.lookahead, -1)])
+        return self._drive_frames(padded.unfold(0, c.speech_window, 1).transpose(-1, -2))
 
-    def begin(self, batch_size: int, device: torch.device | str = "cpu") -> tuple:
-        """The recurrent state before the first frame: zeros, one entry per flow step."""
+    def _fit_blocks(self, sequence):
+        """(past poses (N, tau, P) in float64, drive frames (N, 4, Da) or None, raw style (N, S)
+        or None, poses (N, P) in float64) of frames tau .. T-1 of a sequence (motion, speech,
+        style), the speech and style in their own precision (the poses are exact in float64;
+        the context's products are formed in float64)."""
         c = self.config
-        device = torch.device(device)
+        motion, speech, style = (None if x is None else _padded(x, c.lookahead)[None] for x in sequence)
+        given, pose = self.split(motion.double())
+        external = self._with_given(speech, given)
+        past, windows, style_t = window_blocks(pose, external, style if c.style_dim else None, c.tau, c.lookahead)
+        style_t = None if style_t is None else style_t[0]
+        return past[0], self._drive_frames(windows[0]), style_t, pose[0, c.tau : c.tau + past.shape[1]]
 
-        def zeros():
-            return torch.zeros(c.conditioner_layers, batch_size, c.hidden, device=device)
+    # -- sampling ----------------------------------------------------------------------------
+    def frame_flow(self, kind: str = "fast") -> FrameFlow | StackFrames:
+        """The flow for `step` and frame-by-frame scoring, grouped [past poses and style,
+        external window]: "fast" the compiled `FrameFlow`, "int8" the same with int8 products
+        (CPU only), "reference" `StackFrames` (the FlowStack itself). A FrameFlow is a snapshot
+        of the weights: make a new one after training more."""
+        c = self.config
+        grouped = groups(c.tau, c.pose_dim, c.external_dim, c.speech_window, c.style_dim)
+        if kind == "reference":
+            return StackFrames(self.flow, grouped)
+        if kind not in FRAME_FLOWS:
+            raise ValueError(f"unknown frame flow {kind!r}: use one of {', '.join(FRAME_FLOWS)}")
+        return FrameFlow(self.flow, grouped, quantize=kind == "int8")
 
-        if c.conditioner == "lstm":
-            return tuple((zeros(), zeros()) for _ in range(c.num_steps))
-        if c.conditioner == "gru":
-            return tuple((zeros(),) for _ in range(c.num_steps))
-        return (None,) * c.num_steps
+    @torch.inference_mode()
+    def prepare(self, windows: torch.Tensor, frames) -> External:
+        """The `External` part of n frames' controls for `step` through `frames`: windows
+        (n, tau+r+1, Da + g) as `external` takes them, their flow part projected."""
+        external = self.external(windows)
+        return External(frames.project(external.flow, 1), external.speech)
 
-    def frame_control(self, past, speech_window, style_t, given_window=None) -> torch.Tensor:
-        """The control (B, 1, C) of one frame t: past (B, tau, Dm - g) poses t-tau .. t-1, raw
-        speech_window (B, tau+r+1, Da) and the standardised given_window (B, tau+r+1, g) (None
-        when g = 0) of frames t-tau .. t+r, raw style_t (B, S) (or None)."""
-        style = self._style(None if style_t is None else style_t[:, None])
-        return assemble(past[:, None], self._centred(self._external(speech_window, given_window))[:, None], style)
-
-    def step(
-        self,
-        past,
-        speech_window,
-        style_t,
-        state,
-        generator: torch.Generator | None = None,
-        temperature: float = 1.0,
-        given_window=None,
-    ) -> tuple[torch.Tensor, tuple]:
-        """Sample pose x_t (B, Dm - g) given `frame_control`'s inputs and the state from `begin`
-        or the previous step; returns (x_t, new state). Draws one (B, Dm - g) noise tensor from
-        `generator`. For loops over frames, run inside `sampling()`."""
-        cond = self.frame_control(past, speech_window, style_t, given_window)
-        mean, log_scale = self.dynamics_of(past, self._style(style_t), self._speech(speech_window))
-        z = self.prior.sample((cond.shape[0], 1), generator, temperature, device=cond.device, dtype=cond.dtype)
-        x, _, state = self.flow.reverse(z, cond, state)
-        return _unresidual(x[:, 0], mean, log_scale), state
+    @torch.inference_mode()
+    def step(self, past, external: External, style, z, state, frames) -> tuple[torch.Tensor, torch.Tensor, tuple]:
+        """One frame: the pose x_t (B, P) of prior noise z (B, P), given past poses (B, tau, P),
+        the frame's row of `prepare` (`External.row`), raw style (B, S) (None when S = 0) and
+        the state (`frames.begin` or the previous step's); returns (x_t, log|det| (B,) of the
+        map z -> x_t, new state)."""
+        control = self.control(past, external, style)
+        u, logdet, state = frames.reverse(z, frames.project(control.context(), 0, external.flow), state)
+        x, logdet_dynamics, _ = self.dynamics.reverse(u, control.dynamics)
+        return x, logdet + logdet_dynamics, state
 
     @contextmanager
     def sampling(self):
         """Within the block, the invertible linear maps compute their weights and inverses once
-        (parameters must not change); use around frame-by-frame `step` calls."""
+        (parameters must not change): around `step` loops through the reference frame flow."""
         with cached_weights(self.flow):
             yield self
 
+    @torch.no_grad()
+    def match_level(self, speech: torch.Tensor, shift: float | None = None) -> tuple[torch.Tensor, float]:
+        """(speech features (T, Da) at the training speech's level, the shift): raw features of
+        a whole recording moved by its loudness shift (`LinearDynamics.level_shift`, in
+        standardised units; given `shift`, that one, e.g. for the chunks of a stream): the model
+        hears every recording at its training speech's level. The drive reads the loudness;
+        the flow's speech windows see the move too unless they are centred (then it cancels).
+        Speech unchanged and 0 for a model whose dynamics do not read the speech."""
+        if not self.matches_level:
+            return speech, 0.0
+        if shift is None:
+            shift = self.dynamics.level_shift(self.standardised_speech(speech.to(self.speech_mean)))
+        return speech + (float(shift) * self.speech_std).to(speech), float(shift)
 
-def _residual(x, mean, log_scale):
-    """What the flow models: (x - m) exp(-log scale) (x - 0 without dynamics)."""
-    return (x - mean) * torch.exp(-log_scale) if torch.is_tensor(log_scale) else x - mean
 
-
-def _unresidual(u, mean, log_scale):
-    """The pose of residual u: m + u exp(log scale), the inverse of `_residual`."""
-    return u * torch.exp(log_scale) + mean if torch.is_tensor(log_scale) else u + mean
-
-
-def _squeezed(log_scale):
-    """(..., 1) log scale as (...), or 0."""
-    return log_scale[..., 0] if torch.is_tensor(log_scale) else 0.0
+def _padded(x: torch.Tensor | None, frames: int) -> torch.Tensor | None:
+    """x (T, F) with its last frame repeated `frames` times (None stays None)."""
+    return None if x is None else torch.cat([x, x[-1:].expand(frames, -1)])

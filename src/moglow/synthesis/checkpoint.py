@@ -22,7 +22,7 @@ from moglow.motion.pipeline import MotionPipeline
 class Checkpoint:
     """A loaded checkpoint: `model` (MoGlow with its weights, eval mode, on CPU) and what
     synthesis needs with it. style: {'names', 'channels', 'percentiles', 'window_seconds'};
-    train_config: the run's training settings as saved (a dict; `moglow.training.presets.
+    train_config: the run's training settings as saved (a dict; `moglow.training.config.
     TrainConfig.from_dict` reads it); metrics: validation figures at `step` (e.g.
     'val_nll_frame', nats); kind: "moglow", or the baseline's name ("lstm", "cvae", "arp"),
     whose model is a `Baseline` with a BaselineConfig."""

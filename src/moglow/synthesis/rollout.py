@@ -1,12 +1,13 @@
 """The one rollout: a batch of pose sequences carried through time, frame by frame.
 
 Every sampler uses it: training's development samples, `Synthesizer.generate`, streaming and
-the benchmarks. Frame t is sampled by the model's frame step (`frame_step.FrameStep`) given the
-tau previous poses (the start pose before frame 0), the speech features of frames t-tau .. t+r
-(the first frame repeated before the start, the last one after the end) and the style of frame
-t. Sample i of a batch draws its noise from its own torch.Generator, one (1, P) draw per frame
-(P sampled channels): so sample i does not depend on the batch size nor on the other samples,
-and feeding the same features in any pieces gives the same poses.
+the benchmarks. Frame t is sampled by the model's frame step (`MoGlow.step`, through a frame
+flow: `MoGlow.frame_flow`) given the tau previous poses (the start pose before frame 0), the
+speech features of frames t-tau .. t+r (the first frame repeated before the start, the last
+one after the end) and the style of frame t. Sample i of a batch draws its noise from its own
+torch.Generator, one (1, P) draw per frame (P sampled channels): so sample i does not depend
+on the batch size nor on the other samples, and feeding the same features in any pieces gives
+the same poses.
 
 Full body with a given root (FB-C, a model with config.given_dim = g > 0): the given channels
 of each frame travel with its speech features, through the same window and padding, and only
@@ -34,37 +35,35 @@ class Rollout:
     """Takes speech feature frames in pieces of any size and samples every pose frame whose
     lookahead has arrived: frame t once speech frame t + r is known, the rest at `flush()`.
 
-    step: a `FrameStep` of the model; initial_pose: (Dm,) standardised features of the start
-    pose; generators: one per sample (the batch size); style(start, stop) -> (stop - start, S)
-    raw style of frames [start, stop); given(start, stop) -> (stop - start, g) their given
-    standardised channels (the FB-C root), or given is None (g = 0). Both raise a MoglowError
-    for frames they do not cover. level_shift: the speech drive's loudness shift
-    (`FrameStep.prepare`; 0 leaves the speech as it is)."""
+    model: a MoGlow; frames: its frame flow (`MoGlow.frame_flow`); initial_pose: (Dm,)
+    standardised features of the start pose; generators: one per sample (the batch size);
+    style(start, stop) -> (stop - start, S) raw style of frames [start, stop); given(start,
+    stop) -> (stop - start, g) their given standardised channels (the FB-C root), or given is
+    None (g = 0). Both raise a MoglowError for frames they do not cover."""
 
     def __init__(
         self,
-        step,
+        model,
+        frames,
         initial_pose: torch.Tensor,
         generators: Sequence[torch.Generator],
         style: Frames,
         given: Frames | None = None,
         temperature: float = 1.0,
-        level_shift: float = 0.0,
     ):
-        config = self.config = step.config
+        config = self.config = model.config
         if (given is None) != (config.given_dim == 0):
             raise ValueError(
                 f"the model takes {config.given_dim} given channels: pass `given` exactly when that is > 0"
             )
-        self.step = step
+        self.model, self.frames = model, frames
         self.generators = list(generators)
         self.temperature = float(temperature)
-        self.level_shift = float(level_shift)
         self.style = style
         self.given = given
         start = initial_pose[config.given_dim :]
         self.past = start.reshape(1, 1, -1).expand(len(self.generators), config.tau, -1).clone()
-        self.state = step.begin(len(self.generators), initial_pose.device)
+        self.state = frames.begin(len(self.generators), initial_pose.device)
         self.frames_done = 0
         self.frames_received = 0
         self._window = None  # padded external frames t - tau onwards, (n, Da + g)
@@ -93,16 +92,17 @@ class Rollout:
 
     def _noise(self) -> torch.Tensor:
         """One frame's prior noise (B, P): a (1, P) draw from each sample's generator."""
-        prior, past = self.step.prior, self.past
+        prior, past = self.model.prior, self.past
         draws = [prior.sample((1,), g, self.temperature, device=past.device, dtype=past.dtype) for g in self.generators]
         return draws[0] if len(draws) == 1 else torch.cat(draws)
 
     @torch.inference_mode()
-    def _frame(self, prepared_t: tuple, style_t: torch.Tensor, given_t: torch.Tensor) -> torch.Tensor:
-        """Frame t from its `FrameStep.prepare` rows, raw style (S,) and given channels (g,):
+    def _frame(self, external_t, style_t: torch.Tensor, given_t: torch.Tensor) -> torch.Tensor:
+        """Frame t from its row of `MoGlow.prepare`, raw style (S,) and given channels (g,):
         x_t = [given_t, sampled pose], (B, Dm)."""
         batch = self.past.shape[0]
-        pose, self.state = self.step(self.past, prepared_t, style_t.expand(batch, -1), self._noise(), self.state)
+        style_t = style_t.expand(batch, -1)
+        pose, _, self.state = self.model.step(self.past, external_t, style_t, self._noise(), self.state, self.frames)
         self.past = torch.cat([self.past[:, 1:], pose.unsqueeze(1)], dim=1)
         return torch.cat([given_t.expand(batch, -1), pose], dim=1) if self.given is not None else pose
 
@@ -117,8 +117,9 @@ class Rollout:
         given_t = windows[:, c.tau, c.speech_dim :]  # each frame's own given channels, (ready, g)
         poses = []
         for block in range(0, ready, BLOCK_FRAMES):
-            prepared = zip(*self.step.prepare(windows[block : block + BLOCK_FRAMES], self.level_shift))
-            poses += [self._frame(row, style[i], given_t[i]) for i, row in enumerate(prepared, start=block)]
+            external = self.model.prepare(windows[block : block + BLOCK_FRAMES], self.frames)
+            stop = min(block + BLOCK_FRAMES, ready)
+            poses += [self._frame(external.row(i - block), style[i], given_t[i]) for i in range(block, stop)]
         self._window = self._window[ready:]
         self.frames_done += ready
         return torch.stack(poses)
@@ -129,27 +130,29 @@ class Rollout:
 
 
 def sample(
-    step,
+    model,
     speech: torch.Tensor,
     style: torch.Tensor,
     initial_pose: torch.Tensor,
     seeds: Sequence[int],
     given: torch.Tensor | None = None,
     temperature: float = 1.0,
-    level_shift: float = 0.0,
+    frames=None,
 ) -> torch.Tensor:
-    """Motion features (B, T, Dm) for whole sequences: raw speech (T, Da), raw style (T, S),
-    the given standardised channels (T, g) (FB-C) or None; sample i with noise from a CPU
-    torch.Generator seeded with seeds[i]; level_shift: the speech drive's loudness shift
-    (`MoGlow.level_shift(speech)` samples as offline synthesis does)."""
+    """Motion features (B, T, Dm) for whole recordings, as offline synthesis samples them: raw
+    speech (T, Da) (matched to the training speech's level: `MoGlow.match_level`), raw style
+    (T, S), the given standardised channels (T, g) (FB-C) or None; sample i with noise from a
+    CPU torch.Generator seeded with seeds[i]; frames: the frame flow (default the fast float32
+    one)."""
     generators = [torch.Generator().manual_seed(int(s)) for s in seeds]
     rollout = Rollout(
-        step,
+        model,
+        model.frame_flow() if frames is None else frames,
         initial_pose,
         generators,
         lambda a, b: style[a:b],
         None if given is None else (lambda a, b: given[a:b]),
         temperature,
-        level_shift,
     )
+    speech = model.match_level(speech)[0]
     return torch.cat([rollout.push(speech), rollout.flush()]).transpose(0, 1)

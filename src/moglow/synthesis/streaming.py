@@ -14,8 +14,8 @@ in the audio, plus the compute time per frame.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from pathlib import Path
+import math
+import numbers
 
 import numpy as np
 import torch
@@ -23,25 +23,15 @@ import torch
 from moglow.audio import as_mono_float, warn_if_band_limited
 from moglow.errors import AudioError, ConfigError
 from moglow.motion.skeleton import Motion
-from moglow.synthesis.root_path import RootPath
+from moglow.synthesis.request import Request
 from moglow.synthesis.speech_stream import StreamingSpeechFeatures
-from moglow.synthesis.style import StyleValue
 
 
 class StreamingSynthesizer:
-    """One streamed performance of `samples` sequences (see `Synthesizer.stream`)."""
+    """One streamed performance of a `Request`'s sequences (see `Synthesizer.stream`), its
+    speech moved by `level_shift` (`MoGlow.match_level`)."""
 
-    def __init__(
-        self,
-        synthesizer,
-        samples: int = 1,
-        seed: int = 0,
-        temperature: float = 1.0,
-        style: Mapping[str, StyleValue] | None = None,
-        root: str | Path | RootPath | None = None,
-        sample_rate: int | None = None,
-        level_shift: float = 0.0,
-    ):
+    def __init__(self, synthesizer, request: Request, sample_rate: int | None = None, level_shift: float = 0.0):
         self.synthesizer = synthesizer
         self.sample_rate = int(synthesizer.speech_config.sample_rate if sample_rate is None else sample_rate)
         if self.sample_rate < 1:
@@ -50,9 +40,11 @@ class StreamingSynthesizer:
             )
         warn_if_band_limited(self.sample_rate, synthesizer.speech_config, "streamed audio")
         self.features = StreamingSpeechFeatures(synthesizer.speech_config, self.sample_rate)
-        self.root = synthesizer.root_path(root)
-        plan = synthesizer.style_plan(style)
-        self.rollout = synthesizer.rollout(samples, seed, temperature, plan, self.root, level_shift)
+        if not isinstance(level_shift, numbers.Real) or not math.isfinite(level_shift):
+            raise ConfigError(f"level_shift={level_shift!r}: give a finite number (0 leaves the speech's level)")
+        self.level_shift = float(level_shift)
+        self.root = synthesizer.root_path(request.root)
+        self.rollout = synthesizer.rollout(request, synthesizer.style_plan(request.style), self.root)
         self._poses: list[torch.Tensor] = []
         self._received = 0
         self.finished = False
@@ -86,7 +78,9 @@ class StreamingSynthesizer:
         return self._keep(torch.cat([last, self.rollout.flush()]))
 
     def _tensor(self, features: np.ndarray) -> torch.Tensor:
-        return torch.from_numpy(features).to(self.synthesizer.device)
+        """Raw speech features (k, Da) as the rollout takes them: at the stream's level."""
+        features = torch.from_numpy(features).to(self.synthesizer.device)
+        return self.synthesizer.model.match_level(features, self.level_shift)[0]
 
     def _keep(self, poses: torch.Tensor) -> np.ndarray:
         """Record the rollout's new frames (k, N, Dm); return them as (N, k, Dm)."""

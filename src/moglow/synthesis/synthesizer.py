@@ -33,9 +33,9 @@ from moglow.formats.layout import sample_name
 from moglow.motion.resample import resample
 from moglow.motion.skeleton import Motion
 from moglow.synthesis.checkpoint import Checkpoint, load_checkpoint
-from moglow.synthesis.frame_step import FrameStep
 from moglow.synthesis.long_speech import check_request, frame_count, progress_bar, speech_blocks, streamable
 from moglow.synthesis.output import write_outputs
+from moglow.synthesis.request import Request
 from moglow.synthesis.rollout import Rollout, start_pose
 from moglow.synthesis.root_path import RootPath, read_root_path
 from moglow.synthesis.style import StylePlan, StyleValue
@@ -48,7 +48,7 @@ Progress = Callable[[float], None]
 class Generation:
     """The sampled features of one call: motion (N, T, Dm) standardised, speech (T, Da) raw,
     style (T, S) in signal units, the given root path (FB-C) or None, the speech's duration in
-    seconds, and the speech drive's loudness shift it was sampled with (`Synthesizer.level_shift`)."""
+    seconds, and the loudness shift its speech was matched with (`MoGlow.match_level`)."""
 
     motion: np.ndarray
     speech: np.ndarray
@@ -90,7 +90,7 @@ class Synthesizer:
                 f"`quantize=True`: the checkpoint {self.source} is the {self.checkpoint.kind} baseline, "
                 "which has no quantised sampler; omit `quantize`"
             )
-        self.frame_step = None if self.baseline else FrameStep(self.model, quantize=quantize)
+        self.frames = None if self.baseline else self.model.frame_flow("int8" if quantize else "fast")
         self.pipeline = self.checkpoint.pipeline
         self.speech_config = self.checkpoint.speech_config
         self.fps = float(self.pipeline.config.fps)
@@ -187,115 +187,67 @@ class Synthesizer:
         return frames
 
     def level_shift(self, speech: Speech) -> float:
-        """The speech drive's loudness shift that brings a whole recording (as in
-        `speech_features`) to the training speech's speaking level
-        (`moglow.model.dynamics.LinearDynamics.level_shift`; 0 for a model without
-        speech_dynamics). Offline synthesis applies it by itself; a stream, whose level is not
-        known until it ends, takes it as an argument."""
-        if not self.matches_level:
+        """The loudness shift that brings a whole recording (as in `speech_features`) to the
+        training speech's level (`MoGlow.match_level`; 0 for a model whose dynamics do not read
+        the speech). Offline synthesis applies it by itself; a stream, whose level is not known
+        until it ends, takes it as an argument."""
+        if self.baseline:
             return 0.0
-        return self.model.level_shift(torch.from_numpy(np.concatenate(list(self.speech_blocks(speech)[2]))))
+        return self.model.match_level(torch.from_numpy(np.concatenate(list(self.speech_blocks(speech)[2]))))[1]
 
-    @property
-    def matches_level(self) -> bool:
-        """Whether the model's dynamics read the speech's loudness, so that synthesis matches
-        the speech's level to the training speech's."""
-        return not self.baseline and self.model.dynamics is not None and self.model.dynamics.speech
-
-    def rollout(
-        self, samples: int, seed: int, temperature: float, plan: StylePlan, root: RootPath | None, level_shift=0.0
-    ) -> Rollout:
-        """A frame loop for `samples` sequences, sample i with noise from a generator seeded
-        with seed + i; level_shift: the speech drive's loudness shift (`level_shift`)."""
-        self.rollout_checks(samples, temperature)
-        if not isinstance(level_shift, numbers.Real) or not math.isfinite(level_shift):
-            raise ConfigError(f"level_shift={level_shift!r}: give a finite number (0 leaves the speech's level)")
-        generators = [torch.Generator().manual_seed(int(seed) + i) for i in range(int(samples))]
+    def rollout(self, request: Request, plan: StylePlan, root: RootPath | None) -> Rollout:
+        """A frame loop for the request's samples (`Request`), its style planned and root read."""
 
         def style(start: int, stop: int) -> torch.Tensor:
             return torch.from_numpy(plan.frames(start, stop)).to(self.device)
 
         given = None if root is None else self.root_features(root)
-        return Rollout(self.frame_step, self.initial_pose, generators, style, given, temperature, level_shift)
-
-    @staticmethod
-    def rollout_checks(samples: int, temperature: float) -> None:
-        """ConfigError unless samples is a whole number >= 1 and temperature finite and >= 0."""
-        if not isinstance(samples, numbers.Integral) or samples < 1:
-            raise ConfigError(f"samples={samples!r}: ask for a whole number of samples, at least 1")
-        if not math.isfinite(temperature) or temperature < 0:
-            raise ConfigError(f"temperature={temperature}: use a finite value >= 0 (1 samples the model as trained)")
+        generators = request.generators()
+        return Rollout(self.model, self.frames, self.initial_pose, generators, style, given, request.temperature)
 
     # -- offline ----------------------------------------------------------------------------
-    def generate(
-        self,
-        speech: Speech,
-        samples: int = 1,
-        seed: int = 0,
-        temperature: float = 1.0,
-        style: Mapping[str, StyleValue] | None = None,
-        root: str | Path | RootPath | None = None,
-        progress: Progress | None = None,
-    ) -> Generation:
-        """Sample `samples` feature sequences for the whole speech (see `Generation`);
-        progress(fraction) is called after each second of speech when given."""
+    def generate(self, speech: Speech, *, progress: Progress | None = None, **request) -> Generation:
+        """Sample feature sequences for the whole speech (see `Generation`); request: the fields
+        of `Request` (samples, seed, temperature, style, root); progress(fraction) is called
+        after each second of speech when given."""
         frames, seconds, blocks = self.speech_blocks(speech)
-        return self._generate(frames, seconds, blocks, samples, seed, temperature, style, root, progress)
+        return self._generate(frames, seconds, blocks, Request.of(request), progress)
 
     def generate_from_features(
-        self,
-        features: np.ndarray,
-        seconds: float,
-        samples: int = 1,
-        seed: int = 0,
-        temperature: float = 1.0,
-        style: Mapping[str, StyleValue] | None = None,
-        root: str | Path | RootPath | None = None,
-        progress: Progress | None = None,
+        self, features: np.ndarray, seconds: float, *, progress: Progress | None = None, **request
     ) -> Generation:
         """`generate` for raw speech features (T, Da) already computed with the checkpoint's
         SpeechFeatureConfig (e.g. a prepared corpus's), lasting `seconds`."""
-        return self._generate(
-            len(features), seconds, iter([features]), samples, seed, temperature, style, root, progress
-        )
+        return self._generate(len(features), seconds, iter([features]), Request.of(request), progress)
 
     def _generate(
-        self,
-        frames: int,
-        seconds: float,
-        blocks: Iterator[np.ndarray],
-        samples,
-        seed,
-        temperature,
-        style,
-        root,
-        progress,
+        self, frames: int, seconds: float, blocks: Iterator[np.ndarray], request: Request, progress
     ) -> Generation:
         """`generate` of speech features given as blocks (k, Da) totalling `frames`."""
-        plan, path = self.style_plan(style), self.root_path(root)
+        plan, path = self.style_plan(request.style), self.root_path(request.root)
         plan.check_arrays(frames)
         style_values = plan.frames(0, frames)
         if path is not None:
             path.check_covers(frames)
-        if isinstance(samples, numbers.Integral):
-            check_request(int(samples), frames, self._bytes_per_frame)
+        check_request(request.samples, frames, self._bytes_per_frame)
         if self.baseline:
             features = np.concatenate(list(blocks))
-            poses = self._baseline_poses(features, samples, seed, temperature)
+            poses = self._baseline_poses(features, request)
             return Generation(poses, features, style_values, path, seconds)
         level_shift = 0.0
-        if self.matches_level:  # the whole speech's level sets the shift
+        if self.model.matches_level:  # the whole speech's level sets the shift
             blocks = list(blocks)
-            level_shift = self.model.level_shift(torch.from_numpy(np.concatenate(blocks)))
-        rollout = self.rollout(samples, seed, temperature, plan, path, level_shift)
+            level_shift = self.model.match_level(torch.from_numpy(np.concatenate(blocks)))[1]
+        rollout = self.rollout(request, plan, path)
         piece = max(1, round(self.fps)) if progress else None  # frames between progress calls
         features, poses = [], []
-        with progress_bar(frames, seconds, samples) as bar:
+        with progress_bar(frames, seconds, request.samples) as bar:
             for block in blocks:
                 features.append(block)
                 step = piece or max(1, len(block))
                 for start in range(0, len(block), step):
-                    poses.append(rollout.push(torch.from_numpy(block[start : start + step]).to(self.device)))
+                    chunk = torch.from_numpy(block[start : start + step]).to(self.device)
+                    poses.append(rollout.push(self.model.match_level(chunk, level_shift)[0]))
                     bar.update(len(poses[-1]))
                     if progress:
                         progress(rollout.frames_done / frames)
@@ -323,18 +275,13 @@ class Synthesizer:
         return 4 * self.model.config.motion_dim + joints * 7 * 8 + joints * 6 * 12
 
     @torch.inference_mode()
-    def _baseline_poses(self, features: np.ndarray, samples: int, seed: int, temperature: float) -> np.ndarray:
+    def _baseline_poses(self, features: np.ndarray, request: Request) -> np.ndarray:
         """A baseline's motion features (N, T, Dm) for raw speech features (T, Da): sample i
         with its latent (cvae) drawn from a generator seeded with seed + i."""
-        self.rollout_checks(samples, temperature)
         speech = torch.from_numpy(features)[None].to(self.device)
         poses = [
-            self.model.sample(
-                speech,
-                generator=torch.Generator(device=self.device).manual_seed(int(seed) + i),
-                temperature=temperature,
-            )[0]
-            for i in range(int(samples))
+            self.model.sample(speech, generator=generator, temperature=request.temperature)[0]
+            for generator in request.generators(self.device)
         ]
         return torch.stack(poses).cpu().numpy()
 
@@ -357,41 +304,28 @@ class Synthesizer:
         hold = np.arange(frames).clip(max=resampled.num_frames - 1)
         return Motion(resampled.skeleton, fps, resampled.rotations[hold], resampled.positions[hold])
 
-    def synthesize(
-        self,
-        speech: Speech,
-        samples: int = 1,
-        seed: int = 0,
-        temperature: float = 1.0,
-        style: Mapping[str, StyleValue] | None = None,
-        root: str | Path | RootPath | None = None,
-        fps: float | None = None,
-    ) -> list[Motion]:
-        """`samples` motions for the speech. speech: a WAV path, samples at the checkpoint's
-        rate or (samples, sample_rate); style: {channel: "85%" | value | "curve.csv" | (T,)
-        array}, unlisted channels at their 50th percentile; root: for FB-C models (trained with
-        the root as an input) a CSV (time,x,z,heading) or BVH path the root follows: the model
-        sees it, r frames ahead, and samples the body; None for the others (FB-U models move
-        the root themselves, their sampled deltas integrated from the origin); fps: output
+    def synthesize(self, speech: Speech, *, fps: float | None = None, **request) -> list[Motion]:
+        """Motions for the speech. speech: a WAV path, samples at the checkpoint's rate or
+        (samples, sample_rate); request: the fields of `Request` (samples, seed, temperature,
+        style, root; an FB-C model sees the root r frames ahead and samples the body, FB-U models
+        move the root themselves, their sampled deltas integrated from the origin); fps: output
         frame rate (default: the model's)."""
-        return self.motions(self.generate(speech, samples, seed, temperature, style, root), fps)
+        return self.motions(self.generate(speech, **request), fps)
 
     def synthesize_to_dir(
         self,
         speech: str | Path,
         out: str | Path,
-        samples: int = 1,
-        seed: int = 0,
-        temperature: float = 1.0,
-        style: Mapping[str, StyleValue] | None = None,
-        root: str | Path | None = None,
+        *,
         fps: float | None = None,
         progress: Progress | None = None,
+        **request,
     ) -> list[Path]:
         """`synthesize` into the folder `out`: sample_000.bvh ..., features.npz (motion (N, T,
         Dm), speech (T, Da), style (T, S) at the model rate, with their channel names) and
         settings.json; all or nothing. Returns the written paths. progress: as in `generate`."""
-        generation = self.generate(speech, samples, seed, temperature, style, root, progress)
+        request = Request.of(request)
+        generation = self.generate(speech, progress=progress, **vars(request))
         motions = self.motions(generation, fps)
         arrays = {
             "motion": generation.motion,
@@ -401,17 +335,18 @@ class Synthesizer:
             "speech_names": np.array(self.speech_config.feature_names),
             "style_names": np.array(self.style_names, dtype=str),
         }
+        style, root = request.style or {}, request.root
         settings = {
             "moglow_version": moglow.__version__,
             "checkpoint": self.source,
             "checkpoint_step": self.checkpoint.step,
             "speech": str(speech) if isinstance(speech, (str, Path)) else "audio samples",
-            "samples": samples,
-            "seed": seed,
-            "temperature": temperature,
+            "samples": request.samples,
+            "seed": request.seed,
+            "temperature": request.temperature,
             "level_shift": generation.level_shift,
-            "style": {name: _describe(value) for name, value in (style or {}).items()},
-            "style_defaults": {name: "50%" for name in self.style_names if name not in (style or {})},
+            "style": {name: _describe(value) for name, value in style.items()},
+            "style_defaults": {name: "50%" for name in self.style_names if name not in style},
             "style_values": {
                 name: {"min": float(v.min()), "mean": float(v.mean()), "max": float(v.max())}
                 for name, v in zip(self.style_names, generation.style.T)
@@ -423,27 +358,18 @@ class Synthesizer:
             "duration_seconds": generation.motion.shape[1] / self.fps,
             "quantize": self.quantize,
             "model_kind": self.checkpoint.kind,
-            "files": [sample_name(i) for i in range(samples)],
-            "sample_seeds": [seed + i for i in range(samples)],
+            "files": [sample_name(i) for i in range(request.samples)],
+            "sample_seeds": request.seeds,
         }
         return write_outputs(out, motions, arrays, settings)
 
     # -- streaming --------------------------------------------------------------------------
-    def stream(
-        self,
-        samples: int = 1,
-        seed: int = 0,
-        temperature: float = 1.0,
-        style: Mapping[str, StyleValue] | None = None,
-        root: str | Path | RootPath | None = None,
-        sample_rate: int | None = None,
-        level_shift: float = 0.0,
-    ):
+    def stream(self, *, sample_rate: int | None = None, level_shift: float = 0.0, **request):
         """A `StreamingSynthesizer` fed audio chunks at `sample_rate` Hz (default: the
-        checkpoint's); the same seed gives the same motion as `synthesize`, for a model with
-        speech_dynamics when given the level_shift that `synthesize` applied (`level_shift` of
-        the whole recording; a stream's level is not known before it ends, and 0 leaves it as
-        it is)."""
+        checkpoint's); request: the fields of `Request`. The same request gives the same motion
+        as `synthesize`, for a model whose dynamics read the speech when given the level_shift
+        that `synthesize` applied (`level_shift` of the whole recording; a stream's level is not
+        known before it ends, and 0 leaves it as it is)."""
         if self.baseline:
             raise ConfigError(
                 f"the checkpoint {self.source} is the {self.checkpoint.kind} baseline, which predicts a "
@@ -451,7 +377,7 @@ class Synthesizer:
             )
         from moglow.synthesis.streaming import StreamingSynthesizer
 
-        return StreamingSynthesizer(self, samples, seed, temperature, style, root, sample_rate, level_shift)
+        return StreamingSynthesizer(self, Request.of(request), sample_rate, level_shift)
 
 
 def _torch_device(device: str | torch.device) -> torch.device:
@@ -487,16 +413,13 @@ def synthesize_to_dir(
     checkpoint: str | Path,
     speech: str | Path,
     out: str | Path,
-    samples: int = 1,
-    seed: int = 0,
-    temperature: float = 1.0,
-    style: Mapping[str, StyleValue] | None = None,
-    root: str | Path | None = None,
+    *,
     fps: float | None = None,
     device: str = "cpu",
     quantize: bool = False,
+    **request,
 ) -> list[Path]:
-    """`moglow synthesize`: load the checkpoint and write the samples into `out` (see
-    `Synthesizer.synthesize_to_dir`)."""
+    """`moglow synthesize`: load the checkpoint and write the samples of `request` (the fields
+    of `Request`) into `out` (see `Synthesizer.synthesize_to_dir`)."""
     synthesizer = Synthesizer(checkpoint, device=device, quantize=quantize)
-    return synthesizer.synthesize_to_dir(speech, out, samples, seed, temperature, style, root, fps)
+    return synthesizer.synthesize_to_dir(speech, out, fps=fps, **request)

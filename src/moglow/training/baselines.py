@@ -12,8 +12,8 @@ from torch.utils.data import DataLoader, Subset
 from moglow.errors import ConfigError
 from moglow.model.baselines import BaselineConfig, build_baseline
 from moglow.training.callbacks import RunMonitor
+from moglow.training.config import TrainConfig
 from moglow.training.module import MoGlowModule, TrainingDiverged, step_seed
-from moglow.training.presets import TrainConfig
 
 # metrics.csv of a baseline run (train/ values are the loss terms of the model's objective)
 COLUMNS = (

@@ -19,7 +19,6 @@ from torch.utils.data import DataLoader, Subset
 from moglow.formats.checkpoint import save_checkpoint
 from moglow.formats.layout import BEST, LAST, RESUME, SAMPLES, dev_sample_name
 from moglow.motion.bvh import write_bvh
-from moglow.synthesis.frame_step import FrameStep
 from moglow.synthesis.rollout import sample, start_pose
 from moglow.training.csvlog import COLUMNS, RunCSVLogger
 from moglow.training.module import MoGlowModule, step_seed
@@ -203,7 +202,7 @@ class RunMonitor(pl.Callback):
         raw speech (T, Da), style (T, S), the true motion (T, Dm) (an FB-C model's root)."""
         given = model.split(truth)[0] if model.config.given_dim else None
         start = torch.from_numpy(start_pose(self.pipeline)).to(speech.device)
-        return sample(FrameStep(model), speech, style, start, [seed], given, level_shift=model.level_shift(speech))[0]
+        return sample(model, speech, style, start, [seed], given)[0]
 
 
 def dev_sample_seed(seed: int, k: int) -> int:

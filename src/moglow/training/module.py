@@ -18,7 +18,7 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 
 from moglow.errors import MoglowError
 from moglow.model.moglow import MoGlow
-from moglow.training.presets import TrainConfig
+from moglow.training.config import TrainConfig
 from moglow.training.schedule import noam_scheduler
 
 

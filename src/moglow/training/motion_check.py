@@ -1,6 +1,6 @@
 """Free-running validation: does the checkpoint's sampled motion move like the validation truth
 and obey the style? The likelihood is teacher-forced (true past poses) and cannot see either;
-`--set select_by=motion` picks best.pt by this check as well (docs/motion-quality.md, section 5).
+`--set select_by=motion` picks best.pt by this check as well (docs/motion-quality.md, "Selection by motion").
 
 At each validation the model samples the validation speech through the one rollout (seeded, so
 steps compare), at the 15, 50 and 85 % level of each of its style channels (once without style);
@@ -17,11 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from moglow.synthesis.frame_step import FrameStep
 from moglow.synthesis.rollout import sample, start_pose
 
 LEVELS = ("15", "50", "85")  # percentiles of the style requests
-RATIO_LIMIT = 1.5  # kinematic ratios within [1 / limit, limit] pass (issue 11's 0.67-1.5x)
+RATIO_LIMIT = 1.5  # kinematic ratios within [1 / limit, limit] (0.67-1.5x) pass
 QUANTITIES = ("speed", "acceleration", "jerk")
 
 
@@ -105,12 +104,12 @@ class MotionCheck:
         from moglow.evaluation.kinematics import kinematic_ratios, kinematic_stats
         from moglow.evaluation.style_accuracy import channel_accuracy, level_stats, realised_style
 
-        step, level_shift = FrameStep(model), model.level_shift(self.speech)  # the speech's level, as synthesis
+        frames = model.frame_flow()
         start = torch.from_numpy(start_pose(self.pipeline)).to(self.speech)
         motions, realised = [], {}
         for name, level, style in self.requests():
             curve = torch.from_numpy(style).expand(len(self.speech), -1)
-            features = sample(step, self.speech, curve, start, self.seeds, level_shift=level_shift)
+            features = sample(model, self.speech, curve, start, self.seeds, frames=frames)
             takes = [self.pipeline.inverse(f.numpy()) for f in features]
             motions += takes
             if name is not None:

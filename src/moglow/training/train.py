@@ -10,7 +10,6 @@ a new run starts there again, replacing it.
 
 from __future__ import annotations
 
-import hashlib
 import importlib.util
 import json
 import logging
@@ -30,7 +29,8 @@ from lightning.pytorch.utilities.exceptions import MisconfigurationException
 from torch.utils.data import Subset, default_collate
 
 from moglow.data.corpus import Corpus
-from moglow.data.manifest import MANIFEST, PIPELINE
+from moglow.data.fingerprint import corpus_fingerprint
+from moglow.data.manifest import PIPELINE
 from moglow.data.windows import OrderedWindowDataset, WindowDataset
 from moglow.errors import CheckpointError, ConfigError, WriteError
 from moglow.folderlock import folder_lock, secondary_rank
@@ -43,11 +43,13 @@ from moglow.model.size import MAX_LAYERS, TRAIN_BYTES_PER_PARAMETER, memory_byte
 from moglow.safenames import safe_stem
 from moglow.training import baselines
 from moglow.training.callbacks import RunMonitor, StepProgressBar
+from moglow.training.config import TrainConfig
 from moglow.training.csvlog import COLUMNS, RunCSVLogger
 from moglow.training.module import EpochIndexed, MoGlowModule
 from moglow.training.motion_check import LEVELS, MotionCheck
+from moglow.training.overrides import apply_overrides, parse_style
 from moglow.training.precision import check_precision, resolve_precision
-from moglow.training.presets import TrainConfig, apply_overrides, parse_style, preset_config
+from moglow.training.presets import preset_config
 from moglow.training.resume import SafeCheckpointIO, load_resume_state
 
 DEFAULT_PRESET = "cpu-small"
@@ -149,7 +151,8 @@ def _fit(
             np.asarray(norm["style"]["mean"])[style_columns],
             np.asarray(norm["style"]["std"])[style_columns],
         )
-    train_windows = WindowDataset(corpus, "train", config.window_frames, config.seed)
+    gap = config.tau + config.lookahead
+    train_windows = WindowDataset(corpus, "train", config.window_frames, config.seed, gap_frames=gap)
     val_windows = _validation_windows(corpus, config)
 
     start_step = 0
@@ -214,15 +217,16 @@ def _data_init(model: MoGlow, corpus: Corpus, train_windows, windows: int, style
     training split (when the model has them), then ActNorm on the residuals of the first
     `windows` training windows (the first step's batches of all processes, so that one process
     with batch 2B starts where two with batch B do)."""
-    model.fit_dynamics(_train_sequences(corpus, style_columns))
+    model.fit_dynamics(_train_sequences(corpus, style_columns, train_windows.gap_frames))
     batch = default_collate([EpochIndexed(train_windows)[g] for g in range(windows)])
     style_t = batch["style"][..., style_columns] if style_columns else None
     model.data_init(batch["motion"], batch["speech"], style_t)
 
 
-def _train_sequences(corpus: Corpus, style_columns: list[int]):
-    """(motion (T, Dm), speech (T, Da), style (T, S) or None) tensors of every training segment."""
-    for segment in corpus.segments("train"):
+def _train_sequences(corpus: Corpus, style_columns: list[int], gap_frames: int):
+    """(motion (T, Dm), speech (T, Da), style (T, S) or None) tensors of every training segment
+    (cut `gap_frames` frames away from held-out intervals, as the training windows are)."""
+    for segment in corpus.segments("train", gap_frames):
         arrays = corpus.window(segment, 0, segment.length)
         style = torch.from_numpy(arrays["style"][:, style_columns]) if style_columns else None
         yield torch.from_numpy(arrays["motion"]), torch.from_numpy(arrays["speech"]), style
@@ -368,15 +372,6 @@ def _check_hardware(config: TrainConfig) -> None:
                 f"`devices={devices}`: this machine has {count} CUDA GPU{'s' * (count != 1)} ({have}); "
                 "ask for fewer, or auto"
             )
-
-
-def corpus_fingerprint(corpus_dir: Path) -> str:
-    """sha256 of the corpus's manifest.json and pipeline.json (prepare writes them byte-identically
-    for the same takes and options): it changes when the corpus is prepared again differently."""
-    digest = hashlib.sha256()
-    for name in (MANIFEST, PIPELINE):
-        digest.update((corpus_dir / name).read_bytes())
-    return digest.hexdigest()
 
 
 def _check_resumable(out: Path, corpus_dir: Path, fingerprint: str, model_config) -> tuple[str | None, int]:

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 from moglow.errors import ConfigError
 from moglow.model.config import dataclass_from_dict
 
 BASELINES = ("lstm", "cvae", "arp")
 SMOOTHING = ("savgol", "none")
+RUN_FIELDS = ("kind", "motion_dim", "speech_dim", "tau", "lookahead")  # set from the run and corpus (`sized`)
 
 
 @dataclass
@@ -24,11 +25,14 @@ class BaselineConfig:
     clean. Post-processing of sampled motion: smoothing "savgol" (Savitzky-Golay filter of
     smoothing_window frames and polynomial order smoothing_order over each feature channel)
     or "none".
+
+    A training run's config holds one without kind, motion_dim and speech_dim (None): the
+    choices, given the run's model kind, tau, lookahead and the corpus's sizes by `sized`.
     """
 
-    kind: str
-    motion_dim: int
-    speech_dim: int
+    kind: str | None = None
+    motion_dim: int | None = None
+    speech_dim: int | None = None
     hidden: int = 350
     tau: int = 5
     lookahead: int = 20
@@ -42,11 +46,10 @@ class BaselineConfig:
     smoothing_order: int = 3
 
     def __post_init__(self) -> None:
-        if self.kind not in BASELINES:
+        sized = self.is_sized
+        if sized and self.kind not in BASELINES:
             raise ConfigError(f"baseline config field 'kind' = {self.kind!r}: use one of {', '.join(BASELINES)}")
-        for name in (
-            "motion_dim",
-            "speech_dim",
+        for name in (("motion_dim", "speech_dim") if sized else ()) + (
             "hidden",
             "latent_dim",
             "representation_dim",
@@ -70,6 +73,20 @@ class BaselineConfig:
                 f"{self.smoothing_order}: the Savitzky-Golay window must be odd and longer than the order "
                 "(e.g. smoothing_window=9, smoothing_order=3), or use smoothing=none"
             )
+
+    @property
+    def is_sized(self) -> bool:
+        """Whether kind, motion_dim and speech_dim are set (a network can be built)."""
+        return None not in (self.kind, self.motion_dim, self.speech_dim)
+
+    def sized(self, kind: str, motion_dim: int, speech_dim: int, tau: int, lookahead: int) -> BaselineConfig:
+        """This config for a run of `kind` with tau past poses and lookahead speech frames, on a
+        corpus of motion_dim pose and speech_dim speech channels per frame."""
+        return replace(self, kind=kind, motion_dim=motion_dim, speech_dim=speech_dim, tau=tau, lookahead=lookahead)
+
+    def choices(self) -> dict:
+        """The fields a training run sets (not RUN_FIELDS), as a JSON-able dict."""
+        return {k: v for k, v in asdict(self).items() if k not in RUN_FIELDS}
 
     given_dim = 0  # as MoGlowConfig: no motion channels are given (synthesis and checkpoints ask)
 

@@ -1,4 +1,4 @@
-"""TrainConfig (everything a training run needs besides the corpus), presets and --set overrides."""
+"""TrainConfig: everything a training run needs besides the corpus (presets are files of it)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,8 @@ import typing
 from dataclasses import asdict, dataclass, field, fields, replace
 
 from moglow.errors import ConfigError
-from moglow.model.config import OLD_NAMES, SIZES, MoGlowConfig, renamed
+from moglow.model.baselines.config import RUN_FIELDS, BaselineConfig
+from moglow.model.config import SIZES, MoGlowConfig, renamed
 from moglow.style.signals import STYLE_SIGNALS
 
 CPU_MICRO_BATCH = 40  # preferred at the paper's shapes: 4.0 GB, 9 % slower per window than 80 (docs/benchmarks.md)
@@ -32,7 +33,21 @@ FLAG_FIELDS = ("preset", "style", "model")  # fields given as train's own argume
 SELECT_BY = ("nll", "motion")  # what picks best.pt: validation NLL, or free-running motion then NLL
 MODELS = ("moglow", "lstm", "cvae", "arp")  # --model: MoGlow and the paper's baselines
 MODEL_FIELDS = tuple(f.name for f in fields(MoGlowConfig) if f.name not in SIZES)  # flat keys of `moglow`
+# flat key -> field of `baseline` (its width is `baseline_hidden`, beside the flow's `hidden`)
+BASELINE_KEYS = {
+    ("baseline_hidden" if f.name == "hidden" else f.name): f.name
+    for f in fields(BaselineConfig)
+    if f.name not in RUN_FIELDS
+}
 DEVICES = re.compile(r"\s*(auto|-1|0*[1-9]\d*|(\d+\s*,\s*)+(\d+)?)\s*")  # auto, all, a count or GPU ids
+# A style override that turns one of these on applies only where the option it builds on is on.
+NEEDS = {"dynamics_style_interaction": "linear_dynamics", "dynamics_style_scale": "speech_dynamics"}
+# The lists of style channels runs saved before style overrides: key -> (model field, value) per channel.
+OLD_STYLE_LISTS = {
+    "interaction_styles": ("dynamics_style_interaction", True),
+    "scale_styles": ("dynamics_style_scale", True),
+    "no_speech_dynamics_styles": ("speech_dynamics", False),
+}
 
 
 @dataclass(frozen=True)
@@ -43,11 +58,8 @@ class TrainConfig:
     conditioner, linear, prior, student_t_dof, tau, lookahead r, data_dropout p, speech_dropout,
     linear_dynamics, dynamics_style_interaction, speech_dynamics, dynamics_style_scale,
     speech_window_centred; see there), its fields set by flat keys (`--set hidden=512`,
-    `from_dict`); interaction_styles: style channels whose runs (with linear_dynamics) set
-    dynamics_style_interaction, e.g. symmetry (docs/motion-quality.md); scale_styles: style
-    channels whose runs (with speech_dynamics) set dynamics_style_scale, e.g. speed (section 8);
-    no_speech_dynamics_styles: style channels whose runs turn speech_dynamics off, e.g. radius
-    (section 8: the speech drive widens the realised radius past the Figure 4 criterion);
+    `from_dict`); style_overrides: per style channel, model fields set in the runs whose `style`
+    has that channel (`model_config`; `--set style.radius.speech_dynamics=false`);
     root_control: on a full-body corpus, take the root motion as an input instead of sampling
     it (the paper's FB-C; synthesis then follows a given path). Optimisation:
     batch_size windows of window_frames frames, max_steps, micro_batch windows per forward/backward
@@ -62,7 +74,7 @@ class TrainConfig:
     order the realised style like the requests; the lowest NLL among those that do,
     `moglow.training.motion_check`; among those, one whose realised style IQRs are narrower than
     the gaps between the requests wins first, judged for the channels in iqr_styles (default:
-    every computed signal; docs/motion-quality.md, section 7); motion_samples seeded samples per level; baselines
+    every computed signal); motion_samples seeded samples per level; baselines
     and root_control runs select by their score alone); early stop after patience validations without a better one
     (0: run all max_steps); dev_samples BVH samples of
     dev_sample_seconds at each validation (0 disables). System: seed; num_workers data-loader
@@ -72,21 +84,19 @@ class TrainConfig:
     `moglow.training.precision`) as Lightning takes them (and checks; train checks CUDA GPUs first).
 
     Baselines (model: moglow, or lstm, cvae, arp: see `moglow.model.baselines` and
-    docs/training.md): baseline_hidden units (or dense width for arp), latent_dim and kl_weight
-    (cvae), representation_dim, speech_context frames, dae_noise and dae_steps (arp: the steps
-    that train the denoising autoencoder first; 0: a third of max_steps, fixed when the run
-    starts), post-processing smoothing (savgol or none) of smoothing_window frames and
-    smoothing_order. They use tau and lookahead (lstm's speech context) and the optimisation
-    fields above; the MoGlow model fields do not apply.
+    docs/training.md): `baseline`, a BaselineConfig without kind and sizes (hidden, set by the
+    flat key baseline_hidden, latent_dim, kl_weight, representation_dim, speech_context,
+    dae_noise, smoothing, smoothing_window, smoothing_order; see there), its fields set by flat
+    keys (BASELINE_KEYS); dae_steps (arp: the steps that train the denoising autoencoder first;
+    0: a third of max_steps, fixed when the run starts). They use tau and lookahead (lstm's
+    speech context) and the optimisation fields above; the MoGlow model fields do not apply.
     """
 
     preset: str = "custom"
     style: tuple[str, ...] = ()
     root_control: bool = False
     moglow: MoGlowConfig = field(default_factory=MoGlowConfig)
-    interaction_styles: tuple[str, ...] = ()
-    scale_styles: tuple[str, ...] = ()
-    no_speech_dynamics_styles: tuple[str, ...] = ()
+    style_overrides: dict[str, dict] = field(default_factory=dict)
     batch_size: int = 60
     micro_batch: int = 0
     window_frames: int = 95
@@ -117,16 +127,8 @@ class TrainConfig:
     progress_bar: bool = True
     # -- baselines (--model) --
     model: str = "moglow"
-    baseline_hidden: int = 350
-    latent_dim: int = 2
-    kl_weight: float = 1.0
-    representation_dim: int = 40
-    speech_context: int = 61
-    dae_noise: float = 0.1
     dae_steps: int = 0
-    smoothing: str = "savgol"
-    smoothing_window: int = 9
-    smoothing_order: int = 3
+    baseline: BaselineConfig = field(default_factory=BaselineConfig)
 
     def __post_init__(self) -> None:
         positive = (
@@ -182,19 +184,27 @@ class TrainConfig:
                 f"train config: lr_floor = {self.lr_floor} (the floor of the decay) must not exceed "
                 f"lr = {self.lr} (the peak); raise `lr` or lower `lr_floor`"
             )
+        for channel, settings in self.style_overrides.items():
+            unknown = sorted(set(settings) - set(MODEL_FIELDS))
+            if unknown:
+                raise ConfigError(
+                    f"train config: style override of {channel!r}: unknown model field(s) {', '.join(unknown)}; "
+                    f"a style channel's runs can set {', '.join(MODEL_FIELDS)}"
+                )
         if self.model not in MODELS:
             raise ConfigError(f"`model={self.model}`: use one of {', '.join(MODELS)}")
         if self.model != "moglow":
-            self.baseline_config(1, 1)  # checks the baseline fields
+            self.baseline_config(1, 1)  # checks the baseline's kind
             if self.dae_steps < 0 or (self.model == "arp" and self.dae_steps >= self.max_steps):
                 raise ConfigError(
                     f"train config field 'dae_steps' = {self.dae_steps}: use 0 (a third of max_steps) "
                     f"or fewer steps than max_steps = {self.max_steps}, so the speech encoder trains too"
                 )
-            if self.model == "arp" and self.window_frames < self.speech_context:
+            if self.model == "arp" and self.window_frames < self.baseline.speech_context:
                 raise ConfigError(
                     f"train config field 'window_frames' = {self.window_frames}: arp needs windows of at least "
-                    f"speech_context = {self.speech_context} frames; raise window_frames or lower speech_context"
+                    f"speech_context = {self.baseline.speech_context} frames; raise window_frames or lower "
+                    "speech_context"
                 )
         if self.window_frames <= self.tau + self.lookahead:
             raise ConfigError(
@@ -223,193 +233,97 @@ class TrainConfig:
 
     def model_config(self, motion_dim: int, speech_dim: int, style_dim: int, root_dim: int = 0) -> MoGlowConfig:
         """The MoGlowConfig of this run for a corpus with the given feature sizes (root_dim:
-        its leading root-motion features, given to the model when root_control is set)."""
-        moglow = self.moglow
-        if moglow.linear_dynamics and any(name in self.interaction_styles for name in self.style):
-            moglow = replace(moglow, dynamics_style_interaction=True)
-        if any(name in self.no_speech_dynamics_styles for name in self.style):
-            moglow = replace(moglow, speech_dynamics=False)
-        if moglow.speech_dynamics and any(name in self.scale_styles for name in self.style):
-            moglow = replace(moglow, dynamics_style_scale=True)
+        its leading root-motion features, given to the model when root_control is set): `moglow`
+        with the style overrides of the run's style channels (`styled`)."""
+        moglow = styled(self.moglow, {name: self.style_overrides.get(name, {}) for name in self.style})
         return moglow.sized(motion_dim, speech_dim, style_dim, root_dim if self.root_control else 0)
 
-    def baseline_config(self, motion_dim: int, speech_dim: int):
+    def baseline_config(self, motion_dim: int, speech_dim: int) -> BaselineConfig:
         """The BaselineConfig of this run (model lstm, cvae or arp) for the corpus's feature sizes."""
-        from moglow.model.baselines import BaselineConfig
-
-        return BaselineConfig(
-            kind=self.model,
-            motion_dim=motion_dim,
-            speech_dim=speech_dim,
-            hidden=self.baseline_hidden,
-            tau=self.tau,
-            lookahead=self.lookahead,
-            latent_dim=self.latent_dim,
-            kl_weight=self.kl_weight,
-            representation_dim=self.representation_dim,
-            speech_context=self.speech_context,
-            dae_noise=self.dae_noise,
-            smoothing=self.smoothing,
-            smoothing_window=self.smoothing_window,
-            smoothing_order=self.smoothing_order,
-        )
+        return self.baseline.sized(self.model, motion_dim, speech_dim, self.tau, self.lookahead)
 
     def to_dict(self) -> dict:
-        """JSON-able form (style as a list; `moglow` as a dict of its choices)."""
+        """JSON-able form (style as a list; `moglow` and `baseline` as dicts of their choices)."""
         d = asdict(self)
-        d["style"], d["moglow"] = list(self.style), self.moglow.choices()
+        d.update(style=list(self.style), moglow=self.moglow.choices(), baseline=self.baseline.choices())
         return d
 
     @classmethod
     def from_dict(cls, d: dict, source: str = "train config") -> TrainConfig:
-        """Inverse of to_dict; also reads the flat form (model fields beside the others, as
-        `--set` takes them and as runs before the nested form saved them) and old field names
-        (`model.config.OLD_NAMES`). Unknown fields raise ConfigError listing the valid ones."""
+        """Inverse of to_dict; also reads the flat form (model and baseline fields beside the
+        others, as `--set` takes them and as older runs saved them), old field names
+        (`model.config.OLD_NAMES`) and the lists of style channels older runs saved
+        (OLD_STYLE_LISTS, as style overrides). Unknown fields raise ConfigError listing the valid ones."""
         d = renamed(d)
         model = {**renamed(d.pop("moglow", {})), **{k: d.pop(k) for k in MODEL_FIELDS if k in d}}
-        _check_keys({**d, **model}, source)
+        baseline = {**d.pop("baseline", {}), **{BASELINE_KEYS[k]: d.pop(k) for k in list(d) if k in BASELINE_KEYS}}
+        if set(baseline) & set(RUN_FIELDS):
+            raise ConfigError(
+                f"{source}: baseline: {', '.join(sorted(set(baseline) & set(RUN_FIELDS)))} are set by the run "
+                "(model, tau, lookahead) and the corpus; remove them"
+            )
+        given = d.pop("style_overrides", {})
+        if not isinstance(given, dict) or not all(isinstance(v, dict) for v in given.values()):
+            raise ConfigError(f"{source}: style_overrides must map style channels to {{model field: value}}")
+        overrides = {channel: dict(settings) for channel, settings in given.items()}
+        for key, (option, value) in OLD_STYLE_LISTS.items():
+            for channel in d.pop(key, ()):
+                overrides.setdefault(channel, {})[option] = value
+        check_keys({**d, **model}, source)
         return cls(
             **{
                 **d,
                 **{f.name: tuple(d[f.name]) for f in fields(cls) if f.type.startswith("tuple") and f.name in d},
                 "moglow": MoGlowConfig.from_dict(model, source=f"{source}: moglow"),
+                "baseline": BaselineConfig.from_dict(baseline, source=f"{source}: baseline"),
+                "style_overrides": overrides,
             }
         )
 
 
-CONFIG_KEYS = tuple(f.name for f in fields(TrainConfig) if f.name != "moglow") + MODEL_FIELDS  # flat keys
+NESTED = ("moglow", "baseline", "style_overrides")  # TrainConfig fields set through other keys
+CONFIG_KEYS = tuple(f.name for f in fields(TrainConfig) if f.name not in NESTED) + MODEL_FIELDS + tuple(BASELINE_KEYS)
 
 
-def _check_keys(d: dict, source: str) -> None:
+def key_types() -> dict[str, type]:
+    """The type of each flat key (CONFIG_KEYS): int, float, bool, str or tuple[str, ...]."""
+    own = typing.get_type_hints(TrainConfig)
+    model = typing.get_type_hints(MoGlowConfig)
+    baseline = typing.get_type_hints(BaselineConfig)
+    return {
+        **{k: own[k] for k in CONFIG_KEYS if k in own},
+        **{k: model[k] for k in MODEL_FIELDS},
+        **{k: baseline[name] for k, name in BASELINE_KEYS.items()},
+    }
+
+
+def styled(moglow: MoGlowConfig, overrides: dict[str, dict]) -> MoGlowConfig:
+    """`moglow` with the overrides of a run's style channels ({channel: {field: value}}): those
+    turning an option off first, then the others; one turning on an option that builds on
+    another (NEEDS) only where that one is on, so a radius run without the speech drive still
+    takes a speed channel's scale setting as a no-op. Two channels setting one field to different
+    values raise ConfigError."""
+    merged: dict = {}
+    for channel, settings in overrides.items():
+        for key, value in settings.items():
+            if key in merged and merged[key][1] != value:
+                raise ConfigError(
+                    f"style overrides: {merged[key][0]!r} sets {key} = {merged[key][1]} and {channel!r} sets "
+                    f"{value}; train these style channels in separate runs, or change one override"
+                )
+            merged[key] = (channel, value)
+    values = {key: value for key, (_, value) in merged.items()}
+    moglow = replace(moglow, **{k: v for k, v in values.items() if v is False})
+    moglow = replace(moglow, **{k: v for k, v in values.items() if v is not False and k not in NEEDS})
+    return replace(
+        moglow, **{k: v for k, v in values.items() if v is True and k in NEEDS and getattr(moglow, NEEDS[k])}
+    )
+
+
+def check_keys(d: dict, source: str) -> None:
+    """ConfigError naming `source` if `d` has keys that are not flat train config keys (CONFIG_KEYS)."""
     unknown = sorted(set(d) - set(CONFIG_KEYS))
     if unknown:
         raise ConfigError(
             f"{source}: unknown train config field(s) {', '.join(unknown)}; valid: {', '.join(CONFIG_KEYS)}"
         )
-
-
-def _preset(**flat) -> TrainConfig:
-    return TrainConfig.from_dict(flat, source=f"preset {flat['preset']}")
-
-
-PRESETS: dict[str, TrainConfig] = {
-    "paper": _preset(preset="paper"),
-    "preferred": _preset(preset="preferred", hidden=512, batch_size=80, max_steps=80_000),
-    # the paper's full-body systems (Sec. 4.5): H = 512, lr 2e-3 falling to 5e-4, 80,000 steps
-    "paper-full-body": _preset(preset="paper-full-body", hidden=512, lr=2e-3, lr_floor=5e-4, max_steps=80_000),
-    "cpu-small": _preset(
-        preset="cpu-small",
-        num_steps=8,
-        hidden=256,
-        conditioner_layers=1,
-        batch_size=40,
-        max_steps=600,
-        linear_dynamics=True,
-        speech_dropout=0.5,  # the small-corpus recipe: docs/motion-quality.md
-        speech_window_centred=True,  # ... section 5: speech of other speakers
-        speech_dynamics=True,  # ... section 8: the speech's loudness drives the dynamics (the hands follow it)
-        interaction_styles=("symmetry",),
-        scale_styles=("speed",),  # ... section 8: a speed request scales the innovations
-        no_speech_dynamics_styles=("radius",),  # ... section 8: the speech drive widens the realised radius
-        select_by="motion",
-        motion_samples=3,  # ... section 7: three 20 s samples per level make the IQR verdict steady enough
-        lr=5e-4,
-        lr_floor=5e-5,
-        warmup_steps=50,
-        val_every=25,
-        val_windows=64,
-        checkpoint_every=100,
-        patience=4,
-        dev_samples=1,
-        dev_sample_seconds=8.0,
-        log_every=10,
-    ),
-    "tiny": _preset(
-        preset="tiny",
-        num_steps=2,
-        hidden=16,
-        conditioner_layers=1,
-        tau=2,
-        lookahead=2,
-        batch_size=4,
-        window_frames=16,
-        max_steps=20,
-        lr=3e-3,
-        lr_floor=3e-4,
-        warmup_steps=4,
-        val_every=10,
-        val_windows=4,
-        checkpoint_every=10,
-        dev_samples=1,
-        dev_sample_seconds=1.0,
-        log_every=5,
-        threads=1,
-        baseline_hidden=16,
-        representation_dim=8,
-        speech_context=9,
-        smoothing_window=5,
-    ),
-}
-
-
-def preset_config(name: str) -> TrainConfig:
-    """The TrainConfig of preset `name` (ConfigError listing the presets otherwise)."""
-    if name not in PRESETS:
-        raise ConfigError(f"unknown training preset {name!r}; use one of {', '.join(PRESETS)}")
-    return PRESETS[name]
-
-
-def apply_overrides(config: TrainConfig, overrides: list[str]) -> TrainConfig:
-    """Apply `key=value` strings (the command line's --set), each value parsed as the field's type;
-    the model's fields are flat keys too (`hidden=512`), old names read as new (`lstm_layers`)."""
-    hints = {**typing.get_type_hints(TrainConfig), **typing.get_type_hints(MoGlowConfig)}
-    changes = {}
-    for item in overrides:
-        key, sep, text = item.partition("=")
-        key = OLD_NAMES.get(key.strip(), key.strip())
-        if not sep:
-            raise ConfigError(f"override {item!r}: expected key=value, e.g. `batch_size=32`")
-        _check_keys({key: None}, f"override {item!r}")
-        if key in FLAG_FIELDS:
-            raise ConfigError(
-                f"override {item!r}: {key} is an argument of its own: give `{key}={text.strip() or '...'}` "
-                "instead (a resumed run keeps the one it was started with)"
-            )
-        changes[key] = _parse(text.strip(), hints[key], key)
-    model = {k: changes.pop(k) for k in MODEL_FIELDS if k in changes}
-    return replace(config, **changes, moglow=replace(config.moglow, **model))
-
-
-def parse_style(text: str | list[str] | tuple[str, ...] | None) -> tuple[str, ...]:
-    """Style channel names from 'height,speed' (or a sequence of names); empty for None."""
-    if text is None:
-        return ()
-    items = text.split(",") if isinstance(text, str) else list(text)
-    names = tuple(n.strip() for n in items if n.strip())
-    if len(set(names)) != len(names):
-        raise ConfigError(f"`style={','.join(names)}`: a style channel is named twice")
-    return names
-
-
-def _parse(text: str, kind: type, key: str):
-    """Parse an override value as `kind` (int, float, bool, str or tuple[str, ...])."""
-    if kind is bool:
-        lowered = text.lower()
-        if lowered in ("1", "true", "yes", "on"):
-            return True
-        if lowered in ("0", "false", "no", "off"):
-            return False
-        raise ConfigError(f"`{key}={text}`: expected true or false")
-    if kind in (int, float):
-        try:
-            value = float(text)
-        except ValueError:
-            raise ConfigError(f"`{key}={text}`: expected a number") from None
-        if kind is int:
-            if not value.is_integer():
-                raise ConfigError(f"`{key}={text}`: expected a whole number")
-            return int(value)
-        return value
-    if kind is str:
-        return text
-    return parse_style(text)
