@@ -41,3 +41,11 @@ class StyleError(MoglowError):
 
 class WriteError(MoglowError):
     """An output file cannot be written (disk full, quota, permissions); the message says what was kept."""
+
+
+class ExportError(MoglowError):
+    """A take cannot be exported (unknown format or units, a missing tool such as Blender)."""
+
+
+class RetargetError(MoglowError):
+    """A retargeting map or target skeleton does not fit (nothing maps, cycles, unknown joints)."""
