@@ -36,6 +36,18 @@ def _convert(args: argparse.Namespace) -> None:
     print(f"wrote {args.output}")
 
 
+def _export(args: argparse.Namespace) -> None:
+    from moglow.export.commands import export_file
+
+    print(f"wrote {export_file(Path(args.take), Path(args.out), mesh=args.mesh, units=args.units)}")
+
+
+def _retarget(args: argparse.Namespace) -> None:
+    from moglow.export.commands import retarget_file
+
+    print(f"wrote {retarget_file(Path(args.take), Path(args.to), Path(args.out), map=args.map, mesh=args.mesh)}")
+
+
 def _prepare(args: argparse.Namespace) -> None:
     from moglow.audio import SpeechFeatureConfig
     from moglow.data.prepare import prepare_corpus
@@ -85,6 +97,13 @@ def _parse_style(items: list[str]) -> dict[str, str]:
     return style
 
 
+def _parse_formats(text: str) -> tuple[str, ...]:
+    formats = tuple(f.strip().lower().lstrip(".") for f in text.split(",") if f.strip())
+    if not formats:
+        raise ConfigError(f"--format {text!r}: give a comma-separated list of bvh, glb, gltf, fbx (e.g. bvh,glb)")
+    return formats
+
+
 def _synthesize(args: argparse.Namespace) -> None:
     from moglow.synthesis import synthesize_to_dir
 
@@ -100,6 +119,7 @@ def _synthesize(args: argparse.Namespace) -> None:
         fps=args.fps,
         device=args.device,
         quantize=args.quantize,
+        formats=_parse_formats(args.format),
     )
     for p in paths:
         print(f"wrote {p}")
@@ -292,7 +312,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, default=None, help="output frame rate (default: the model's)")
     p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
     p.add_argument("--quantize", action="store_true", help="int8 dynamic quantisation of the conditioners (CPU)")
+    p.add_argument(
+        "--format",
+        default="bvh",
+        help="files per sample, e.g. bvh,glb (bvh is always written; glb/gltf/fbx beside it, fbx through Blender)",
+    )
     p.set_defaults(run=_synthesize)
+
+    p = sub.add_parser("export", help="a BVH take as glTF 2.0 (.glb/.gltf) or FBX (through Blender) for engines")
+    p.add_argument("take", help="TAKE.bvh")
+    p.add_argument("out", help="OUT.glb, OUT.gltf or OUT.fbx")
+    p.add_argument(
+        "--mesh", default="capsules", choices=["capsules", "none"], help="a skinned capsule figure, or bones only"
+    )
+    p.add_argument(
+        "--units", default=None, choices=["m", "cm", "mm", "inches"], help="the BVH's length unit (default: guessed)"
+    )
+    p.set_defaults(run=_export)
+
+    p = sub.add_parser("retarget", help="a BVH take's motion on another skeleton (BVH or glTF)")
+    p.add_argument("take", help="TAKE.bvh")
+    p.add_argument("--to", required=True, help="TARGET.bvh, TARGET.glb or TARGET.gltf: the skeleton to move")
+    p.add_argument("--out", required=True, help="OUT.bvh, OUT.glb, OUT.gltf or OUT.fbx")
+    p.add_argument(
+        "--map", default=None, help='MAP.json: {"SOURCE_JOINT": "TARGET_JOINT", ...} instead of the built-in name maps'
+    )
+    p.add_argument("--mesh", default="capsules", choices=["capsules", "none"], help="for glTF/FBX output")
+    p.set_defaults(run=_retarget)
 
     p = sub.add_parser("render", help="render BVH motion to an MP4 with sound")
     p.add_argument("motion", help="MOTION.bvh")
@@ -412,8 +458,8 @@ FLAGS = {
     name: "--" + name.replace("_", "-")
     for name in (
         "bottom_line_count clip_seconds checkpoint corpus device fgd_encoder fps host joints labels metadata "
-        "folds mismatched model out port preset quantize question reference resume root root_control samples seed seeds "
-        "speech split style systems training wav workdir"
+        "folds format map mesh mismatched model out port preset quantize question reference resume root root_control samples seed seeds "
+        "speech split style systems to training units wav workdir"
     ).split()
 } | {
     "bottom_lines": "--bottom-line",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from moglow.motion.joint_maps import describe_scheme
 from moglow.motion.joints import top_joint
 from moglow.motion.kinematics import forward_kinematics_arrays
 from moglow.motion.skeleton import Motion, Skeleton
@@ -92,6 +93,7 @@ def describe_motion(motion: Motion, source: str) -> str:
         f"  units:    {units}",
         f"  up:       {_describe_up(up)}",
         f"  blender:  import with {blender_import_settings(units, up)}",
+        f"  maps:     {describe_scheme(skeleton)}",
         "  joint tree [channels]:",
     ]
     depth = np.zeros(skeleton.num_joints, dtype=np.int64)

@@ -38,7 +38,11 @@ _MIXAMO = {"Hips": "Hips", "Spine": "Spine", "Spine1": "Spine2", "Spine2": "Spin
 _MIXAMO |= {"HeadTop_End": "HeadEnd"}
 for _side in _SIDES:
     _MIXAMO |= {f"{_side}{limb}": f"{_side}{limb}" for limb in ("Shoulder", "Arm", "ForeArm", "Hand", "UpLeg", "Leg")}
-    _MIXAMO |= {f"{_side}Foot": f"{_side}Foot", f"{_side}ToeBase": f"{_side}ToeBase", f"{_side}Toe_End": f"{_side}ToeBaseEnd"}
+    _MIXAMO |= {
+        f"{_side}Foot": f"{_side}Foot",
+        f"{_side}ToeBase": f"{_side}ToeBase",
+        f"{_side}Toe_End": f"{_side}ToeBaseEnd",
+    }
     _MIXAMO |= {f"{_side}Hand{f}{k}": f"{_side}Hand{f}{k}" for f in _FINGERS for k in range(1, 5)}
 
 _GENEA = {"b_root": "Hips", "b_spine0": "Spine", "b_spine1": "Spine1", "b_spine2": "Spine2", "b_spine3": "Spine3"}
@@ -67,18 +71,17 @@ def _bare(name: str) -> str:
 
 
 def detect_scheme(skeleton: Skeleton) -> tuple[str, dict[int, str]]:
-    """The naming scheme that knows most of the skeleton's joints (Mixamo only where its own
-    names or prefix appear; BEAT over ZEGGS where BEAT's finger metacarpals do) and
-    joint index -> vocabulary name for the joints it knows."""
+    """The naming scheme that knows most of the skeleton's joints (Mixamo wherever its prefix
+    or own names appear; BEAT over ZEGGS where BEAT's finger metacarpals do) and joint index
+    -> vocabulary name for the joints it knows."""
     names = [_bare(n) for n in skeleton.names]
     mixamo = any(m in n for n in skeleton.names for m in _MIXAMO_MARKS)
     beat = any(n.endswith(("HandIndex", "HandPinky", "ForeFoot")) for n in names)
-    best, known = "ZEGGS", {}
-    for scheme, table in SCHEMES.items():
-        if scheme == "Mixamo" and not mixamo or scheme == "BEAT" and not beat:
-            continue
-        found = {j: table[n] for j, n in enumerate(names) if n in table}
-        if len(found) > len(known) or scheme == "BEAT" and len(found) == len(known):
+    candidates = ["Mixamo"] if mixamo else ["BEAT", "GENEA"] if beat else ["ZEGGS", "GENEA"]
+    best, known = candidates[0], {}
+    for scheme in candidates:
+        found = {j: SCHEMES[scheme][n] for j, n in enumerate(names) if n in SCHEMES[scheme]}
+        if len(found) > len(known):
             best, known = scheme, found
     return best, known
 
@@ -113,7 +116,9 @@ def load_map(path: str | os.PathLike) -> dict[str, str]:
     except json.JSONDecodeError as err:
         raise RetargetError(f"{path}: not JSON ({err.msg}, line {err.lineno})", field="map") from None
     if not isinstance(data, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in data.items()):
-        raise RetargetError(f"{path}: expected an object of joint names, {{\"SOURCE_JOINT\": \"TARGET_JOINT\", ...}}", field="map")
+        raise RetargetError(
+            f'{path}: expected an object of joint names, {{"SOURCE_JOINT": "TARGET_JOINT", ...}}', field="map"
+        )
     return data
 
 

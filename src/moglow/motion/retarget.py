@@ -34,15 +34,13 @@ def rest_positions(skeleton: Skeleton) -> np.ndarray:
 
 
 def hip_height(motion: Motion) -> tuple[float, float]:
-    """(hip height, floor height) along +Y in the take's units. With legs (rest joints and End
-    Sites below the root by over a quarter of the rest figure's height): the root's rest height
-    above its lowest point, and the floor that far below the root's median height over the
-    frames. Without (an upper body): the root's median height, over a floor at 0."""
-    s = motion.skeleton
-    rest = rest_positions(s)
-    ends = [rest[j] + v for j, v in s.end_sites.items()]
-    heights = np.concatenate([rest[:, 1], np.array(ends).reshape(-1, 3)[:, 1]])
-    low, top, root = heights.min(), heights.max(), rest[0, 1]
+    """(hip height, floor height) along +Y in the take's units. With legs (rest joints below the
+    root by over a quarter of the rest figure's height): the root's rest height above the
+    lowest joint, and the floor that far below the root's median height over the frames.
+    Without (an upper body): the root's median height, over a floor at 0. End Sites are left
+    out, so that a glTF of the skeleton (which has none) measures the same."""
+    heights = rest_positions(motion.skeleton)[:, 1]
+    low, top, root = heights.min(), heights.max(), heights[0]
     median = float(np.median(motion.positions[:, 0, 1]))  # joint 0 is a root: local is world
     if root - low > 0.25 * (top - low):
         return float(root - low), median - float(root - low)
@@ -127,7 +125,10 @@ def retarget(source: Motion, target: Motion, mapping: dict[int, int]) -> Motion:
         rest_t_dirs = np.array([rest_t[c] - rest_t[t] for c, _ in ends]).reshape(-1, 3)
         rest_s_dirs = np.array([rest_s[mapping[c]] - rest_s[s] for c, _ in ends]).reshape(-1, 3)
         posed = np.stack([pos_s[:, mapping[c]] - pos_s[:, s] for c, _ in ends], axis=1) if ends else None
-        spread = len(ends) > 1 and np.linalg.norm(np.cross(_unit(rest_t_dirs[0]), _unit(rest_t_dirs[1:])), axis=-1).max() > 1e-3
+        spread = (
+            len(ends) > 1
+            and np.linalg.norm(np.cross(_unit(rest_t_dirs[0]), _unit(rest_t_dirs[1:])), axis=-1).max() > 1e-3
+        )
         if not ends:
             aligned[t] = aligned[p] if p >= 0 else aligned[t]
             world[:, t] = quat_multiply(world_s[:, s], aligned[t])

@@ -36,16 +36,44 @@ def check_output_dir(out_dir: str | Path) -> Path:
     return out_dir
 
 
+def check_formats(formats: Sequence[str]) -> list[str]:
+    """The formats beside BVH (glb, gltf, fbx) of `formats`; ConfigError for an unknown one, or
+    fbx without Blender (`moglow.export.fbx`)."""
+    extra = [f for f in dict.fromkeys(formats) if f != "bvh"]
+    unknown = [f for f in extra if f not in ("glb", "gltf", "fbx")]
+    if unknown:
+        raise ConfigError(f"`format={','.join(formats)}`: {', '.join(unknown)} is not one of bvh, glb, gltf, fbx")
+    if "fbx" in extra:
+        from moglow.export.fbx import NO_BLENDER, find_blender
+
+        if find_blender() is None:
+            raise ConfigError(f"`format=fbx`: {NO_BLENDER}")
+    return extra
+
+
 def write_outputs(
-    out_dir: str | Path, motions: Sequence[Motion], arrays: Mapping[str, np.ndarray], settings: Mapping
+    out_dir: str | Path,
+    motions: Sequence[Motion],
+    arrays: Mapping[str, np.ndarray],
+    settings: Mapping,
+    formats: Sequence[str] = ("bvh",),
 ) -> list[Path]:
-    """Write one BVH per motion, `arrays` as features.npz and `settings` as settings.json into
+    """Write one BVH per motion (and beside it one file per other format in `formats`: glb,
+    gltf, fbx; `moglow.export`), `arrays` as features.npz and `settings` as settings.json into
     the new or empty folder `out_dir`. Returns the written paths, settings.json last."""
     out_dir = check_output_dir(out_dir)
+    extra = check_formats(formats)
     with atomic_folder(out_dir) as staging:  # out_dir is absent or empty (checked above)
         names = [sample_name(i) for i in range(len(motions))]
         for name, motion in zip(names, motions):
             write_bvh(motion, staging / name)
+        if extra:
+            from moglow.export.commands import write_motion
+
+            for name, motion in zip(list(names), motions):
+                for suffix in extra:
+                    names.append(Path(name).with_suffix(f".{suffix}").name)
+                    write_motion(motion, staging / names[-1])
         np.savez(staging / SYNTHESIS_FEATURES, **{k: np.asarray(v) for k, v in arrays.items()})
         (staging / SYNTHESIS_SETTINGS).write_text(json.dumps(settings, indent=2) + "\n")
         names += [SYNTHESIS_FEATURES, SYNTHESIS_SETTINGS]

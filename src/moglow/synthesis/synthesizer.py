@@ -34,7 +34,7 @@ from moglow.motion.resample import resample
 from moglow.motion.skeleton import Motion
 from moglow.synthesis.checkpoint import Checkpoint, load_checkpoint
 from moglow.synthesis.long_speech import check_request, frame_count, progress_bar, speech_blocks, streamable
-from moglow.synthesis.output import write_outputs
+from moglow.synthesis.output import check_formats, write_outputs
 from moglow.synthesis.request import Request
 from moglow.synthesis.rollout import Rollout, start_pose
 from moglow.synthesis.root_path import RootPath, read_root_path
@@ -319,12 +319,15 @@ class Synthesizer:
         *,
         fps: float | None = None,
         progress: Progress | None = None,
+        formats: tuple[str, ...] = ("bvh",),
         **request,
     ) -> list[Path]:
         """`synthesize` into the folder `out`: sample_000.bvh ..., features.npz (motion (N, T,
         Dm), speech (T, Da), style (T, S) at the model rate, with their channel names) and
-        settings.json; all or nothing. Returns the written paths. progress: as in `generate`."""
+        settings.json; all or nothing. Returns the written paths. progress: as in `generate`;
+        formats: also sample_000.glb (gltf, fbx) beside each BVH (`write_outputs`)."""
         request = Request.of(request)
+        check_formats(formats)  # before the sampling, not after it
         generation = self.generate(speech, progress=progress, **vars(request))
         motions = self.motions(generation, fps)
         arrays = {
@@ -361,7 +364,7 @@ class Synthesizer:
             "files": [sample_name(i) for i in range(request.samples)],
             "sample_seeds": request.seeds,
         }
-        return write_outputs(out, motions, arrays, settings)
+        return write_outputs(out, motions, arrays, settings, formats=formats)
 
     # -- streaming --------------------------------------------------------------------------
     def stream(self, *, sample_rate: int | None = None, level_shift: float = 0.0, **request):
@@ -417,9 +420,10 @@ def synthesize_to_dir(
     fps: float | None = None,
     device: str = "cpu",
     quantize: bool = False,
+    formats: tuple[str, ...] = ("bvh",),
     **request,
 ) -> list[Path]:
     """`moglow synthesize`: load the checkpoint and write the samples of `request` (the fields
-    of `Request`) into `out` (see `Synthesizer.synthesize_to_dir`)."""
+    of `Request`) into `out` (see `Synthesizer.synthesize_to_dir`), as BVH and `formats`."""
     synthesizer = Synthesizer(checkpoint, device=device, quantize=quantize)
-    return synthesizer.synthesize_to_dir(speech, out, fps=fps, **request)
+    return synthesizer.synthesize_to_dir(speech, out, fps=fps, formats=formats, **request)
