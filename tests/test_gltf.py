@@ -125,3 +125,52 @@ def test_bad_requests_name_the_problem_and_write_nothing(data_dir, tmp_path):
     with pytest.raises(ExportError, match="broken.glb: cannot be read as glTF"):
         read_gltf_skeleton(tmp_path / "broken.glb")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["broken.glb"]
+
+
+def test_moglow_export_writes_a_glb_and_refuses_other_suffixes(data_dir, tmp_path, capsys):
+    from moglow.cli import main
+
+    out = tmp_path / "take.glb"
+    assert main(["export", str(FIXTURES / "zeggs_pose_3.bvh"), str(out), "--mesh", "none"]) == 0
+    assert f"wrote {out}" in capsys.readouterr().out
+    assert_valid(out)
+    assert main(["export", str(FIXTURES / "zeggs_pose_3.bvh"), str(tmp_path / "take.obj")]) == 2
+    err = capsys.readouterr().err
+    assert "take.obj: export writes .glb, .gltf or .fbx" in err and len(err.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["take.glb"]
+
+
+def test_synthesize_format_bvh_glb_writes_both_for_every_sample(data_dir, tmp_path, monkeypatch):
+    from synthesis_checkpoints import TAKE_9J, tiny_checkpoint
+
+    from moglow.cli import main
+    from moglow.formats.checkpoint import save_checkpoint
+
+    ckpt = tiny_checkpoint("upper")
+    path = save_checkpoint(
+        tmp_path / "best.pt",
+        ckpt.model,
+        ckpt.pipeline.to_dict(),
+        ckpt.speech_config.to_dict(),
+        ckpt.style,
+        ckpt.train_config,
+        step=1,
+    )
+    import soundfile
+
+    from moglow.audio import load_wav
+
+    samples, rate = load_wav(TAKE_9J.with_suffix(".wav"))
+    soundfile.write(tmp_path / "speech.wav", samples[: 3 * rate], rate)
+    out = tmp_path / "takes"
+    argv = ["synthesize", str(path), str(tmp_path / "speech.wav"), "--out", str(out), "--samples", "2"]
+    assert main([*argv, "--format", "bvh,glb"]) == 0
+    for i in range(2):
+        take = read_bvh(out / f"sample_{i:03d}.bvh")
+        frame = write_gltf(take, tmp_path / "again.glb")  # what export makes of the BVH
+        assert_valid(out / f"sample_{i:03d}.glb")
+        assert threejs_error_cm(take, out / f"sample_{i:03d}.glb", frame) < TOLERANCE_CM
+    monkeypatch.setenv("MOGLOW_BLENDER", str(tmp_path / "no-such-blender"))
+    assert main([*argv[:4], str(tmp_path / "fbx"), "--format", "bvh,fbx"]) == 2
+    assert main([*argv[:4], str(tmp_path / "obj"), "--format", "obj"]) == 2
+    assert not (tmp_path / "fbx").exists() and not (tmp_path / "obj").exists()
