@@ -57,12 +57,14 @@ def tiny_checkpoint(
     seed: int = 0,
     root_control: bool = False,
     speech_dynamics: bool = False,
+    speech: SpeechFeatureConfig | None = None,
 ) -> Checkpoint:
     """A Checkpoint (not saved) of a tiny random model on a fitted pipeline; root_control: a
     full-body model given its root motion (FB-C); speech_dynamics: linear dynamics driven by
-    the speech (centred speech windows, a random gate, the speech levels of the fitted clip)."""
+    the speech (centred speech windows, a random gate, the speech levels of the fitted clip);
+    speech: its speech features (default: absolute log-mel)."""
     pipeline = fitted_pipeline(kind)
-    speech = SpeechFeatureConfig()
+    speech = speech or SpeechFeatureConfig()
     config = MoGlowConfig(
         motion_dim=pipeline.num_features,
         speech_dim=speech.num_features,
@@ -76,6 +78,7 @@ def tiny_checkpoint(
         linear_dynamics=speech_dynamics,
         speech_dynamics=speech_dynamics,
         speech_window_centred=speech_dynamics,
+        speech_level_matched=not speech.relative,
     )
     model = MoGlow(config, generator=seed)
     generator = torch.Generator().manual_seed(seed)

@@ -12,7 +12,7 @@ import soundfile as sf
 from conftest import SPEECH, ZEGGS_9J
 
 from moglow.audio import SpeechFeatureConfig, as_mono_float, load_wav, speech_features, wav_features
-from moglow.audio.features import _hz_to_mel, _mel_to_hz
+from moglow.audio.features import DEFAULT_LEVEL_RANGE, _hz_to_mel, _mel_to_hz
 from moglow.audio.pitch import F0_MAX_HZ, F0_MIN_HZ, log_f0_track, yin, yin_frame_length
 from moglow.errors import AudioError, ConfigError
 
@@ -386,7 +386,7 @@ def test_onset_strength_rises_where_sound_starts():
 
 def test_settings_from_the_command_line():
     config = SpeechFeatureConfig.from_settings(["prosody=true", "num_mels=8", "n_fft=null"], fps=30.0)
-    assert config == SpeechFeatureConfig(fps=30.0, prosody=True, num_mels=8)
+    assert config == SpeechFeatureConfig(fps=30.0, prosody=True, num_mels=8, level_range=DEFAULT_LEVEL_RANGE)
     with pytest.raises(ConfigError, match="expected key=value"):
         SpeechFeatureConfig.from_settings(["prosody"])
     with pytest.raises(ConfigError, match="'prosody=yes'.*true, false"):

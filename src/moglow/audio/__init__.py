@@ -5,7 +5,10 @@ Knows nothing of torch or motion: arrays in, float32 (time, features) arrays out
 
 from moglow.audio.features import (
     SpeechFeatureConfig,
+    frame_loudness,
     onset_strength,
+    recording_level,
+    speaking_level,
     speech_features,
     warn_if_band_limited,
     wav_features,
@@ -16,7 +19,10 @@ __all__ = [
     "SpeechFeatureConfig",
     "as_mono_float",
     "load_wav",
+    "frame_loudness",
     "onset_strength",
+    "recording_level",
+    "speaking_level",
     "speech_features",
     "warn_if_band_limited",
     "wav_features",

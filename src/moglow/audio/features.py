@@ -10,6 +10,12 @@ pad_mode="constant"`), so frames asked for beyond the end are silence.
 - Mel filterbank: Slaney's mel scale (linear below 1 kHz, logarithmic above) with
   area-normalised triangles, i.e. librosa's default `htk=False, norm="slaney"`.
 - Log-mel: natural log of max(mel power, log_floor), so silence gives log(log_floor).
+- Relative level (`level_range`): the log-mel minus the recording's speaking level (the 90th
+  percentile over its frames of their loudness, the mean over bands: `speaking_level`),
+  floored `level_range` nats below it. Any microphone's gain then reads alike, and so do
+  digital silence and a room's noise floor (whose frame-to-frame flicker would otherwise
+  read as onsets). The level is the whole recording's; a stream takes it as given or
+  estimates it as it goes (`moglow.synthesis.speech_stream`).
 - MFCC: orthonormal DCT-II of the log-mel over the bands, coefficients 0 .. mfcc-1.
 - Prosody: log energy (log of the window-weighted mean square; a full-scale sine gives
   log 0.5), log F0 in Hz by YIN between 50 and 500 Hz (`moglow.audio.pitch`), interpolated
@@ -48,6 +54,8 @@ from moglow.errors import ConfigError
 
 PROSODY_NAMES = ("log_energy", "log_f0", "voiced")
 ONSET_LAG_SECONDS = 0.05
+SPEAKING_QUANTILE = 0.9  # a recording's speaking level: this quantile of its frames' loudness
+DEFAULT_LEVEL_RANGE = 8.0  # nats (35 dB of power) kept below the speaking level by `moglow prepare`
 _BLOCK_FRAMES = 2048  # frames transformed at once: bounds memory on long recordings
 
 
@@ -61,7 +69,9 @@ class SpeechFeatureConfig:
     16 kHz and 20 fps), so consecutive Hann windows overlap by at least half and every sample
     counts; mfcc: MFCC channels added (0 = none); prosody: add log energy, log F0 and
     voicing; onset: add the onset strength; log_mel: keep the log-mel bands as features (False:
-    only what is made from them and the prosody); log_floor: mel power floor before the log.
+    only what is made from them and the prosody); log_floor: mel power floor before the log;
+    level_range: None = absolute log-mel (the paper's), else nats of range kept below the
+    recording's speaking level (see the module doc; `moglow prepare` uses DEFAULT_LEVEL_RANGE).
     """
 
     fps: float = 20.0
@@ -75,6 +85,7 @@ class SpeechFeatureConfig:
     onset: bool = False
     log_mel: bool = True
     log_floor: float = 1e-10
+    level_range: float | None = None
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -90,6 +101,11 @@ class SpeechFeatureConfig:
         if self.n_fft is not None:
             return self.n_fft
         return 1 << (math.ceil(2 * self.hop_length) - 1).bit_length()
+
+    @property
+    def relative(self) -> bool:
+        """Whether the log-mel is taken relative to each recording's speaking level."""
+        return self.level_range is not None
 
     @property
     def num_features(self) -> int:
@@ -122,8 +138,9 @@ class SpeechFeatureConfig:
     @classmethod
     def from_settings(cls, items: list[str], fps: float = 20.0) -> SpeechFeatureConfig:
         """The config at `fps` with `key=value` items (the command line's `--speech`) applied,
-        each value read as JSON (true, 8, 4000.0, null), e.g. ['prosody=true', 'log_mel=false']."""
-        d: dict = {"fps": fps}
+        each value read as JSON (true, 8, 4000.0, null), e.g. ['prosody=true', 'log_mel=false'];
+        the level is relative (DEFAULT_LEVEL_RANGE) unless an item says `level_range=null`."""
+        d: dict = {"fps": fps, "level_range": DEFAULT_LEVEL_RANGE}
         for item in items:
             key, sep, text = item.partition("=")
             if not sep:
@@ -165,6 +182,8 @@ def _validate(c: SpeechFeatureConfig) -> None:
         require(isinstance(getattr(c, name), bool), name, "use true or false")
     require(c.num_features > 0, "log_mel", "keep the bands or add mfcc, prosody or onset: the features are empty")
     require(number("log_floor") > 0, "log_floor", "use a small positive power such as 1e-10")
+    if c.level_range is not None:
+        require(number("level_range") > 0, "level_range", "use null (absolute levels) or nats above 0, e.g. 8")
 
 
 def wav_features(path: str | Path, config: SpeechFeatureConfig, num_frames: int | None = None) -> np.ndarray:
@@ -173,19 +192,45 @@ def wav_features(path: str | Path, config: SpeechFeatureConfig, num_frames: int 
     return speech_features(samples, sample_rate, config, num_frames, source=str(path))
 
 
+def speaking_level(loudness: np.ndarray) -> float:
+    """The speaking level (log-mel nats) of frames' loudness (T,), T >= 1: its 90th percentile."""
+    return float(np.quantile(loudness, SPEAKING_QUANTILE))
+
+
+def recording_level(samples: np.ndarray, sample_rate: int, config: SpeechFeatureConfig) -> float:
+    """The speaking level of a whole recording (mono float samples (N,)) at config.fps: the
+    level `speech_features` takes its relative log-mel against."""
+    return speaking_level(frame_loudness(samples, sample_rate, config))
+
+
+def frame_loudness(
+    samples: np.ndarray, sample_rate: int, config: SpeechFeatureConfig, num_frames: int | None = None
+) -> np.ndarray:
+    """Loudness (T,) float32 of the absolute log-mel frames of `speech_features` (the mean over
+    bands, nats): what `speaking_level` reads."""
+    return speech_features(samples, sample_rate, absolute_bands(config), num_frames, source="speaking level").mean(1)
+
+
+def absolute_bands(config: SpeechFeatureConfig) -> SpeechFeatureConfig:
+    """`config` with the absolute log-mel bands as its only features (their mean: the loudness)."""
+    return dataclasses.replace(config, mfcc=0, prosody=False, onset=False, log_mel=True, level_range=None)
+
+
 def speech_features(
     samples: np.ndarray,
     sample_rate: int,
     config: SpeechFeatureConfig,
     num_frames: int | None = None,
     source: str = "audio samples",
+    level: float | None = None,
 ) -> np.ndarray:
     """Features (T, config.num_features) float32 of mono float samples (N,) in [-1, 1].
 
     Frame t is centred at t / config.fps seconds. T = round(N / sample_rate * fps) (halves
     up) unless `num_frames` is given: then frames past the end of the audio are silence and
     extra audio is ignored. Warns (`warn_if_band_limited`, naming `source`) when the audio's
-    Nyquist frequency is below config.fmax.
+    Nyquist frequency is below config.fmax. With a relative config, the log-mel is taken
+    relative to `level` (nats), by default the `speaking_level` of these frames.
     """
     samples = np.asarray(samples)
     if samples.ndim != 1 or not np.issubdtype(samples.dtype, np.floating) or not np.isfinite(samples).all():
@@ -203,6 +248,9 @@ def speech_features(
     x = _resample(samples.astype(np.float32), int(sample_rate), config.sample_rate)
     centres = np.floor(np.arange(num_frames) * config.sample_rate / config.fps + 0.5).astype(np.int64)
     log_mel = _log_mel(x, centres, config)
+    if config.relative:
+        level = speaking_level(log_mel.mean(1)) if level is None else float(level)
+        log_mel = _relative(log_mel, level, config)
     parts = [log_mel] if config.log_mel else []
     if config.mfcc:
         parts.append(scipy.fft.dct(log_mel, type=2, norm="ortho", axis=1)[:, : config.mfcc])
@@ -211,6 +259,8 @@ def speech_features(
     if config.onset:
         lag = int(round(ONSET_LAG_SECONDS * config.sample_rate))
         earlier = _log_mel(np.concatenate([np.zeros(lag, x.dtype), x]), centres, config)  # centred lag earlier
+        if config.relative:
+            earlier = _relative(earlier, level, config)
         parts.append(onset_strength(earlier.astype(np.float64), log_mel.astype(np.float64))[:, None])
     return np.concatenate(parts, axis=1).astype(np.float32)
 
@@ -236,6 +286,11 @@ def warn_if_band_limited(sample_rate: int, config: SpeechFeatureConfig, source: 
             UserWarning,
             stacklevel=3,
         )
+
+
+def _relative(log_mel: np.ndarray, level: float, config: SpeechFeatureConfig) -> np.ndarray:
+    """Log-mel (T, bands) relative to the speaking `level`, floored config.level_range below it."""
+    return np.maximum(log_mel - np.float32(level), np.float32(-config.level_range))
 
 
 def _log_mel(x: np.ndarray, centres: np.ndarray, config: SpeechFeatureConfig) -> np.ndarray:

@@ -32,7 +32,7 @@ from typing import NamedTuple
 import numpy as np
 from tqdm import tqdm
 
-from moglow.audio.features import ONSET_LAG_SECONDS, SpeechFeatureConfig, speech_features
+from moglow.audio.features import ONSET_LAG_SECONDS, SpeechFeatureConfig, recording_level, speech_features
 from moglow.audio.wav import load_wav
 from moglow.data.align import Alignment, align
 from moglow.data.corpus import Segment
@@ -148,7 +148,8 @@ def _speech_per_phase(
     k = int(round(source_fps / speech.fps)) if len(sequences) > 1 else 1
     dense = dataclasses.replace(speech, fps=speech.fps * k, n_fft=speech.resolved_n_fft) if k > 1 else speech
     frames = max(p + k * (seq.num_frames - 1) + 1 for p, seq in enumerate(sequences))
-    features = speech_features(samples, sample_rate, dense, num_frames=frames, source=source)
+    level = recording_level(samples, sample_rate, speech) if speech.relative else None  # at the model rate
+    features = speech_features(samples, sample_rate, dense, num_frames=frames, source=source, level=level)
     return [features[p::k][: seq.num_frames] for p, seq in enumerate(sequences)]
 
 
@@ -369,7 +370,7 @@ def prepare_corpus(
     _check_options(max_mismatch_seconds, style_window_seconds, percentiles)
     if not 0 < fps <= 1000:
         raise ConfigError(f"`fps={fps:g}`: give the corpus frame rate in frames per second, e.g. 20 (the paper's)")
-    speech = speech or SpeechFeatureConfig(fps=fps)
+    speech = speech or SpeechFeatureConfig.from_settings([], fps)
     if abs(speech.fps - fps) > 1e-9 * fps:
         raise ConfigError(f"speech feature config: fps={speech.fps:g} must equal the corpus fps {fps:g}")
     if speech.onset and fps * ONSET_LAG_SECONDS > 1 + 1e-9:

@@ -9,7 +9,7 @@ from moglow.errors import ConfigError
 CONDITIONERS = ("lstm", "gru", "mlp")
 LINEARS = ("lu", "plain")
 PRIORS = ("gaussian", "student-t")
-SIZES = ("motion_dim", "speech_dim", "style_dim", "given_dim")  # set from the corpus (`sized`)
+SIZES = ("motion_dim", "speech_dim", "style_dim", "given_dim", "speech_level_matched")  # from the corpus (`sized`)
 OLD_NAMES = {"lstm_layers": "conditioner_layers"}  # old field name -> name (runs and checkpoints saved before)
 
 
@@ -37,6 +37,9 @@ class MoGlowConfig:
     speech_window_centred: each frame's standardised speech window (tau + r + 1 frames) enters the
     control minus its own mean per channel, so a constant per-band offset of the speech (another
     speaker, microphone or loudness) does not move the control off the training distribution.
+    speech_level_matched: with speech_dynamics, synthesis shifts a recording's loudness to the
+    training speech's speaking level (`MoGlow.match_level`); False when the speech features
+    are already relative to each recording's level (`SpeechFeatureConfig.level_range`).
 
     A training run's config holds one without motion_dim and speech_dim (None): the choices,
     given their feature sizes by `sized` once the corpus is known.
@@ -62,6 +65,7 @@ class MoGlowConfig:
     speech_dynamics: bool = False
     dynamics_style_scale: bool = False
     speech_window_centred: bool = False
+    speech_level_matched: bool = True
 
     def __post_init__(self) -> None:
         sized = self.is_sized
@@ -111,9 +115,19 @@ class MoGlowConfig:
         """Whether motion_dim and speech_dim are set (a network can be built)."""
         return self.motion_dim is not None and self.speech_dim is not None
 
-    def sized(self, motion_dim: int, speech_dim: int, style_dim: int = 0, given_dim: int = 0) -> MoGlowConfig:
-        """This config with the corpus's feature sizes."""
-        return replace(self, motion_dim=motion_dim, speech_dim=speech_dim, style_dim=style_dim, given_dim=given_dim)
+    def sized(
+        self, motion_dim: int, speech_dim: int, style_dim: int = 0, given_dim: int = 0, relative_speech: bool = False
+    ) -> MoGlowConfig:
+        """This config with the corpus's feature sizes (relative_speech: its speech features are
+        relative to each recording's level)."""
+        return replace(
+            self,
+            motion_dim=motion_dim,
+            speech_dim=speech_dim,
+            style_dim=style_dim,
+            given_dim=given_dim,
+            speech_level_matched=not relative_speech,
+        )
 
     def choices(self) -> dict:
         """The fields that are not feature sizes, as a JSON-able dict."""

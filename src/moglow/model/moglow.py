@@ -103,8 +103,9 @@ class MoGlow(nn.Module):
 
     @property
     def matches_level(self) -> bool:
-        """Whether `match_level` moves a recording's features (the dynamics read its loudness)."""
-        return self.config.speech_dynamics
+        """Whether `match_level` moves a recording's features (the dynamics read its absolute
+        loudness, which is not already relative to the recording's level)."""
+        return self.config.speech_dynamics and self.config.speech_level_matched
 
     def standardised_speech(self, speech: torch.Tensor) -> torch.Tensor:
         """Raw speech features (..., Da) standardised by the training split's statistics."""
@@ -118,7 +119,7 @@ class MoGlow(nn.Module):
         """The speech frames t-2 .. t+1 (..., 4, Da) that the dynamics' drive reads, of windows
         (..., tau+r+1, Da + g); None without the drive."""
         c = self.config
-        return windows[..., c.tau - 2 : c.tau - 2 + DRIVE_FRAMES, : c.speech_dim] if self.matches_level else None
+        return windows[..., c.tau - 2 : c.tau - 2 + DRIVE_FRAMES, : c.speech_dim] if c.speech_dynamics else None
 
     def _drive_frames(self, windows: torch.Tensor) -> torch.Tensor | None:
         """`_drive_slice` of raw windows, standardised."""

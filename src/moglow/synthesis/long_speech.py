@@ -2,7 +2,8 @@
 a progress bar that says how long synthesis will take, and limits on what a request may ask.
 
 A WAV longer than LONG_SECONDS goes through `StreamingSpeechFeatures` 10 s at a time (its
-features equal the offline ones up to float rounding); only the feature frames (T, Da) and the
+features equal the offline ones up to float rounding; relative-level features take the file's
+speaking level from a first pass); only the feature frames (T, Da) and the
 sampled poses (N, T, Dm) grow with its length. Shorter speech and checkpoints with prosody
 features (which look ahead through unvoiced stretches) are featurised in one piece.
 """
@@ -17,7 +18,8 @@ import numpy as np
 import soundfile
 from tqdm import tqdm
 
-from moglow.audio import SpeechFeatureConfig, warn_if_band_limited
+from moglow.audio import SpeechFeatureConfig, speaking_level, warn_if_band_limited
+from moglow.audio.features import absolute_bands
 from moglow.audio.wav import wav_blocks
 from moglow.errors import ConfigError
 from moglow.model.size import memory_bytes
@@ -41,9 +43,10 @@ def streamable(path, config: SpeechFeatureConfig) -> bool:
 def speech_blocks(path: str | Path, config: SpeechFeatureConfig) -> tuple[int, int, Iterator[np.ndarray]]:
     """(sample_rate, num_samples, feature blocks (k, Da) float32) of a speech file, read
     BLOCK_SECONDS at a time; all blocks together equal `wav_features` of the file."""
+    level = file_level(path, config) if config.relative else None
     rate, num_samples, blocks = wav_blocks(path, BLOCK_SECONDS)
     warn_if_band_limited(rate, config, str(path))
-    stream = StreamingSpeechFeatures(config, rate)
+    stream = StreamingSpeechFeatures(config, rate, level)
 
     def features() -> Iterator[np.ndarray]:
         for block in blocks:
@@ -51,6 +54,14 @@ def speech_blocks(path: str | Path, config: SpeechFeatureConfig) -> tuple[int, i
         yield stream.flush()
 
     return rate, num_samples, features()
+
+
+def file_level(path: str | Path, config: SpeechFeatureConfig) -> float:
+    """`recording_level` of a speech file, read BLOCK_SECONDS at a time."""
+    rate, _, blocks = wav_blocks(path, BLOCK_SECONDS)
+    stream = StreamingSpeechFeatures(absolute_bands(config), rate)
+    loudness = [stream.push(block).mean(1) for block in blocks] + [stream.flush().mean(1)]
+    return speaking_level(np.concatenate(loudness))
 
 
 def frame_count(num_samples: int, sample_rate: int, fps: float) -> int:

@@ -10,6 +10,13 @@ that no later audio can change:
   once the audio reaches the end of its window; slices start a few frames before, on a frame
   whose centre is a whole sample, so that the frame centres are the global ones.
 At the end, the remaining frames see the same zero padding as offline.
+
+A relative-level config (`SpeechFeatureConfig.level_range`) needs the recording's speaking
+level, which offline is the whole recording's: given (`level`, e.g. `recording_level` of the
+file, or of a recording from the same microphone), the frames equal offline's; not given, it
+is estimated as the audio arrives: the speaking level of the frames so far (at most the last
+`RUNNING_LEVEL_SECONDS`), never below the level at which silence is floored, so that a stream
+opening on silence reads it as silence. Each batch of frames uses the estimate that includes them.
 """
 
 from __future__ import annotations
@@ -20,8 +27,10 @@ from fractions import Fraction
 import numpy as np
 from scipy.signal import firwin, resample_poly
 
-from moglow.audio import SpeechFeatureConfig, speech_features
+from moglow.audio import SpeechFeatureConfig, frame_loudness, speaking_level, speech_features
 from moglow.errors import ConfigError
+
+RUNNING_LEVEL_SECONDS = 300.0  # the live level estimate forgets audio older than this
 
 
 class _StreamingResampler:
@@ -68,9 +77,10 @@ class _StreamingResampler:
 class StreamingSpeechFeatures:
     """Feed audio chunks (mono float samples in [-1, 1] at `sample_rate` Hz) with `push`; it
     returns the feature frames (k, D) float32 that became final. `flush()` returns the rest,
-    so that all frames together equal `speech_features` of the whole audio."""
+    so that all frames together equal `speech_features` of the whole audio (for a relative
+    config, given its `level`; else the level is estimated live, see the module doc)."""
 
-    def __init__(self, config: SpeechFeatureConfig, sample_rate: int):
+    def __init__(self, config: SpeechFeatureConfig, sample_rate: int, level: float | None = None):
         if config.prosody:
             raise ConfigError(
                 "streaming synthesis: this checkpoint's speech features include prosody, whose F0 is "
@@ -95,6 +105,10 @@ class StreamingSpeechFeatures:
         self._received = 0  # input samples
         self._length = 0  # resampled samples
         self.frames_done = 0
+        if level is not None and not (isinstance(level, (int, float)) and math.isfinite(level)):
+            raise ConfigError(f"streaming speech features: level={level!r}; give the speaking level in log-mel nats")
+        self.level = None if level is None else float(level)
+        self._loudness = np.zeros(0, np.float32)  # recent frames' loudness, for the live level
 
     @property
     def latency_seconds(self) -> float:
@@ -136,11 +150,24 @@ class StreamingSpeechFeatures:
             return np.zeros((0, self.config.num_features), np.float32)
         anchor = self._anchor(first)
         audio = self._audio[self._centre(anchor) - self._start :]
-        features = speech_features(audio, self.config.sample_rate, self.config, num_frames=stop - anchor)
+        rate = self.config.sample_rate
+        level = self._level(audio, stop - anchor, first - anchor) if self.config.relative else None
+        features = speech_features(audio, rate, self.config, num_frames=stop - anchor, level=level)
         self.frames_done = stop
         keep = self._centre(self._anchor(stop)) - self._start
         self._audio, self._start = self._audio[keep:], self._start + keep
         return features[first - anchor :]
+
+    def _level(self, audio: np.ndarray, frames: int, new_from: int) -> float:
+        """The speaking level for the next frames: the given one, or the live estimate after
+        adding the loudness of frames [new_from, frames) of `audio`'s slice."""
+        if self.level is not None:
+            return self.level
+        new = frame_loudness(audio, self.config.sample_rate, self.config, num_frames=frames)[new_from:]
+        keep = max(1, round(RUNNING_LEVEL_SECONDS * self.config.fps))
+        self._loudness = np.concatenate([self._loudness, new])[-keep:]
+        silence = math.log(self.config.log_floor) + self.config.level_range
+        return max(speaking_level(self._loudness), silence)
 
     def _anchor(self, t: int) -> int:
         """The frame a slice for frames from t on starts on: 0, or the latest multiple of

@@ -29,9 +29,17 @@ from moglow.synthesis.speech_stream import StreamingSpeechFeatures
 
 class StreamingSynthesizer:
     """One streamed performance of a `Request`'s sequences (see `Synthesizer.stream`), its
-    speech moved by `level_shift` (`MoGlow.match_level`)."""
+    speech features relative to `speech_level` (relative-level checkpoints; None: estimated
+    live) or moved by `level_shift` (`MoGlow.match_level`)."""
 
-    def __init__(self, synthesizer, request: Request, sample_rate: int | None = None, level_shift: float = 0.0):
+    def __init__(
+        self,
+        synthesizer,
+        request: Request,
+        sample_rate: int | None = None,
+        level_shift: float = 0.0,
+        speech_level: float | None = None,
+    ):
         self.synthesizer = synthesizer
         self.sample_rate = int(synthesizer.speech_config.sample_rate if sample_rate is None else sample_rate)
         if self.sample_rate < 1:
@@ -39,7 +47,7 @@ class StreamingSynthesizer:
                 f"streaming synthesis: sample_rate={sample_rate}; give the audio's rate in Hz (e.g. 16000)"
             )
         warn_if_band_limited(self.sample_rate, synthesizer.speech_config, "streamed audio")
-        self.features = StreamingSpeechFeatures(synthesizer.speech_config, self.sample_rate)
+        self.features = StreamingSpeechFeatures(synthesizer.speech_config, self.sample_rate, speech_level)
         if not isinstance(level_shift, numbers.Real) or not math.isfinite(level_shift):
             raise ConfigError(f"level_shift={level_shift!r}: give a finite number (0 leaves the speech's level)")
         self.level_shift = float(level_shift)

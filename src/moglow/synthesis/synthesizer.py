@@ -27,13 +27,20 @@ import numpy as np
 import torch
 
 import moglow
-from moglow.audio import as_mono_float, load_wav, speech_features
+from moglow.audio import as_mono_float, load_wav, recording_level, speech_features
 from moglow.errors import AudioError, ConfigError
 from moglow.formats.layout import sample_name
 from moglow.motion.resample import resample
 from moglow.motion.skeleton import Motion
 from moglow.synthesis.checkpoint import Checkpoint, load_checkpoint
-from moglow.synthesis.long_speech import check_request, frame_count, progress_bar, speech_blocks, streamable
+from moglow.synthesis.long_speech import (
+    check_request,
+    file_level,
+    frame_count,
+    progress_bar,
+    speech_blocks,
+    streamable,
+)
 from moglow.synthesis.output import check_formats, write_outputs
 from moglow.synthesis.request import Request
 from moglow.synthesis.rollout import Rollout, start_pose
@@ -115,6 +122,22 @@ class Synthesizer:
         in [-1, 1] at the checkpoint's sample rate, or of a (samples, sample_rate) pair,
         T = round(duration * fps); and the duration in seconds. Channels are averaged as
         `load_wav` does; integer samples are refused (AudioError), not scaled."""
+        samples, rate, source = self._samples(speech)
+        return speech_features(samples, rate, self.speech_config, source=source), len(samples) / rate
+
+    def speech_level(self, speech: Speech) -> float | None:
+        """The speaking level (log-mel nats) of a whole recording, against which a relative-level
+        checkpoint's features are taken (`SpeechFeatureConfig.level_range`); None for absolute
+        levels. A stream given it (`stream(speech_level=...)`) equals offline synthesis."""
+        if not self.speech_config.relative:
+            return None
+        if streamable(speech, self.speech_config):
+            return file_level(speech, self.speech_config)
+        samples, rate, _ = self._samples(speech)
+        return recording_level(samples, rate, self.speech_config)
+
+    def _samples(self, speech: Speech) -> tuple[np.ndarray, int, str]:
+        """(mono float samples (N,), sample rate, name) of `speech` (see `speech_features`)."""
         source = "audio samples"
         if isinstance(speech, (str, Path)):
             samples, rate = load_wav(speech)
@@ -128,7 +151,7 @@ class Synthesizer:
         self.check_duration(len(samples), rate, source)
         if not np.isfinite(samples).all():
             raise AudioError(f"{source}: holds NaN or infinite samples; give finite audio in [-1, 1]")
-        return speech_features(samples, rate, self.speech_config, source=source), len(samples) / rate
+        return samples, rate, source
 
     def check_duration(self, num_samples: int, sample_rate: int, source: str) -> None:
         """AudioError unless the audio lasts at least one motion frame."""
@@ -189,9 +212,10 @@ class Synthesizer:
     def level_shift(self, speech: Speech) -> float:
         """The loudness shift that brings a whole recording (as in `speech_features`) to the
         training speech's level (`MoGlow.match_level`; 0 for a model whose dynamics do not read
-        the speech). Offline synthesis applies it by itself; a stream, whose level is not known
-        until it ends, takes it as an argument."""
-        if self.baseline:
+        the speech, or whose features are relative to each recording's level). Offline synthesis
+        applies it by itself; a stream, whose level is not known until it ends, takes it as an
+        argument."""
+        if not self._shifts_level:
             return 0.0
         return self.model.match_level(torch.from_numpy(np.concatenate(list(self.speech_blocks(speech)[2]))))[1]
 
@@ -235,7 +259,7 @@ class Synthesizer:
             poses = self._baseline_poses(features, request)
             return Generation(poses, features, style_values, path, seconds)
         level_shift = 0.0
-        if self.model.matches_level:  # the whole speech's level sets the shift
+        if self._shifts_level:  # the whole speech's level sets the shift
             blocks = list(blocks)
             level_shift = self.model.match_level(torch.from_numpy(np.concatenate(blocks)))[1]
         rollout = self.rollout(request, plan, path)
@@ -256,6 +280,11 @@ class Synthesizer:
         poses = torch.cat(poses)
         motion = poses.transpose(0, 1).cpu().numpy()
         return Generation(motion, np.concatenate(features), style_values, path, seconds, level_shift)
+
+    @property
+    def _shifts_level(self) -> bool:
+        """Whether the model's dynamics read absolute speech levels, matched by a shift."""
+        return not self.baseline and self.model.matches_level
 
     def speech_blocks(self, speech: Speech) -> tuple[int, float, Iterator[np.ndarray]]:
         """(frames T, seconds, feature blocks (k, Da) totalling T frames): a long speech file
@@ -348,6 +377,7 @@ class Synthesizer:
             "seed": request.seed,
             "temperature": request.temperature,
             "level_shift": generation.level_shift,
+            "speech_level": self.speech_level(speech),
             "style": {name: _describe(value) for name, value in style.items()},
             "style_defaults": {name: "50%" for name in self.style_names if name not in style},
             "style_values": {
@@ -367,12 +397,20 @@ class Synthesizer:
         return write_outputs(out, motions, arrays, settings, formats=formats)
 
     # -- streaming --------------------------------------------------------------------------
-    def stream(self, *, sample_rate: int | None = None, level_shift: float = 0.0, **request):
+    def stream(
+        self,
+        *,
+        sample_rate: int | None = None,
+        level_shift: float = 0.0,
+        speech_level: float | None = None,
+        **request,
+    ):
         """A `StreamingSynthesizer` fed audio chunks at `sample_rate` Hz (default: the
-        checkpoint's); request: the fields of `Request`. The same request gives the same motion
-        as `synthesize`, for a model whose dynamics read the speech when given the level_shift
-        that `synthesize` applied (`level_shift` of the whole recording; a stream's level is not
-        known before it ends, and 0 leaves it as it is)."""
+        checkpoint's); request: the fields of `Request`. A stream's level is not known before
+        it ends: the same request gives the same motion as `synthesize` when given the
+        recording's `speech_level` (relative-level features; not given, it is estimated as the
+        audio arrives) or, for absolute levels whose dynamics read the speech, the `level_shift`
+        that `synthesize` applied (0 leaves the level as it is)."""
         if self.baseline:
             raise ConfigError(
                 f"the checkpoint {self.source} is the {self.checkpoint.kind} baseline, which predicts a "
@@ -380,7 +418,7 @@ class Synthesizer:
             )
         from moglow.synthesis.streaming import StreamingSynthesizer
 
-        return StreamingSynthesizer(self, Request.of(request), sample_rate, level_shift)
+        return StreamingSynthesizer(self, Request.of(request), sample_rate, level_shift, speech_level)
 
 
 def _torch_device(device: str | torch.device) -> torch.device:

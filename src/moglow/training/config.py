@@ -231,12 +231,15 @@ class TrainConfig:
             return self.batch_size
         return max(d for d in range(1, min(self.batch_size, CPU_MICRO_BATCH) + 1) if self.batch_size % d == 0)
 
-    def model_config(self, motion_dim: int, speech_dim: int, style_dim: int, root_dim: int = 0) -> MoGlowConfig:
+    def model_config(
+        self, motion_dim: int, speech_dim: int, style_dim: int, root_dim: int = 0, relative_speech: bool = False
+    ) -> MoGlowConfig:
         """The MoGlowConfig of this run for a corpus with the given feature sizes (root_dim:
-        its leading root-motion features, given to the model when root_control is set): `moglow`
+        its leading root-motion features, given to the model when root_control is set;
+        relative_speech: its speech features are relative to each recording's level): `moglow`
         with the style overrides of the run's style channels (`styled`)."""
         moglow = styled(self.moglow, {name: self.style_overrides.get(name, {}) for name in self.style})
-        return moglow.sized(motion_dim, speech_dim, style_dim, root_dim if self.root_control else 0)
+        return moglow.sized(motion_dim, speech_dim, style_dim, root_dim if self.root_control else 0, relative_speech)
 
     def baseline_config(self, motion_dim: int, speech_dim: int) -> BaselineConfig:
         """The BaselineConfig of this run (model lstm, cvae or arp) for the corpus's feature sizes."""

@@ -28,6 +28,7 @@ from lightning.pytorch.loggers import TensorBoardLogger
 from lightning.pytorch.utilities.exceptions import MisconfigurationException
 from torch.utils.data import Subset, default_collate
 
+from moglow.audio import SpeechFeatureConfig
 from moglow.data.corpus import Corpus
 from moglow.data.fingerprint import corpus_fingerprint
 from moglow.data.manifest import PIPELINE
@@ -142,7 +143,8 @@ def _fit(
         model_config = config.baseline_config(dims["motion"], dims["speech"])
         model = baselines.new_baseline(config, model_config, norm["speech"]["mean"], norm["speech"]["std"])
     else:
-        model_config = config.model_config(dims["motion"], dims["speech"], len(style_columns), roots)
+        relative = SpeechFeatureConfig.from_dict(corpus.manifest["speech"]).relative
+        model_config = config.model_config(dims["motion"], dims["speech"], len(style_columns), roots, relative)
         _check_fits(model_config, out, resume)
         model = MoGlow(model_config, generator=config.seed)
         model.set_normalisation(
