@@ -191,7 +191,10 @@ def test_load_checks_array_layout(tmp_path):
 
 def test_damaged_files_are_corpus_errors_not_tracebacks(tmp_path):
     corpus, manifest = synthetic_corpus(tmp_path, {"a": (10, "train")})
-    with pytest.raises(CorpusError, match=r"pipeline\.json: cannot be read.*re-run `moglow prepare"):
+    with pytest.raises(
+        CorpusError,
+        match=r"pipeline\.json: no such file \(cannot read it\); the corpus is damaged: re-run `moglow prepare",
+    ):
         corpus.pipeline
     (tmp_path / "pipeline.json").write_text("{not json")
     with pytest.raises(CorpusError, match=r"pipeline\.json: not valid JSON"):

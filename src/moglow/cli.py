@@ -412,7 +412,7 @@ FLAGS = {
     name: "--" + name.replace("_", "-")
     for name in (
         "bottom_line_count clip_seconds checkpoint corpus device fgd_encoder fps host joints labels metadata "
-        "folds mismatched model out port preset quantize question reference resume root root_control samples seed seeds "
+        "folds mismatched model out port preset quantize question reference resume root root_control samples seed seeds temperature "
         "speech split style systems training wav workdir"
     ).split()
 } | {

@@ -45,6 +45,10 @@ from scipy.signal import get_window, resample_poly
 from moglow.audio.pitch import log_f0_track, yin, yin_frame_length
 from moglow.audio.wav import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, load_wav
 from moglow.errors import ConfigError
+from moglow.limits import MAX_FPS, MIN_FPS
+
+MAX_MELS = 512  # mel bands (the paper: 27; librosa's default: 128)
+MAX_N_FFT = 2**16  # FFT size in samples: 1.4 s at 48 kHz
 
 PROSODY_NAMES = ("log_energy", "log_f0", "voiced")
 ONSET_LAG_SECONDS = 0.05
@@ -154,12 +158,12 @@ def _validate(c: SpeechFeatureConfig) -> None:
 
     rate = number("sample_rate", integer=True)
     require(MIN_SAMPLE_RATE <= rate <= MAX_SAMPLE_RATE, "sample_rate", f"use {MIN_SAMPLE_RATE}-{MAX_SAMPLE_RATE} Hz")
-    require(0 < number("fps") <= rate, "fps", "use a frame rate above 0 and at most sample_rate")
-    require(number("num_mels", integer=True) >= 1, "num_mels", "use at least 1 band")
+    require(MIN_FPS <= number("fps") <= min(MAX_FPS, rate), "fps", f"use {MIN_FPS:g} to {MAX_FPS:g} frames per second")
+    require(1 <= number("num_mels", integer=True) <= MAX_MELS, "num_mels", f"use 1 to {MAX_MELS} bands (the paper: 27)")
     require(number("fmin") >= 0, "fmin", "use a frequency >= 0 Hz")
     require(c.fmin < number("fmax") <= rate / 2, "fmax", f"use fmin < fmax <= sample_rate / 2 = {rate / 2:g} Hz")
     if c.n_fft is not None:
-        require(number("n_fft", integer=True) >= 16, "n_fft", "use None (automatic) or at least 16 samples")
+        require(16 <= number("n_fft", integer=True) <= MAX_N_FFT, "n_fft", f"use None (automatic) or 16 to {MAX_N_FFT}")
     require(0 <= number("mfcc", integer=True) <= c.num_mels, "mfcc", f"use 0 (none) to num_mels = {c.num_mels}")
     for name in ("prosody", "onset", "log_mel"):
         require(isinstance(getattr(c, name), bool), name, "use true or false")

@@ -7,6 +7,7 @@ which would shift speech against the motion, so the user is asked to convert the
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -14,10 +15,12 @@ import numpy as np
 import soundfile as sf
 
 from moglow.errors import AudioError
+from moglow.formats.reading import regular_file_size
 
 MIN_SAMPLE_RATE = 8000
 MAX_SAMPLE_RATE = 48000
 _HEAD_BYTES = 512
+_MAX_CHUNKS = 1000  # RIFF chunks looked through for the data chunk
 
 
 def load_wav(path: str | Path) -> tuple[np.ndarray, int]:
@@ -29,7 +32,7 @@ def load_wav(path: str | Path) -> tuple[np.ndarray, int]:
     and for sample rates outside 8-48 kHz.
     """
     path = Path(path)
-    _reject_non_audio(path, _read_head(path))
+    _check_file(path)
     try:
         with sf.SoundFile(path) as f:
             _check_sample_rate(path, f.samplerate)
@@ -49,7 +52,7 @@ def wav_blocks(path: str | Path, block_seconds: float = 10.0) -> tuple[int, int,
     does, so that memory stays bounded by a block whatever the file's length. The header is
     checked at once; the samples as the blocks are read."""
     path = Path(path)
-    _reject_non_audio(path, _read_head(path))
+    _check_file(path)
     try:
         with sf.SoundFile(path) as f:
             _check_sample_rate(path, f.samplerate)
@@ -111,6 +114,53 @@ def _scaling_hint(dtype: np.dtype) -> str:
     if np.issubdtype(dtype, np.unsignedinteger):
         return f": convert {dtype} samples with `(audio - {full}) / {full}`"
     return f": divide {dtype} samples by {full} (`audio / {full}`)"
+
+
+def audio_info(path: str | Path) -> tuple[int, int]:
+    """(sample_rate Hz, frames) of an audio file, checked as `load_wav` checks it (a regular file
+    of audio, not truncated, a supported rate, at least one sample) without reading its samples."""
+    path = Path(path)
+    _check_file(path)
+    try:
+        info = sf.info(str(path))
+    except (sf.SoundFileError, RuntimeError) as e:
+        raise _unreadable(path, e) from None
+    _check_sample_rate(path, info.samplerate)
+    if info.frames == 0:
+        raise AudioError(f"{path}: holds no audio samples (0 frames); re-export the recording")
+    return int(info.samplerate), int(info.frames)
+
+
+def _check_file(path: Path) -> None:
+    """AudioError unless `path` is a regular file of audio data whose WAV header (if it has one)
+    announces no more audio than the file holds."""
+    size = regular_file_size(path, AudioError)
+    head = _read_head(path)
+    _reject_non_audio(path, head)
+    if head[:4] == b"RIFF" and head[8:12] == b"WAVE":
+        _check_wav_length(path, size)
+
+
+def _check_wav_length(path: Path, size: int) -> None:
+    """AudioError if the data chunk of the RIFF WAV `path` (of `size` bytes) announces more bytes
+    than follow it: the file was cut short (a copy or recording interrupted)."""
+    with open(path, "rb") as f:
+        at = 12
+        for _ in range(_MAX_CHUNKS):
+            f.seek(at)
+            header = f.read(8)
+            if len(header) < 8:
+                return  # no data chunk: libsndfile says what is wrong
+            chunk, length = header[:4], struct.unpack("<I", header[4:])[0]
+            if chunk == b"data":
+                held = size - at - 8
+                if length > held:
+                    raise AudioError(
+                        f"{path}: is truncated: its header announces {length} bytes of audio but the file holds "
+                        f"{held} ({held / max(length, 1):.0%}); copy or export the recording again"
+                    )
+                return
+            at += 8 + length + (length & 1)  # chunks are padded to an even length
 
 
 def _read_head(path: Path) -> bytes:

@@ -18,10 +18,13 @@ from pathlib import Path
 import numpy as np
 
 from moglow.data.describe import describe_corpus
-from moglow.data.manifest import MANIFEST, PIPELINE, STREAMS, malformed, read_manifest
+from moglow.data.manifest import ARRAYS, MANIFEST, PIPELINE, STREAMS, check_contents, malformed, read_manifest
+from moglow.data.npz import load_npz
 from moglow.data.splits import HELD_OUT, SPLITS
 from moglow.data.windows import OrderedWindowDataset, WindowDataset
-from moglow.errors import CorpusError
+from moglow.errors import ConfigError, CorpusError
+from moglow.formats.jsonfile import loads
+from moglow.formats.reading import read_bytes, regular_file_size
 from moglow.motion.pipeline import MotionPipeline
 
 __all__ = ["Corpus", "OrderedWindowDataset", "Segment", "WindowDataset", "describe_corpus", "read_manifest"]
@@ -49,37 +52,48 @@ class Segment:
         return dict(self.__dict__)
 
 
+def _inside(directory: Path, name: str) -> Path:
+    """The array file `name` of the corpus at `directory`; CorpusError if it or arrays/ is a
+    symbolic link or resolves outside the corpus: a corpus is read from inside itself only."""
+    path = directory / name
+    if (
+        (directory / ARRAYS).is_symlink()
+        or path.is_symlink()
+        or path.resolve().parent != (directory / ARRAYS).resolve()
+    ):
+        raise CorpusError(
+            f"{path}: a symbolic link (or under one) that may lead outside the corpus; a corpus is read from "
+            "inside its folder only: copy the file in place of the link, or re-run `moglow prepare`"
+        )
+    return path
+
+
 def _load_arrays(directory: Path, manifest: dict) -> dict[str, dict[str, np.ndarray]]:
-    """Every array file listed in the manifest, checked against its recorded size and layout."""
+    """Every array file listed in the manifest, checked against its recorded size and layout
+    before its data is read (`load_npz`)."""
     widths = {stream: len(manifest["features"][stream]) for stream in STREAMS}
     arrays = {}
     for name, info in sorted(manifest["files"].items()):
-        path = directory / name
+        path = _inside(directory, name)
         if not path.is_file() or path.stat().st_size != info["bytes"]:
             raise CorpusError(
                 f"{path}: missing or of another size than {directory / MANIFEST} records; "
                 "the corpus is damaged: re-run `moglow prepare`"
             )
+        regular_file_size(path, CorpusError)
         try:
-            with np.load(path, allow_pickle=False) as npz:
-                data = {stream: npz[stream] for stream in STREAMS if stream in npz.files}
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
-            why = f"cannot be read as .npz ({e})"
-            if "pickle" in str(e):  # numpy's message suggests allow_pickle=True: never do that
-                why = (
-                    "holds Python objects, which moglow corpora never do, and is not loaded, for safety"
-                    if "Object arrays" in str(e)
-                    else "cannot be read as .npz (not an .npz archive)"
-                )
-            raise CorpusError(f"{path}: {why}; the corpus is damaged: re-run `moglow prepare`") from None
-        shapes = {stream: a.shape for stream, a in data.items()}
-        if set(data) != set(STREAMS) or any(
-            shapes[s] != (info["frames"], widths[s]) or data[s].dtype != np.float32 for s in STREAMS
-        ):
+            data = load_npz(path, {stream: (int(info["frames"]), widths[stream]) for stream in STREAMS})
+        except (OSError, EOFError, zipfile.BadZipFile, KeyError) as e:
             raise CorpusError(
-                f"{path}: arrays {shapes} do not match the manifest ({info['frames']} frames, widths "
-                f"{widths}, float32); re-run `moglow prepare`"
+                f"{path}: cannot be read as .npz ({e}); the corpus is damaged: re-run `moglow prepare`"
+            ) from None
+        except ValueError as e:
+            why = (
+                "holds Python objects, which moglow corpora never do, and is not loaded, for safety"
+                if "pickle" in str(e)
+                else f"{e}: its arrays do not match the manifest ({info['frames']} frames, widths {widths}, float32)"
             )
+            raise CorpusError(f"{path}: {why}; the corpus is damaged: re-run `moglow prepare`") from None
         for stream in STREAMS:
             bad = ~np.isfinite(data[stream])
             if bad.any():
@@ -109,6 +123,7 @@ class Corpus:
         directory = Path(directory)
         manifest = read_manifest(directory)
         try:
+            check_contents(directory, manifest)
             corpus = cls(directory, manifest, _load_arrays(directory, manifest))
             for s in corpus._segments:
                 frames = manifest["files"].get(s.file, {}).get("frames", 0)
@@ -127,13 +142,13 @@ class Corpus:
         path = self.directory / PIPELINE
         fix = "the corpus is damaged: re-run `moglow prepare`"
         try:
-            return MotionPipeline.from_dict(json.loads(path.read_text()))
-        except OSError as e:
-            raise CorpusError(f"{path}: cannot be read ({e.strerror}); {fix}") from None
+            return MotionPipeline.from_dict(loads(read_bytes(path, CorpusError, what="pipeline file", fix=fix).decode()))
         except (json.JSONDecodeError, UnicodeDecodeError) as e:
             raise CorpusError(f"{path}: not valid JSON ({e}); {fix}") from None
         except (KeyError, TypeError, ValueError) as e:
             raise CorpusError(f"{path}: a field is missing or malformed ({e!r}); {fix}") from None
+        except ConfigError as e:
+            raise CorpusError(f"{path}: {e}") from None
 
     @property
     def fps(self) -> float:

@@ -1,19 +1,23 @@
-"""`moglow inspect CORPUS`: what a prepared corpus holds, from its manifest."""
+"""`moglow inspect CORPUS`: what a prepared corpus holds, once it is loaded as training loads it."""
 
 from __future__ import annotations
 
 from collections import defaultdict
 from pathlib import Path
 
-from moglow.data.manifest import malformed, read_manifest
+from moglow.data.manifest import malformed
 from moglow.data.splits import SPLITS
 
 
 def describe_corpus(directory: str | Path) -> str:
     """Takes and their splits, frames per split, feature layout, speech config and style
     percentiles of the corpus at `directory` (CorpusError if it is not a complete corpus)."""
+    from moglow.data.corpus import Corpus
+
     directory = Path(directory)
-    m = read_manifest(directory)
+    corpus = Corpus.load(directory)  # checks what training loads: arrays, segments, numbers
+    corpus.pipeline  # and pipeline.json
+    m = corpus.manifest
     try:
         return _describe(directory, m)
     except (KeyError, TypeError, ValueError, AttributeError) as e:

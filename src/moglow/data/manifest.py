@@ -6,13 +6,16 @@ a synthesis output, a folder of takes, or a corpus whose preparation was interru
 
 from __future__ import annotations
 
-import json
 import re
 from pathlib import Path
 
+import numpy as np
+
 from moglow.data.takes import media_files
-from moglow.errors import CorpusError
+from moglow.errors import CorpusError, MoglowError
+from moglow.formats.jsonfile import read_json
 from moglow.formats.layout import RUN_CHECKPOINTS, RUN_CONFIG, SYNTHESIS_FEATURES, SYNTHESIS_SETTINGS, sample_files
+from moglow.limits import MAX_FPS, MIN_FPS
 from moglow.safenames import is_plain_name
 
 FORMAT_VERSION = 1
@@ -28,8 +31,8 @@ STAGING = re.compile(r"^\.(?P<target>.+)\.partial-[^.]+$")
 def _run_config(directory: Path) -> dict | None:
     """The config.json of a training run in `directory` (its 'train' and 'model' entries), or None."""
     try:
-        config = json.loads((directory / RUN_CONFIG).read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        config = read_json(directory / RUN_CONFIG)
+    except MoglowError:
         return None
     return config if isinstance(config, dict) and {"train", "model"} <= set(config) else None
 
@@ -134,10 +137,7 @@ def read_manifest(directory: Path) -> dict:
     path = directory / MANIFEST
     if not path.is_file():
         raise not_a_corpus(directory)
-    try:
-        manifest = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise CorpusError(f"{path}: not valid JSON ({e}); re-run `moglow prepare`") from None
+    manifest = read_json(path, CorpusError, "re-run `moglow prepare`")
     version = manifest.get("format_version") if isinstance(manifest, dict) else None
     if version != FORMAT_VERSION:
         raise CorpusError(
@@ -181,3 +181,38 @@ def malformed(directory: Path, error: Exception) -> CorpusError:
         f"{directory / MANIFEST}: a field is missing or malformed ({error!r}); the corpus is damaged: "
         "re-run `moglow prepare`"
     )
+
+
+def check_contents(directory: Path, manifest: dict) -> None:
+    """CorpusError naming the field unless the manifest's numbers are usable: a frame rate in
+    [MIN_FPS, MAX_FPS], finite normalisation means and positive finite stds of one value per
+    feature, finite style percentiles (KeyError/TypeError for a missing fps or mistyped fields)."""
+    path = directory / MANIFEST
+
+    def refuse(field: str, problem: str) -> CorpusError:
+        return CorpusError(
+            f"{path}: {field} {problem}; the manifest was edited or damaged: re-run `moglow prepare` on the takes"
+        )
+
+    fps = manifest["fps"]
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not MIN_FPS <= fps <= MAX_FPS:
+        raise refuse(f"fps = {fps!r}", f"is not a frame rate of {MIN_FPS:g} to {MAX_FPS:g} frames per second")
+    for stream, stats in manifest.get("normalisation", {}).items():
+        if not isinstance(stats, dict):  # motion: standardised in the arrays by pipeline.json
+            continue
+        width = len(manifest["features"][stream])
+        mean, std = (np.asarray(stats[k], dtype=np.float64) for k in ("mean", "std"))
+        if mean.shape != (width,) or std.shape != (width,):
+            raise refuse(
+                f"normalisation of {stream}", f"holds {mean.size} means and {std.size} stds for {width} features"
+            )
+        if not np.isfinite(mean).all() or not (np.isfinite(std) & (std > 0)).all():
+            raise refuse(
+                f"normalisation of {stream}",
+                "holds a NaN or infinite mean, or a std that is not a positive number (prepare writes 1 for a "
+                "constant channel)",
+            )
+    for name, table in manifest.get("style", {}).get("percentiles", {}).items():
+        values = np.asarray(list(table.values()), dtype=np.float64)
+        if not np.isfinite(values).all():
+            raise refuse(f"style percentiles of {name!r}", "hold NaN or infinite values")

@@ -20,3 +20,32 @@ def save_npz(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
             info.external_attr = 0o644 << 16
             with archive.open(info, "w", force_zip64=True) as f:
                 np.lib.format.write_array(f, np.ascontiguousarray(arrays[name]), allow_pickle=False)
+
+
+def load_npz(path: Path, shapes: Mapping[str, tuple[int, ...]], dtype=np.float32) -> dict[str, np.ndarray]:
+    """The arrays `shapes` names from the .npz `path`, each .npy header checked (shape, dtype,
+    no Python objects) before its data is read, so a damaged or crafted file never allocates
+    more than the shapes promise. ValueError saying what differs; KeyError for a missing array;
+    OSError, zipfile.BadZipFile or EOFError for a damaged file."""
+    arrays = {}
+    with zipfile.ZipFile(path) as archive:
+        for name, shape in shapes.items():
+            with archive.open(f"{name}.npy") as f:
+                version = np.lib.format.read_magic(f)
+                read_header = (
+                    np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+                )
+                found, fortran, found_dtype = read_header(f)
+                if found_dtype.hasobject:
+                    raise ValueError(f"its {name} array holds Python objects (pickle)")
+                if tuple(found) != tuple(shape) or found_dtype != np.dtype(dtype):
+                    raise ValueError(
+                        f"its {name} array is {found_dtype} {tuple(found)}, not {np.dtype(dtype)} {tuple(shape)}"
+                    )
+                nbytes = int(np.prod(shape, dtype=np.int64)) * found_dtype.itemsize
+                data = f.read(nbytes)
+                if len(data) != nbytes:
+                    raise EOFError(f"its {name} array stops after {len(data)} of {nbytes} bytes")
+                flat = np.frombuffer(data, dtype=found_dtype)
+                arrays[name] = flat.reshape(shape[::-1]).T.copy() if fortran else flat.reshape(shape).copy()
+    return arrays

@@ -43,6 +43,7 @@ from moglow.data.takes import Take, find_takes
 from moglow.errors import ConfigError, CorpusError, WriteError
 from moglow.folderlock import folder_lock
 from moglow.formats.atomic import writing
+from moglow.limits import frame_rate
 from moglow.motion.bvh import read_bvh
 from moglow.motion.describe import check_y_up
 from moglow.motion.pipeline import MotionPipeline, PipelineConfig
@@ -82,7 +83,11 @@ def _check_options(max_mismatch_seconds: float, style_window_seconds: float, per
 
 def _metadata(data_dir: Path, path: Path | None, channels: Sequence[StyleChannel]):
     """(per-take constants, their file) if a channel needs them, else (None, None)."""
+    if path is not None and not Path(path).is_file():
+        raise CorpusError(f"`metadata={path}`: no such file; give the metadata file (JSON or CSV) of the takes")
     if not any(c.kind == "constant" for c in channels):
+        if path is not None:
+            read_metadata(Path(path))  # checked, though no channel reads it
         return None, None
     candidates = [Path(path)] if path else [data_dir / "metadata.json", data_dir / "metadata.csv"]
     for candidate in candidates:
@@ -367,8 +372,7 @@ def prepare_corpus(
     """
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     _check_options(max_mismatch_seconds, style_window_seconds, percentiles)
-    if not 0 < fps <= 1000:
-        raise ConfigError(f"`fps={fps:g}`: give the corpus frame rate in frames per second, e.g. 20 (the paper's)")
+    fps = frame_rate(fps)
     speech = speech or SpeechFeatureConfig(fps=fps)
     if abs(speech.fps - fps) > 1e-9 * fps:
         raise ConfigError(f"speech feature config: fps={speech.fps:g} must equal the corpus fps {fps:g}")

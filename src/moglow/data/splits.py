@@ -9,6 +9,7 @@ the 10 % before that as validation.
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -49,7 +50,7 @@ def parse_split(spec: str) -> list[SplitRange]:
             end = float(match["end"]) if match["end"] else None
         except ValueError:
             raise CorpusError(f"`split`: {item!r}: START and END must be seconds, e.g. {_EXAMPLE}") from None
-        if start < 0 or (end is not None and end <= start):
+        if not 0 <= start < math.inf or (end is not None and not start < end < math.inf):  # NaN fails
             raise CorpusError(f"`split`: {item!r}: need 0 <= START < END (seconds)")
         ranges.append(SplitRange(split, take, start, end))
     return ranges

@@ -57,7 +57,7 @@ class Group:
 
 
 def _bvh_files(path: Path, role: str) -> list[Path]:
-    if path.is_file():
+    if path.exists() and not path.is_dir():  # a device or pipe too: read_bvh says what it is
         if path.suffix.lower() != ".bvh":
             raise ConfigError(f"{role} {path}: not a BVH file; give BVH files or folders of them")
         return [path]
@@ -79,14 +79,32 @@ def _settings(folder: Path) -> dict:
     return read_json_object(path, "restore it or remove it from the folder", ConfigError)
 
 
+def _named_speech(folder: Path, settings: dict) -> Path | None:
+    """The speech file settings.json of `folder` names (absolute, or relative to the folder, as
+    older versions wrote it relative to where synthesize ran); None if it names none. AudioError
+    if the file it names is missing, so beat consistency is never dropped without a word."""
+    named = settings.get("speech")
+    if not isinstance(named, str) or named == "audio samples":
+        return None
+    for candidate in (Path(named), folder / named):
+        if candidate.is_file():
+            return candidate
+    raise AudioError(
+        f"{folder / SYNTHESIS_SETTINGS}: names the speech {named}, which is not there (from {Path.cwd()} or "
+        f"{folder}); give the takes' speech as `speech` (a WAV file or a folder of them)"
+    )
+
+
 def _speech_for(bvh: Path, speech: Path | None, settings: dict) -> Path | None:
     if speech is None:
-        named = settings.get("speech")
-        if isinstance(named, str) and Path(named).is_file():
-            return Path(named)
+        named = _named_speech(bvh.parent, settings)
+        if named is not None:
+            return named
         return bvh.with_suffix(".wav") if bvh.with_suffix(".wav").is_file() else None
-    if speech.is_file():
+    if speech.exists() and not speech.is_dir():  # a device or pipe too: load_wav says what it is
         return speech
+    if not speech.is_dir():
+        raise AudioError(f"`speech={speech}`: no such file or folder; check the path")
     if (speech / f"{bvh.stem}.wav").is_file():
         return speech / f"{bvh.stem}.wav"
     named = settings.get("speech")

@@ -7,8 +7,7 @@ training against this machine's memory, in a checkpoint against the weights the 
 
 from __future__ import annotations
 
-import os
-
+from moglow.limits import memory_bytes  # noqa: F401 (imported from here by training and synthesis)
 from moglow.model.config import MoGlowConfig
 
 TRAIN_BYTES_PER_PARAMETER = 16  # float32 weights, gradients and Adam's two moments
@@ -24,14 +23,6 @@ def min_parameters(config: MoGlowConfig) -> int:
     square = config.conditioner_layers - (config.conditioner == "mlp")  # hidden x hidden matrices per step
     per_step = config.hidden * inputs + square * config.hidden**2
     return config.num_steps * per_step
-
-
-def memory_bytes() -> int | None:
-    """This machine's physical memory in bytes (None where the OS does not say)."""
-    try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (AttributeError, ValueError, OSError):
-        return None
 
 
 def sizes(config: MoGlowConfig) -> str:

@@ -23,6 +23,7 @@ import numpy as np
 
 from moglow.errors import BVHError
 from moglow.formats.atomic import atomic_path
+from moglow.formats.reading import read_bytes
 from moglow.motion.rotations import euler_continuous, euler_to_quat, quat_to_euler
 from moglow.motion.skeleton import POSITION_CHANNELS, ROTATION_CHANNELS, Motion, Skeleton
 
@@ -31,15 +32,14 @@ _AXIS = {"X": 0, "Y": 1, "Z": 2}
 _FRAMES = re.compile(r"Frames:\s*(\S+)$")
 _FRAME_TIME = re.compile(r"Frame\s+Time:\s*(\S+)$")
 _VALUE_FORMAT = "%.6f"  # BVH units and degrees: 5e-7 worst-case error, within the 1e-6 round trip
+MAX_VALUE = 1e6  # the largest OFFSET or channel value read (BVH units or degrees): 10 km in cm
+MIN_FRAME_TIME, MAX_FRAME_TIME = 1e-4, 10.0  # seconds: 10000 to 0.1 frames per second
 
 
 def read_bvh(path: str | os.PathLike) -> Motion:
     """Read a BVH file (lengths in its own units, angles converted to quaternions)."""
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except OSError as err:
-        raise BVHError(f"{path}: cannot read the file ({err.strerror}); check the path") from None
+    data = read_bytes(path, BVHError, what="BVH file")
     return parse_bvh(data.decode("utf-8", errors="replace"), str(path))
 
 
@@ -49,6 +49,7 @@ def parse_bvh(text: str, source: str = "<string>") -> Motion:
     fps is 1 / Frame Time, or the integer N when the Frame Time is 1/N rounded to the digits
     written (0.016667 gives 60, not 59.9988; see `_fps`).
     """
+    text = text.removeprefix("\ufeff")  # a byte-order mark, as some Windows exporters write
     if not text or text.isspace():
         raise BVHError(f"{source}: the file is empty; expected a BVH file starting with HIERARCHY")
     lines = text.splitlines()
@@ -243,8 +244,8 @@ class _HierarchyParser:
             value = float(tok)
         except ValueError:
             raise self.fail(line, f"{what}: '{tok}' is not a number") from None
-        if not np.isfinite(value):
-            raise self.fail(line, f"{what}: '{tok}' is not a finite number")
+        if not np.isfinite(value) or abs(value) > MAX_VALUE:
+            raise self.fail(line, f"{what}: '{tok}' is not a finite number within +-{MAX_VALUE:g}")
         return value
 
     def channel_list(self, owner: str) -> tuple[str, ...]:
@@ -302,8 +303,11 @@ def _parse_motion_header(lines: list[str], motion_at: int, source: str) -> tuple
         frame_time = float(time_tok)
     except ValueError:
         raise BVHError(f"{source}: line {time_line}: Frame Time '{time_tok}' is not a number") from None
-    if not np.isfinite(frame_time) or frame_time <= 0:
-        raise BVHError(f"{source}: line {time_line}: Frame Time must be a positive number of seconds, got '{time_tok}'")
+    if not MIN_FRAME_TIME <= frame_time <= MAX_FRAME_TIME:  # NaN fails too
+        raise BVHError(
+            f"{source}: line {time_line}: Frame Time must be {MIN_FRAME_TIME:g} to {MAX_FRAME_TIME:g} seconds "
+            f"({1 / MAX_FRAME_TIME:g} to {1 / MIN_FRAME_TIME:g} frames per second), got '{time_tok}'"
+        )
     return _fps(time_tok, frame_time), int(frames_tok), at
 
 
@@ -334,12 +338,12 @@ def _parse_frames(lines: list[str], data_at: int, num_frames: int, columns: list
             f"{source}: line {_line_of_row(rows, data_at, 0)}: frame rows have {values.shape[1]} values "
             f"but the CHANNELS of the hierarchy add up to {width}"
         )
-    bad = ~np.isfinite(values)
+    bad = ~(np.abs(values) <= MAX_VALUE)  # NaN and inf too
     if bad.any():
         r, c = np.argwhere(bad)[0]
         raise BVHError(
             f"{source}: line {_line_of_row(rows, data_at, r)}: value {c + 1} ({columns[c]}) is "
-            f"{values[r, c]}; every channel value must be a finite number"
+            f"{values[r, c]}; every channel value must be a finite number within +-{MAX_VALUE:g}"
         )
     if len(values) < num_frames:
         raise BVHError(

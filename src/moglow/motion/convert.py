@@ -6,7 +6,8 @@ import os
 
 import numpy as np
 
-from moglow.errors import BVHError, ConfigError
+from moglow.errors import BVHError
+from moglow.limits import frame_rate
 from moglow.motion.bvh import read_bvh, write_bvh
 from moglow.motion.joints import select_joints
 from moglow.motion.resample import resample
@@ -28,9 +29,6 @@ def subset_motion(motion: Motion, keep: list[int]) -> Motion:
     return Motion(skeleton, motion.fps, motion.rotations[:, keep], motion.positions[:, keep])
 
 
-MAX_FPS = 1000.0
-
-
 def convert_bvh(
     in_path: str | os.PathLike,
     out_path: str | os.PathLike,
@@ -40,8 +38,8 @@ def convert_bvh(
     """Read `in_path`, keep the joints `joints` (preset or names, see `select_joints`; all if
     None), resample to `fps` (frames/second; unchanged if None) and write `out_path`
     atomically. Returns the Motion written."""
-    if fps is not None and not 0 < fps <= MAX_FPS:
-        raise ConfigError(f"`fps={fps}`: the frame rate must be above 0 and at most {MAX_FPS:g} frames/second")
+    if fps is not None:
+        fps = frame_rate(fps)
     motion = read_bvh(in_path)
     if motion.num_frames == 0:
         raise BVHError(

@@ -11,6 +11,8 @@ from moglow.motion.skeleton import Motion, Skeleton
 UNIT_METRES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inches": 0.0254}  # one BVH unit, in metres
 TYPICAL_HEIGHT_M = 1.5  # top joint (head, or shoulders of an upper body) above the feet or floor
 _MAX_FRAMES = 1000  # frames used for the units guess (evenly spaced)
+MAX_TREE_LINES = 300  # joints listed in the joint tree; the rest are counted
+MAX_INDENT = 32  # levels of indentation shown; deeper joints are marked with their depth
 
 
 def guess_units(skeleton: Skeleton, positions: np.ndarray, up: str = "+Y") -> str:
@@ -95,10 +97,17 @@ def describe_motion(motion: Motion, source: str) -> str:
         "  joint tree [channels]:",
     ]
     depth = np.zeros(skeleton.num_joints, dtype=np.int64)
-    for j, p in enumerate(skeleton.parents):
+    for j, p in enumerate(skeleton.parents):  # parents come before their children
         depth[j] = 0 if p < 0 else depth[p] + 1
+    for j in range(min(skeleton.num_joints, MAX_TREE_LINES)):
         end_site = " + End Site" if j in skeleton.end_sites else ""
-        lines.append(f"    {'  ' * depth[j]}{skeleton.names[j]} [{' '.join(skeleton.channels[j])}]{end_site}")
+        deep = f"(level {depth[j]}) " if depth[j] > MAX_INDENT else ""
+        indent = "  " * min(depth[j], MAX_INDENT)
+        lines.append(f"    {indent}{deep}{skeleton.names[j]} [{' '.join(skeleton.channels[j])}]{end_site}")
+    if skeleton.num_joints > MAX_TREE_LINES:
+        lines.append(
+            f"    ... and {skeleton.num_joints - MAX_TREE_LINES} more joints (the deepest at level {depth.max()})"
+        )
     return "\n".join(lines)
 
 

@@ -328,4 +328,27 @@ class MotionPipeline:
 
         pipe._mean_rotations, pipe._mean_positions = array("mean_rotations"), array("mean_positions")
         pipe._mean, pipe._std = array("feature_mean"), array("feature_std")
+        pipe._check_statistics()
         return pipe
+
+    def _check_statistics(self) -> None:
+        """ConfigError unless the saved statistics are finite, have one value per feature (and
+        per selected joint) and the standard deviations are positive."""
+        shapes = {
+            "feature_mean": (self._mean, (self.num_features,)),
+            "feature_std": (self._std, (self.num_features,)),
+            "mean_rotations": (self._mean_rotations, None),
+            "mean_positions": (self._mean_positions, None),
+        }
+        for name, (value, shape) in shapes.items():
+            if value is None:
+                continue
+            if shape is not None and value.shape != shape:
+                problem = f"has shape {value.shape}, not {shape}"
+            elif not np.isfinite(value).all():
+                problem = "holds NaN or infinite values"
+            else:
+                continue
+            raise ConfigError(f"pipeline: {name} {problem}; the file was edited or damaged: prepare the corpus again")
+        if self._std is not None and not (self._std > 0).all():
+            raise ConfigError("pipeline: feature_std holds values <= 0; the file was damaged: prepare the corpus again")

@@ -12,12 +12,12 @@ import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
-import soundfile
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from tqdm import tqdm
 
-from moglow.errors import AudioError, ConfigError
+from moglow.audio.wav import audio_info
+from moglow.errors import AudioError, BVHError, ConfigError
 from moglow.motion.bvh import read_bvh
 from moglow.motion.skeleton import Motion
 from moglow.render.body import body_keypoints, body_model, facing
@@ -136,23 +136,29 @@ def render_files(
     if labels is None and len(paths) > 1:
         stems = [p.stem for p in paths]
         labels = stems if len(set(stems)) == len(stems) else [f"{p.parent.name}/{p.stem}" for p in paths]
-    return render_video([read_bvh(p) for p in paths], out_path, wav=wav, labels=labels, views=views, size=size, fps=fps)
+    return render_video(
+        [_drawable(p) for p in paths], out_path, wav=wav, labels=labels, views=views, size=size, fps=fps
+    )
+
+
+def _drawable(path: Path) -> Motion:
+    """The motion of the BVH `path`; BVHError if its skeleton gives no bone to draw."""
+    motion = read_bvh(path)
+    if not len(body_model(motion.skeleton).capsules):
+        raise BVHError(
+            f"{path}: none of its {motion.skeleton.num_joints} joints has a bone long enough to draw beside the "
+            "size of the whole skeleton; render a take of a body"
+        )
+    return motion
 
 
 def check_wav(wav: Path) -> float:
     """The duration in seconds of `wav`; AudioError unless it is a readable audio file with at
     least one sample."""
-    if not wav.is_file():
+    if not wav.exists():
         raise AudioError(f"`wav={wav}`: no such audio file; check the path")
-    try:
-        info = soundfile.info(str(wav))
-    except (RuntimeError, soundfile.LibsndfileError) as e:
-        raise AudioError(
-            f"{wav}: not a readable WAV file ({e}); convert it to PCM WAV, e.g. ffmpeg -i {wav} speech.wav"
-        ) from None
-    if info.frames == 0:
-        raise AudioError(f"{wav}: the file holds no audio samples; give a WAV with speech")
-    return info.frames / info.samplerate
+    rate, frames = audio_info(wav)
+    return frames / rate
 
 
 def _stage(motion: Motion, out_fps: float, num_frames: int) -> Stage:

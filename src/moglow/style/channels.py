@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from moglow.errors import StyleError
+from moglow.formats.jsonfile import loads
+from moglow.formats.reading import read_bytes
 from moglow.formats.tables import read_table
 from moglow.style.signals import STYLE_SIGNALS, style_signals
 
@@ -116,9 +118,7 @@ class StyleCSV:
 def _read_text(path: Path) -> str:
     """The text of a metadata file (UTF-8, a byte order mark allowed)."""
     try:
-        return path.read_text(encoding="utf-8-sig")
-    except OSError as e:
-        raise StyleError(f"{path}: cannot be read ({e.strerror}); check the path") from None
+        return read_bytes(path, StyleError, what="metadata file").decode("utf-8-sig")
     except UnicodeDecodeError:
         raise StyleError(f"{path}: is not a UTF-8 text file; save it as CSV or JSON text") from None
 
@@ -137,7 +137,7 @@ def read_metadata(path: Path) -> dict[str, dict[str, float]]:
     path = Path(path)
     if path.suffix.lower() == ".json":
         try:
-            raw = json.loads(_read_text(path))
+            raw = loads(_read_text(path))
         except json.JSONDecodeError as e:
             raise StyleError(f"{path}: not valid JSON ({e}); write {{take: {{field: number}}}}") from None
         if not isinstance(raw, dict) or not all(isinstance(v, dict) for v in raw.values()):

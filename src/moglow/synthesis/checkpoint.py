@@ -65,6 +65,7 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
     d = read_checkpoint_dict(path)
     kind = d.get("model_kind", "moglow")
     try:
+        speech_config = SpeechFeatureConfig.from_dict(d["speech_config"])
         if kind == "moglow":
             model_config = MoGlowConfig.from_dict(d["model_config"], source=f"{path}: model_config")
             check_weights(path, model_config, d["state_dict"])
@@ -74,6 +75,11 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
             model = build_baseline(model_config)
         model.load_state_dict(d["state_dict"])
         pipeline = MotionPipeline.from_dict(d["pipeline"])
+        if speech_config.num_features != model_config.speech_dim:
+            raise CheckpointError(
+                f"{path}: inconsistent checkpoint (the model takes {model_config.speech_dim} speech features, its "
+                f"speech_config makes {speech_config.num_features}); retrain or use another"
+            )
         if model_config.motion_dim != pipeline.num_features or model_config.given_dim not in (
             0,
             pipeline.num_root_features,
@@ -87,7 +93,7 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
             model=model.eval(),
             model_config=model_config,
             pipeline=pipeline,
-            speech_config=SpeechFeatureConfig.from_dict(d["speech_config"]),
+            speech_config=speech_config,
             style=d["style"],
             train_config=dict(d["train_config"]),
             step=int(d["step"]),

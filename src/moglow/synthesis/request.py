@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -11,8 +10,11 @@ from pathlib import Path
 import torch
 
 from moglow.errors import ConfigError
+from moglow.limits import MAX_SEED, number, whole
 from moglow.synthesis.root_path import RootPath
 from moglow.synthesis.style import StyleValue
+
+MAX_TEMPERATURE = 10.0
 
 
 @dataclass(frozen=True)
@@ -33,16 +35,15 @@ class Request:
     def __post_init__(self) -> None:
         if isinstance(self.samples, bool) or not isinstance(self.samples, numbers.Integral) or self.samples < 1:
             raise ConfigError(f"samples={self.samples!r}: ask for a whole number of samples, at least 1")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral):
-            raise ConfigError(f"seed={self.seed!r}: give a whole number")
-        if (
-            not isinstance(self.temperature, numbers.Real)
-            or not math.isfinite(self.temperature)
-            or self.temperature < 0
-        ):
-            raise ConfigError(
-                f"temperature={self.temperature}: use a finite value >= 0 (1 samples the model as trained)"
-            )
+        last = MAX_SEED - self.samples + 1  # sample i draws with seed + i
+        whole(self.seed, "seed", 0, last, "a seed is a whole number such as 0 or 1234 (sample i uses seed + i)")
+        number(
+            self.temperature,
+            "temperature",
+            0.0,
+            MAX_TEMPERATURE,
+            "1 samples the model as trained, 0 its mode; beyond a few the samples are the prior's noise",
+        )
 
     @classmethod
     def of(cls, fields: Mapping) -> Request:

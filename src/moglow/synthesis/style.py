@@ -22,6 +22,7 @@ from moglow.errors import StyleError
 from moglow.formats.tables import check_coverage, read_table, sample_table
 
 StyleValue = float | str | Path | np.ndarray
+MAX_STYLE_VALUE = 1e12  # in the signals' units (cm, cm/s, ...): far past any take, well within float32
 
 
 def percentile_value(name: str, q: float, saved: Mapping[str, float]) -> float:
@@ -82,6 +83,11 @@ class StylePlan:
         source, times, values = self._values(name, value, saved)
         if not np.all(np.isfinite(values)):
             raise StyleError(f"style {name}={_shown(value)}: holds NaN or infinite values; give finite values")
+        if np.abs(values).max() > MAX_STYLE_VALUE:
+            raise StyleError(
+                f"style {name}={_shown(value)}: {np.abs(values).max():.3g} is beyond +-{MAX_STYLE_VALUE:g}, far past "
+                "any style a take can have; give values in the signal's units or a percentile (85%)"
+            )
         _warn_if_far_outside(name, value, values, saved)
         return source, times, values
 

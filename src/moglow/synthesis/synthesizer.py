@@ -30,6 +30,7 @@ import moglow
 from moglow.audio import as_mono_float, load_wav, speech_features
 from moglow.errors import AudioError, ConfigError
 from moglow.formats.layout import sample_name
+from moglow.limits import frame_rate
 from moglow.motion.resample import resample
 from moglow.motion.skeleton import Motion
 from moglow.synthesis.checkpoint import Checkpoint, load_checkpoint
@@ -287,6 +288,7 @@ class Synthesizer:
 
     def motions(self, generation: Generation, fps: float | None = None) -> list[Motion]:
         """Motions on the full original skeleton, at the model rate or at `fps`."""
+        fps = None if fps is None else frame_rate(fps)
         frames = generation.motion.shape[1]
         trajectory = None if generation.root is None else generation.root.trajectory(frames)
         motions = [self.pipeline.inverse(f, root_trajectory=trajectory) for f in generation.motion]
@@ -340,7 +342,7 @@ class Synthesizer:
             "moglow_version": moglow.__version__,
             "checkpoint": self.source,
             "checkpoint_step": self.checkpoint.step,
-            "speech": str(speech) if isinstance(speech, (str, Path)) else "audio samples",
+            "speech": str(Path(speech).absolute()) if isinstance(speech, (str, Path)) else "audio samples",
             "samples": request.samples,
             "seed": request.seed,
             "temperature": request.temperature,

@@ -37,6 +37,7 @@ from moglow.folderlock import folder_lock, secondary_rank
 from moglow.formats.atomic import write_json
 from moglow.formats.layout import BEST, LAST, LOGS, METRICS, RESUME, RUN_FILES
 from moglow.formats.layout import RUN_CONFIG as CONFIG
+from moglow.limits import cpu_count, fits_in_memory
 from moglow.model.config import MoGlowConfig
 from moglow.model.moglow import MoGlow
 from moglow.model.size import MAX_LAYERS, TRAIN_BYTES_PER_PARAMETER, memory_bytes, min_parameters, sizes
@@ -111,6 +112,7 @@ def _train(
             )
         config = replace(config, root_control=True)
     _check_hardware(config)
+    _check_batch(config)
     check_precision(config.precision, _uses_cuda(config))
     corpus = Corpus.load(corpus_dir)
     style_columns = _style_columns(config.style, corpus)
@@ -349,11 +351,30 @@ def _no_resume_state(out: Path) -> CheckpointError:
     )
 
 
+def _check_batch(config: TrainConfig) -> None:
+    """ConfigError, before any window is made, for a batch whose conditioner activations alone
+    (batch_size x window_frames x num_steps x hidden float32) cannot fit in this machine's memory."""
+    m = config.moglow
+    activations = 4.0 * config.batch_size * config.window_frames * m.num_steps * m.hidden
+    fits_in_memory(
+        activations,
+        f"`batch_size={config.batch_size}` windows of `window_frames={config.window_frames}` frames",
+        "use a smaller batch_size (the paper: 80)",
+        share=1.0,
+    )
+
+
 def _check_hardware(config: TrainConfig) -> None:
     """ConfigError, before anything is written, for CUDA GPUs this machine does not have: a GPU
     asked of a machine without one, or more GPUs than it has. Lightning checks the rest itself
     (other accelerators, devices on CPU, precision plugins) when the Trainer is made."""
     cuda, devices = torch.cuda.is_available(), config.devices.strip()
+    on_cpu = config.accelerator == "cpu" or (config.accelerator == "auto" and not cuda)
+    if on_cpu and devices.isdigit() and int(devices) > cpu_count():
+        raise ConfigError(
+            f"`devices={devices}`: on the CPU each device is a process, and this machine has {cpu_count()} "
+            "cores; ask for at most that many, or auto"
+        )
     if (
         config.accelerator in ("gpu", "cuda")
         and not cuda
