@@ -15,12 +15,14 @@ import os
 import re
 import shutil
 import socket
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from moglow.errors import ConfigError
+from moglow.errors import ConfigError, WriteError
 
+WRITE_GRACE_SECONDS = 5.0  # an empty or unreadable lock older than this is stale
 TMP_FILE = re.compile(r"^\..+\.(?P<pid>\d+)\.tmp$")  # atomic writes: .NAME.PID.tmp
 
 
@@ -51,14 +53,31 @@ def _owner(path: Path) -> dict | None:
 
 
 def _take(path: Path, command: str) -> bool:
-    """Create the lock file atomically; False if it exists."""
+    """Create the lock file atomically; False if it exists. A lock that cannot be written whole
+    (a full disk) is removed again and WriteError raised: no empty lock is left behind."""
+    owner = json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "command": command}).encode()
     try:
         fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
     except FileExistsError:
         return False
-    with os.fdopen(fd, "w") as f:
-        json.dump({"pid": os.getpid(), "host": socket.gethostname(), "command": command}, f)
+    except OSError as e:
+        raise WriteError(f"{path}: the lock file cannot be created ({e.strerror}); nothing was written") from None
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(owner)
+    except OSError as e:
+        path.unlink(missing_ok=True)
+        raise WriteError(f"{path}: the lock file cannot be written ({e.strerror}); nothing was written") from None
     return True
+
+
+def _unreadable_is_stale(path: Path) -> bool:
+    """Whether the empty or unreadable lock at `path` is older than WRITE_GRACE_SECONDS (its writer
+    died or failed between creating and writing it); a younger one is being written now."""
+    try:
+        return time.time() - path.stat().st_mtime > WRITE_GRACE_SECONDS
+    except OSError:
+        return False
 
 
 def acquire(folder: Path, command: str) -> Path:
@@ -71,7 +90,13 @@ def acquire(folder: Path, command: str) -> Path:
             return path
         owner = _owner(path)
         if owner is None and path.exists():  # being written by its owner this instant, or damaged
-            owner = {"pid": -1, "host": "?", "command": "?"}
+            if _unreadable_is_stale(path):
+                path.unlink(missing_ok=True)
+                continue
+            raise ConfigError(
+                f"{folder}: another moglow process is taking its lock (lock file {path}) this instant; "
+                f"wait a moment, or choose another `out`"
+            )
         if owner is None:
             continue
         here = owner.get("host") == socket.gethostname()

@@ -48,8 +48,9 @@ def number(
             for b in (f"at least {low:g}" if low is not None else "", f"at most {high:g}" if high is not None else "")
             if b
         )
+        shown = f"{value:g}" if isinstance(value, float) else value
         raise error(
-            f"`{field}={value}`: give a finite number{' ' + bounds if bounds else ''}" + (f"; {fix}" if fix else "")
+            f"`{field}={shown}`: give a finite number{' ' + bounds if bounds else ''}" + (f"; {fix}" if fix else "")
         )
     return float(value)
 

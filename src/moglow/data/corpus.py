@@ -142,7 +142,9 @@ class Corpus:
         path = self.directory / PIPELINE
         fix = "the corpus is damaged: re-run `moglow prepare`"
         try:
-            return MotionPipeline.from_dict(loads(read_bytes(path, CorpusError, what="pipeline file", fix=fix).decode()))
+            return MotionPipeline.from_dict(
+                loads(read_bytes(path, CorpusError, what="pipeline file", fix=fix).decode())
+            )
         except (json.JSONDecodeError, UnicodeDecodeError) as e:
             raise CorpusError(f"{path}: not valid JSON ({e}); {fix}") from None
         except (KeyError, TypeError, ValueError) as e:

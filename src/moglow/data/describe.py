@@ -16,10 +16,12 @@ def describe_corpus(directory: str | Path) -> str:
 
     directory = Path(directory)
     corpus = Corpus.load(directory)  # checks what training loads: arrays, segments, numbers
-    corpus.pipeline  # and pipeline.json
-    m = corpus.manifest
+    pipeline, m = corpus.pipeline, corpus.manifest  # pipeline.json read and checked too
+    joints = (
+        f"  pipeline:  {len(pipeline.selected)} of {pipeline.skeleton.num_joints} joints, root {pipeline.config.root}"
+    )
     try:
-        return _describe(directory, m)
+        return _describe(directory, m) + "\n" + joints
     except (KeyError, TypeError, ValueError, AttributeError) as e:
         raise malformed(directory, e) from None
 

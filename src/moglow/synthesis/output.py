@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from moglow.errors import ConfigError
-from moglow.formats.atomic import atomic_folder
+from moglow.formats.atomic import atomic_folder, writing
 from moglow.formats.layout import SYNTHESIS_FEATURES, SYNTHESIS_SETTINGS, sample_name
 from moglow.motion.bvh import write_bvh
 from moglow.motion.skeleton import Motion
@@ -42,7 +42,8 @@ def write_outputs(
     """Write one BVH per motion, `arrays` as features.npz and `settings` as settings.json into
     the new or empty folder `out_dir`. Returns the written paths, settings.json last."""
     out_dir = check_output_dir(out_dir)
-    with atomic_folder(out_dir) as staging:  # out_dir is absent or empty (checked above)
+    kept = f"; nothing was written to {out_dir} (its partial samples were removed)"
+    with writing(out_dir, kept), atomic_folder(out_dir) as staging:  # out_dir is absent or empty (checked above)
         names = [sample_name(i) for i in range(len(motions))]
         for name, motion in zip(names, motions):
             write_bvh(motion, staging / name)
