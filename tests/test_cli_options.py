@@ -45,7 +45,11 @@ def test_style_far_outside_training_warns():
 
 def test_prepare_refuses_a_frame_rate_that_is_not_positive(tmp_path, data_dir):
     r = moglow("prepare", data_dir / "zeggs-9j", "--out", tmp_path / "c", "--fps", "0")
-    assert r.returncode == 2 and "--fps 0: give a finite number at least 1 and at most 1000" in r.stderr and not (tmp_path / "c").exists()
+    assert (
+        r.returncode == 2
+        and "--fps 0: give a finite number at least 1 and at most 1000" in r.stderr
+        and not (tmp_path / "c").exists()
+    )
 
 
 def test_prepare_refuses_a_bad_speech_setting(tmp_path, data_dir):

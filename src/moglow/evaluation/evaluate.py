@@ -35,6 +35,7 @@ from moglow.evaluation.kinematics import (
 from moglow.evaluation.nll import flow_nll
 from moglow.evaluation.report import Plot, check_report_dir, write_report
 from moglow.evaluation.style_accuracy import channel_accuracy, controlled_channels, level_stats, realised_style
+from moglow.limits import frame_rate
 from moglow.motion.kinematics import derivative_magnitudes
 from moglow.render.figures import control_figure, kinematics_figure
 
@@ -64,8 +65,9 @@ def evaluate(
         raise ConfigError("give at least one generated folder and `reference` takes")
     if checkpoint is not None and corpus is None:
         raise ConfigError(f"`checkpoint={checkpoint}`: the NLL needs the corpus it was trained on; give `corpus`")
-    if not fps > 0:
-        raise ConfigError(f"`fps={fps}`: give a positive frame rate, e.g. 20")
+    if fgd_encoder is not None and corpus is None:
+        raise ConfigError(f"`fgd_encoder={fgd_encoder}`: the FGD is computed with the takes' corpus; give `corpus`")
+    fps = frame_rate(fps)
     speech = None if speech is None else Path(speech)
     if speech is not None and not speech.exists():
         raise ConfigError(f"`speech={speech}`: no such WAV file or folder; check the path")

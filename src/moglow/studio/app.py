@@ -22,6 +22,7 @@ from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
 from moglow.errors import ConfigError, MoglowError
+from moglow.formats.jsonfile import loads
 from moglow.render import render_files
 from moglow.studio.generate import GenerationRequest
 from moglow.studio.jobs import JobQueue
@@ -223,10 +224,21 @@ def create_app(models: ModelCatalog, workdir: Workdir, hosts=LOCAL_HOSTS, start_
     return app
 
 
+MAX_JSON_BODY_BYTES = 2**20  # a request's JSON body (style values, curve ids); uploads have their own limit
+
+
 async def _json(request: Request) -> dict:
+    """The JSON object of a request body of at most MAX_JSON_BODY_BYTES, nested at most
+    `jsonfile.MAX_DEPTH` deep; TooLarge or ConfigError otherwise (413 or 400, never a 500)."""
+    chunks, size = [], 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > MAX_JSON_BODY_BYTES:
+            raise TooLarge(f"the request body is over {MAX_JSON_BODY_BYTES // 1024} KiB; send a smaller JSON object")
+        chunks.append(chunk)
     try:
-        body = await request.json()
-    except ValueError:
+        body = loads(b"".join(chunks))
+    except (ValueError, UnicodeDecodeError):
         raise ConfigError('the request body is not JSON; send an object such as {"model": "m0", ...}') from None
     if not isinstance(body, dict):
         raise ConfigError("the request body must be a JSON object")
