@@ -3,6 +3,8 @@ display, rater screening, on simulated ratings with known effects."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from scipy import stats
@@ -164,3 +166,37 @@ def test_questions():
     assert question(" How natural is the motion? ")["text"] == "How natural is the motion?"
     with pytest.raises(ConfigError, match="human-likeness or appropriateness"):
         question("naturalness")
+
+
+def test_one_kept_rater_draws_no_letters_and_writes_strict_json(tmp_path):
+    manifest, careless = simulated_study(tmp_path)
+    ratings = Answers(tmp_path / ANSWERS).ratings()
+    keep = sorted({r for r, _, _ in ratings} - careless)[:1]
+    one = [(r, s, score) for r, s, score in ratings if r in keep or r in careless]
+    result = summarise(manifest, one)
+    assert len(result["excluded_raters"]) == len(careless)
+    assert result["anova"] is None and result["tukey"] == [] and result["letters"] == {}
+    assert (
+        "need ratings from at least 2 kept raters" in result["tests_skipped"]
+        and "(1 rater kept)" in result["tests_skipped"]
+    )
+
+
+def test_an_analysis_with_zero_variance_is_valid_json_and_says_the_tests_need_more_raters(tmp_path):
+    import sqlite3
+
+    simulated_study(tmp_path)
+    db = sqlite3.connect(tmp_path / ANSWERS)
+    raters = [r for (r,) in db.execute("SELECT DISTINCT rater FROM ratings ORDER BY rater")]
+    db.execute("DELETE FROM ratings WHERE rater != ?", (raters[0],))
+    db.execute("UPDATE ratings SET score = 3")
+    db.commit()
+    db.close()
+    report = analyse_study(tmp_path).read_text()
+
+    def refuse(constant):
+        raise ValueError(f"{constant} is not JSON")
+
+    json.loads((tmp_path / "analysis" / "analysis.json").read_text(), parse_constant=refuse)
+    assert "No significance tests and no letters" in report and "1 rater, " in report and "0 raters excluded" in report
+    assert "F(" not in report

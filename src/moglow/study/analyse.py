@@ -18,6 +18,9 @@ from moglow.study.stats import letters, mean_ci, one_way_anova, tukey_hsd
 ANALYSIS = "analysis"
 
 
+MIN_RATERS = 2  # kept raters the tests need: with one, the within-condition variance is that rater's alone
+
+
 def screen(ratings: list[tuple[str, str, int]], bottom_line: set[str], threshold: int = 3) -> set[str]:
     """The raters to exclude: those who scored any bottom-line stimulus above `threshold`
     (the paper's rule with 3)."""
@@ -70,8 +73,16 @@ def summarise(manifest: dict, ratings: list[tuple[str, str, int]], threshold: in
         "letters": {},
         "alpha": alpha,
         "tested_conditions": tested,
+        "tests_skipped": None,
     }
-    if len(tested) >= 2 and len(kept) > len(tested):
+    kept_raters = len({r for r, _, _ in kept})
+    spread = any(np.ptp(conditions[n]["scores"]) > 0 for n in tested)
+    if len(tested) >= 2 and (kept_raters < MIN_RATERS or not spread):
+        result["tests_skipped"] = (
+            f"the ANOVA and Tukey's HSD need ratings from at least {MIN_RATERS} kept raters that vary within a "
+            f"condition ({kept_raters} rater{'s' * (kept_raters != 1)} kept); collect more raters"
+        )
+    elif len(tested) >= 2 and len(kept) > len(tested):
         groups = [conditions[n]["scores"] for n in tested]
         result["anova"] = one_way_anova(groups)
         pairs = tukey_hsd(groups)
@@ -90,6 +101,11 @@ def summarise(manifest: dict, ratings: list[tuple[str, str, int]], threshold: in
         del c["scores"]
     result["conditions"] = conditions
     return result
+
+
+def _count(n: int, noun: str) -> str:
+    """'1 rater', '2 raters'."""
+    return f"{n} {noun}{'s' * (n != 1)}"
 
 
 def _finite(x: float | None) -> float | None:
@@ -150,8 +166,8 @@ def _markdown(result: dict, manifest: dict) -> str:
         "",
         f'Question: "{q["text"]}" (1 = {q["low"]}, 5 = {q["high"]}).',
         "",
-        f"{result['raters']} raters, {result['judgements']} judgements; {len(result['excluded_raters'])} raters "
-        f"excluded (scored a bottom-line stimulus above {result['threshold']}), removing "
+        f"{_count(result['raters'], 'rater')}, {result['judgements']} judgements; "
+        f"{_count(len(result['excluded_raters']), 'rater')} excluded (scored a bottom-line stimulus above {result['threshold']}), removing "
         f"{fmt(100 * (result['excluded_fraction'] or 0))} % of the judgements. {result['raters_complete']} raters "
         f"rated every stimulus; kept ratings per stimulus: {fmt(per['min'])} to {fmt(per['max'])}, median "
         f"{fmt(per['median'])} (the paper had 20).",
@@ -176,6 +192,8 @@ def _markdown(result: dict, manifest: dict) -> str:
         f"alpha {result['alpha']}); bottom lines are screening stimuli, left out of the tests.",
         "",
     ]
+    if result.get("tests_skipped"):
+        lines += [f"No significance tests and no letters: {result['tests_skipped']}.", ""]
     if result["anova"]:
         a = result["anova"]
         lines += [
