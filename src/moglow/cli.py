@@ -459,7 +459,7 @@ FLAGS = {
     for name in (
         "bottom_line_count clip_seconds checkpoint corpus device fgd_encoder fps host joints labels metadata "
         "folds format map mesh mismatched model out port preset quantize question reference resume root root_control samples seed seeds "
-        "speech split style systems to training units wav workdir"
+        "temperature speech split style systems to training units wav workdir"
     ).split()
 } | {
     "bottom_lines": "--bottom-line",
