@@ -7,7 +7,9 @@ import json
 
 import numpy as np
 import pytest
+import soundfile as sf
 from synthesis_checkpoints import speech_clip, tiny_checkpoint
+from test_cli import moglow
 from test_streaming import feed
 
 from moglow.audio import SpeechFeatureConfig, recording_level, speech_features
@@ -124,3 +126,11 @@ def test_a_relative_model_needs_no_level_shift(relative_synth, tmp_path):
     relative_synth.synthesize_to_dir((samples, rate), tmp_path / "out", samples=1)
     settings = json.loads((tmp_path / "out" / "settings.json").read_text())
     assert settings["speech_level"] == pytest.approx(level) and settings["level_shift"] == 0.0
+
+
+def test_inspect_prints_the_speaking_level(tmp_path):
+    x, _ = phrases(seconds=3.0)
+    sf.write(tmp_path / "speech.wav", x, 16000, subtype="FLOAT")
+    r = moglow("inspect", tmp_path / "speech.wav")
+    assert r.returncode == 0 and not r.stderr, r.stderr
+    assert f"speaking:    {recording_level(x, 16000, SpeechFeatureConfig()):.2f} log-mel nats" in r.stdout

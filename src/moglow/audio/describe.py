@@ -1,17 +1,20 @@
-"""`moglow inspect FILE.wav`: format, duration and level of a WAV."""
+"""`moglow inspect FILE.wav`: format, duration and levels of a WAV."""
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 import soundfile as sf
 
+from moglow.audio.features import DEFAULT_LEVEL_RANGE, SpeechFeatureConfig, frame_loudness, speaking_level
 from moglow.audio.wav import load_wav
 
 
 def describe_wav(path: Path) -> str:
-    """Sample rate, channels, sample format, duration, peak and RMS level (dBFS)."""
+    """Sample rate, channels, sample format, duration, peak and RMS level (dBFS), and the
+    speaking level and floor-to-speech range of its log-mel frames at 20 fps (nats)."""
     samples, rate = load_wav(path)  # validates and raises AudioError on bad files
     info = sf.info(str(path))
     peak = float(np.max(np.abs(samples)))
@@ -30,4 +33,21 @@ def describe_wav(path: Path) -> str:
             f"  peak:        {dbfs(peak)}",
             f"  RMS:         {dbfs(rms)}",
         ]
+        + _levels(samples, rate)
     )
+
+
+def _levels(samples: np.ndarray, rate: int) -> list[str]:
+    """The speaking level (what a relative-level model's stream takes as `speech_level`) and
+    how far the quietest tenth of the frames lies below it."""
+    if len(samples) < rate // 20:
+        return []
+    with warnings.catch_warnings():  # band-limited audio: its level is still its level
+        warnings.simplefilter("ignore", UserWarning)
+        loudness = frame_loudness(samples, rate, SpeechFeatureConfig())
+    level, pauses = speaking_level(loudness), float(np.quantile(loudness, 0.1))
+    return [
+        f"  speaking:    {level:.2f} log-mel nats (90th percentile of the frames' loudness; stream(speech_level=...))",
+        f"  pauses:      {level - pauses:.1f} nats below it (10th percentile; relative-level features floor "
+        f"{DEFAULT_LEVEL_RANGE:g} below)",
+    ]
