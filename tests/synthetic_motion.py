@@ -99,3 +99,23 @@ def turned_z_up(motion: Motion) -> Motion:
     rotations[:, 0] = quat_multiply(turn, rotations[:, 0])
     positions[:, 0] = quat_rotate(turn, positions[:, 0])
     return Motion(motion.skeleton, motion.fps, rotations, positions)
+
+
+def near_gimbal_lock_motion(frames: int = 400, fps: float = 20.0, seed: int = 6) -> Motion:
+    """`random_motion` on the test skeleton (every joint ZYX) with forearms bent about Y through
+    70..106 degrees, then turned about Z by up to 25 degrees, with a sampled model's jitter (1
+    degree per frame): the ZYX middle angle hovers about its gimbal lock at 90, as FB-C's
+    forearms do; the hips turn about Y (ZYX's middle axis) through about 1000 degrees."""
+    motion = random_motion(symmetric_skeleton(), frames, fps, seed=seed)
+    rng = np.random.default_rng(seed)
+    t = np.arange(frames) / fps
+    rotations = motion.rotations.copy()
+    for k, name in enumerate(("LeftForeArm", "RightForeArm")):
+        bend, swing = (90.0 - 2 * k) + 16.0 * np.sin(2 * np.pi * 0.2 * t), 5.0 + 20.0 * np.sin(2 * np.pi * 0.13 * t + k)
+        bend, swing = bend + rng.normal(0, 1, frames), swing + rng.normal(0, 1, frames)
+        zeros = np.zeros(frames)
+        rotations[:, motion.skeleton.index(name)] = quat_multiply(
+            euler_to_quat(np.stack([zeros, bend, zeros], axis=-1), "ZYX"),
+            euler_to_quat(np.stack([swing, zeros, zeros], axis=-1), "ZYX"),
+        )
+    return Motion(motion.skeleton, fps, rotations, motion.positions)

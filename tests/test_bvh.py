@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 from synthetic_motion import turned_z_up
 
 from moglow.errors import BVHError
-from moglow.motion.bvh import format_bvh, parse_bvh, read_bvh, write_bvh
+from moglow.motion.bvh import format_bvh, parse_bvh, read_bvh, safest_orders, with_rotation_orders, write_bvh
 from moglow.motion.describe import describe_motion, guess_units
 from moglow.motion.kinematics import forward_kinematics
 from moglow.motion.rotations import euler_to_quat, quat_to_matrix
@@ -73,11 +73,12 @@ def position_axes(skeleton: Skeleton) -> np.ndarray:
 
 def assert_same_motion(a: Motion, b: Motion, atol: float) -> None:
     """b is a as written and read back: the same motion; OFFSETs kept except on axes with a
-    position channel, which are written as 0 (the channels carry the position)."""
+    position channel, which are written as 0 (the channels carry the position); channels in
+    place, rotations in the orders `safest_orders` gives."""
     sa, sb = a.skeleton, b.skeleton
     assert sa.names == sb.names
     np.testing.assert_array_equal(sa.parents, sb.parents)
-    assert sa.channels == sb.channels
+    assert sb.channels == with_rotation_orders(sa, safest_orders(a)).channels
     moved = position_axes(sa)
     np.testing.assert_allclose(sb.offsets, np.where(moved, 0.0, sa.offsets), rtol=0, atol=1e-12)
     assert sa.end_sites.keys() == sb.end_sites.keys()

@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 import pytest
+from bvh_checks import assert_channels_follow_rotations
 from conftest import SPEECH, ZEGGS_067, ZEGGS_9J
 from media import probe
 
@@ -54,6 +55,7 @@ def test_full_body_with_a_given_root_through_the_cli(tmp_path):
     assert "FB-C" in moglow("inspect", run / "last.pt") and "step 20" in moglow("inspect", run / "last.pt")
     moglow("synthesize", run / "last.pt", take.with_suffix(".wav"), "--out", takes, "--root", take.with_suffix(".bvh"))
     sample, reference = read_bvh(takes / "sample_000.bvh"), read_bvh(take.with_suffix(".bvh"))
+    assert_channels_follow_rotations(takes / "sample_000.bvh")  # written by another process
     assert sample.skeleton.names == reference.skeleton.names
     assert abs(sample.duration - reference.duration) <= 1 / 20
     at = np.minimum(

@@ -8,15 +8,17 @@ import warnings
 
 import numpy as np
 import pytest
-from conftest import FIXTURES, ZEGGS_067, ZEGGS_9J
-from synthetic_motion import random_motion, symmetric_skeleton, turned_z_up
+from bvh_checks import assert_channels_follow_rotations, channel_steps
+from conftest import FIXTURES, ROOT, ZEGGS_067, ZEGGS_9J
+from synthetic_motion import near_gimbal_lock_motion, random_motion, symmetric_skeleton, turned_z_up
 
 from moglow.errors import BVHError
+from moglow.motion import bvh
 from moglow.motion.bvh import format_bvh, parse_bvh, read_bvh, write_bvh, written_joint_names
 from moglow.motion.convert import convert_bvh
 from moglow.motion.describe import describe_motion, guess_units
 from moglow.motion.kinematics import forward_kinematics
-from moglow.motion.rotations import euler_to_quat, quat_to_euler
+from moglow.motion.rotations import euler_to_quat, middle_angle_extent, quat_to_euler
 from moglow.motion.skeleton import POSITION_CHANNELS, ROTATION_CHANNELS, Motion, Skeleton
 
 ZEGGS_TAKE = ZEGGS_067 / "067_Speech_2_x_1_0.bvh"
@@ -89,7 +91,7 @@ def test_converted_zeggs_take_has_no_euler_flips(data_dir, tmp_path):
 
 def test_generated_takes_with_middle_angles_past_90_have_no_flips():
     motion = random_motion(symmetric_skeleton(), 600, 60.0, seed=2, degrees=140.0)
-    text = format_bvh(motion)
+    text = format_bvh(motion, safe_degrees=90.0)  # in its own orders (ZYX), not the safest
     values = frame_rows(text)[:, rotation_columns(motion)]
     triples = values.reshape(len(values), -1, 3)  # every joint has ZYX rotation channels
     canonical = quat_to_euler(euler_to_quat(triples, "ZYX"), "ZYX")  # each frame on its own
@@ -97,6 +99,87 @@ def test_generated_takes_with_middle_angles_past_90_have_no_flips():
     assert (np.abs(triples[..., 1]) > 90).any()  # middle angles do pass 90 degrees
     assert big_steps(text) == 0
     np.testing.assert_allclose(forward_kinematics(parse_bvh(text, "x")), forward_kinematics(motion), atol=1e-4)
+
+
+def orders(motion: Motion) -> list[str]:
+    return [motion.skeleton.rotation_order(j) for j in range(motion.skeleton.num_joints)]
+
+
+def test_joints_near_gimbal_lock_are_written_in_the_order_farthest_from_it():
+    motion = near_gimbal_lock_motion()
+    forearms = [motion.skeleton.index(n) for n in ("LeftForeArm", "RightForeArm")]
+    assert (middle_angle_extent(motion.rotations[:, forearms], ("ZYX",)) > 84).all()  # near the lock
+    # In its own orders (ZYX everywhere) the take's channels step far where little turns, and wind up.
+    as_read = bvh.format_bvh(motion, safe_degrees=90.0)
+    assert orders(parse_bvh(as_read)) == orders(motion)
+    with pytest.raises(AssertionError, match="channel steps over 90 degrees"):
+        assert_channels_follow_rotations(as_read)
+    steps, turns = channel_steps(as_read)
+    assert (steps[:, forearms] > 4 * turns[:, forearms] + 20).sum() >= 5  # spinning about the lock
+    text = bvh.format_bvh(motion)
+    assert_channels_follow_rotations(text)
+    steps, turns = channel_steps(text)
+    assert (steps[:, forearms] <= 2 * turns[:, forearms] + 1e-3).all()  # 1 / cos(60 degrees) at most
+    back = parse_bvh(text, "x")
+    written = orders(back)
+    assert written[forearms[0]] not in ("ZYX", "XYZ") and written[forearms[1]] not in ("ZYX", "XYZ")  # not Y middle
+    assert written[motion.skeleton.index("Hips")][1] != "Y"  # its yaw is not the middle angle
+    assert written[motion.skeleton.index("Spine")] == "ZYX"  # within 35 degrees: kept
+    assert (middle_angle_extent(back.rotations[:, forearms], tuple(written[j] for j in forearms)).diagonal() < 40).all()
+    np.testing.assert_allclose(forward_kinematics(back), forward_kinematics(motion), atol=1e-4)
+    # Bounded: every channel's range is centred within [-180, 180] (continuous, so the hips'
+    # yaw, turning past 360 degrees, goes beyond 180 on one side only).
+    values = frame_rows(text)[:, rotation_columns(back)]
+    assert (np.abs(values.max(axis=0) + values.min(axis=0)) / 2 <= 180).all()
+    assert np.abs(values[:, 3:]).max() < 270  # below the hips
+    # Written again, the file keeps its orders and values.
+    again = bvh.format_bvh(back)
+    assert orders(parse_bvh(again)) == written
+    np.testing.assert_allclose(frame_rows(again), frame_rows(text), atol=2e-6)
+
+
+def blender_positions(path, mode: str) -> tuple[np.ndarray, np.ndarray]:
+    """Blender 3.4's BVH import of `path` (tools/blender/blender_positions.py, every frame and
+    the half after it): (frames (N,), world positions (N, J, 3)) in the file's units."""
+    import json
+    import shutil
+
+    blender = shutil.which("blender")
+    if blender is None:
+        pytest.skip("Blender is not installed (apt-get install blender)")
+    out = path.with_suffix(f".{mode}.json")
+    script = ROOT / "tools" / "blender" / "blender_positions.py"
+    command = [blender, "-b", "--factory-startup", "--python-exit-code", "1", "--python", str(script)]
+    r = subprocess.run([*command, "--", str(path), str(out), "1", mode], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    seen = json.loads(out.read_text())
+    assert seen["names"] == read_bvh(path).skeleton.names
+    return np.array(seen["frames"]), np.array(seen["positions"])
+
+
+def test_blender_reads_mixed_per_joint_orders_where_our_fk_puts_them(tmp_path):
+    motion = near_gimbal_lock_motion(frames=120)
+    path = tmp_path / "mixed.bvh"
+    write_bvh(motion, path)
+    written = orders(read_bvh(path))
+    assert written[0] != "ZYX" and written[motion.skeleton.index("LeftForeArm")] != "ZYX" and "ZYX" in written
+    ours = forward_kinematics(motion)
+    for mode in ("armature", "object"):  # object: Blender keys the file's Euler channels as they are
+        frames, seen = blender_positions(path, mode)
+        on = frames == np.floor(frames)
+        error = np.linalg.norm(seen[on] - ours[frames[on].astype(int)], axis=-1).max()
+        assert error < 3e-4, f"{mode}: Blender differs from our FK by {error:.1e}"
+
+
+def test_takes_away_from_gimbal_lock_keep_their_orders(data_dir):
+    for path in (ZEGGS_9J / "003_Neutral_2_x_1_0.bvh", FIXTURES / "zeggs_pose_0.bvh"):
+        take = read_bvh(path)
+        assert orders(parse_bvh(bvh.format_bvh(take))) == orders(take)
+    converted = parse_bvh(bvh.format_bvh(read_bvh(ZEGGS_TAKE)))
+    switched = {
+        n for n, a, b in zip(converted.skeleton.names, orders(converted), orders(read_bvh(ZEGGS_TAKE))) if a != b
+    }
+    assert {"LeftForeArm", "RightForeArm"} <= switched and "Spine" not in switched
 
 
 def named(names: list[str]) -> Motion:

@@ -6,11 +6,13 @@ from scipy.spatial.transform import Rotation
 
 from moglow.motion.rotations import (
     EULER_ORDERS,
+    TAIT_BRYAN_ORDERS,
     euler_continuous,
     euler_to_quat,
     expmap_continuous,
     expmap_to_quat,
     matrix_to_quat,
+    middle_angle_extent,
     quat_conjugate,
     quat_continuous,
     quat_multiply,
@@ -240,3 +242,17 @@ def test_quat_conjugate_inverts():
     q = random_quats(50, seed=13)
     identity = quat_multiply(q, quat_conjugate(q))
     np.testing.assert_allclose(identity, np.tile([0.0, 0.0, 0.0, 1.0], (50, 1)), atol=1e-12)
+
+
+def test_middle_angle_extent_is_the_largest_middle_angle_of_each_order():
+    q = expmap_to_quat(np.random.default_rng(4).normal(0, 1.2, size=(300, 5, 3)))
+    extent = middle_angle_extent(q)
+    assert extent.shape == (6, 5)
+    for k, order in enumerate(TAIT_BRYAN_ORDERS):
+        np.testing.assert_allclose(extent[k], np.abs(quat_to_euler(q, order)[..., 1]).max(axis=0), atol=1e-6)
+    bend = euler_to_quat(np.array([[10.0, 89.0, -20.0]]), "ZYX")  # near ZYX's gimbal lock
+    assert middle_angle_extent(bend, ("ZYX",))[0] == pytest.approx(89.0)
+    assert middle_angle_extent(bend, ("YZX",))[0] < 25
+    assert middle_angle_extent(q[:0]).shape == (6, 5)
+    with pytest.raises(ValueError, match="proper order"):
+        middle_angle_extent(q, ("ZXZ",))

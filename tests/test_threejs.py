@@ -50,10 +50,22 @@ def assert_threejs_agrees(path) -> float:
 def test_threejs_reads_a_converted_full_body_zeggs_take_standing_on_the_floor(data_dir, tmp_path):
     out = tmp_path / "067_20fps.bvh"
     source = convert_bvh(ZEGGS_067 / "067_Speech_2_x_1_0.bvh", out, fps=20)
-    assert_threejs_agrees(out)
+    written = read_bvh(out).skeleton
+    assert written.rotation_order(written.index("LeftForeArm")) != "ZYX" and written.rotation_order(0) == "ZYX"
+    assert assert_threejs_agrees(out) < 3e-4
     feet = [source.skeleton.index(n) for n in ("LeftFoot", "RightFoot")]
     lowest = np.array(threejs_positions(out)["positions"])[:, feet, 1].min()
     assert 0 < lowest < 15  # on the floor, not 87 cm above it
+
+
+def test_threejs_reads_mixed_per_joint_orders(data_dir, tmp_path):
+    from synthetic_motion import near_gimbal_lock_motion
+
+    out = tmp_path / "mixed.bvh"
+    write_bvh(near_gimbal_lock_motion(), out)
+    written = read_bvh(out).skeleton
+    assert {written.rotation_order(j) for j in range(written.num_joints)} >= {"ZYX", "YXZ"}
+    assert assert_threejs_agrees(out) < 3e-4
 
 
 def test_threejs_reads_a_9_joint_zeggs_take(data_dir, tmp_path):

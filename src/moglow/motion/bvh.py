@@ -23,7 +23,13 @@ import numpy as np
 
 from moglow.errors import BVHError
 from moglow.formats.atomic import atomic_path
-from moglow.motion.rotations import euler_continuous, euler_to_quat, quat_to_euler
+from moglow.motion.rotations import (
+    TAIT_BRYAN_ORDERS,
+    euler_continuous,
+    euler_to_quat,
+    middle_angle_extent,
+    quat_to_euler,
+)
 from moglow.motion.skeleton import POSITION_CHANNELS, ROTATION_CHANNELS, Motion, Skeleton
 
 _CANONICAL = {name.lower(): name for name in POSITION_CHANNELS + ROTATION_CHANNELS}
@@ -31,6 +37,8 @@ _AXIS = {"X": 0, "Y": 1, "Z": 2}
 _FRAMES = re.compile(r"Frames:\s*(\S+)$")
 _FRAME_TIME = re.compile(r"Frame\s+Time:\s*(\S+)$")
 _VALUE_FORMAT = "%.6f"  # BVH units and degrees: 5e-7 worst-case error, within the 1e-6 round trip
+SAFE_MIDDLE_DEGREES = 60.0  # a joint whose middle angle stays within this keeps its order
+_WORTH_SWITCHING_DEGREES = 5.0  # another order must keep it this much farther from +-90
 
 
 def read_bvh(path: str | os.PathLike) -> Motion:
@@ -69,24 +77,28 @@ def parse_bvh(text: str, source: str = "<string>") -> Motion:
 _WARNED_RENAMES: set[tuple[str, ...]] = set()  # skeletons (joint names) whose renaming was announced
 
 
-def format_bvh(motion: Motion, source: str = "BVH output") -> str:
+def format_bvh(motion: Motion, source: str = "BVH output", safe_degrees: float = SAFE_MIDDLE_DEGREES) -> str:
     """BVH text of `motion` with its skeleton's channel layout, values to 6 decimals.
 
     Joints without position channels are written with their OFFSET (their `positions` are
     not stored); an axis with a position channel gets an OFFSET of 0, so that readers that
     add the OFFSET to the channels (three.js) agree with those that replace it (Blender).
-    Rotations with fewer than 3 channels keep only the listed axes. Joint names are written
+    Rotations with fewer than 3 channels keep only the listed axes. A joint whose middle
+    Euler angle passes `safe_degrees` (of 90, gimbal lock) in the take is written in the
+    order that keeps it farthest from 90 (`safest_orders`; 90 keeps every order). Angles are
+    continuous and re-centred by whole turns (`_pose_to_channels`). Joint names are written
     as `written_joint_names` gives them (no whitespace); the first time a skeleton's names
     change, a UserWarning naming `source` lists them.
     """
-    skeleton = motion.skeleton
     bad = ~(np.isfinite(motion.rotations).all(axis=-1) & np.isfinite(motion.positions).all(axis=-1))
     if bad.any():
         t, j = np.argwhere(bad)[0]
         raise BVHError(
-            f"cannot write a BVH: frame {t}, joint {skeleton.names[j]} has a non-finite rotation "
+            f"cannot write a BVH: frame {t}, joint {motion.skeleton.names[j]} has a non-finite rotation "
             "or position; fix the motion first"
         )
+    skeleton = with_rotation_orders(motion.skeleton, safest_orders(motion, safe_degrees))
+    motion = Motion(skeleton, motion.fps, motion.rotations, motion.positions)
     order = _preorder(skeleton.parents)
     names = written_joint_names(skeleton.names)
     renamed = [f"'{a}' -> '{b}'" for a, b in zip(skeleton.names, names) if a != b]
@@ -103,6 +115,44 @@ def format_bvh(motion: Motion, source: str = "BVH output") -> str:
     buffer = io.StringIO()
     np.savetxt(buffer, _pose_to_channels(motion, order), fmt=_VALUE_FORMAT, delimiter=" ")
     return "\n".join(lines) + "\n" + buffer.getvalue()
+
+
+def safest_orders(motion: Motion, safe_degrees: float = SAFE_MIDDLE_DEGREES) -> list[str]:
+    """(J,) Euler order to write each joint in ('' for joints without rotation channels).
+
+    A joint with all three rotation channels keeps its order while its middle angle stays
+    within `safe_degrees` over the whole take (so ordinary files keep their layout); past
+    that it takes, of the six Tait-Bryan orders, the one whose largest |middle angle| over
+    the take is smallest, if that is at least 5 degrees smaller. Joints with fewer channels
+    or a proper order (ZXZ) keep theirs. Vectorised over frames and joints.
+    """
+    skeleton = motion.skeleton
+    current = [skeleton.rotation_order(j) for j in range(skeleton.num_joints)]
+    extent = middle_angle_extent(motion.rotations)  # (6, J) degrees
+    best = extent.argmin(axis=0)
+    chosen = []
+    for j, order in enumerate(current):
+        if order not in TAIT_BRYAN_ORDERS:
+            chosen.append(order)
+            continue
+        now = extent[TAIT_BRYAN_ORDERS.index(order), j]
+        switch = now > safe_degrees and now - extent[best[j], j] >= _WORTH_SWITCHING_DEGREES
+        chosen.append(TAIT_BRYAN_ORDERS[best[j]] if switch else order)
+    return chosen
+
+
+def with_rotation_orders(skeleton: Skeleton, orders: list[str]) -> Skeleton:
+    """`skeleton` with joint j's rotation channels in `orders[j]`, in the same columns as
+    before (position channels stay where they are); orders of other lengths are ignored."""
+    channels = []
+    for j, order in enumerate(orders):
+        names = list(skeleton.channels[j])
+        slots = [i for i, name in enumerate(names) if name in ROTATION_CHANNELS]
+        if len(order) == len(slots) == 3:
+            for i, axis in zip(slots, order, strict=True):
+                names[i] = f"{axis}rotation"
+        channels.append(tuple(names))
+    return Skeleton(skeleton.names, skeleton.parents, skeleton.offsets, channels, skeleton.end_sites)
 
 
 def written_joint_names(names: list[str]) -> list[str]:
@@ -438,14 +488,19 @@ def _channels_to_pose(skeleton: Skeleton, values: np.ndarray) -> tuple[np.ndarra
 
 
 def _pose_to_channels(motion: Motion, order: list[int]) -> np.ndarray:
-    """Motion -> (T, C) channel values with joints in `order`; Euler angles continuous in time
-    (`euler_continuous`: no 180-degree flips, no whole-turn jumps)."""
+    """Motion -> (T, C) channel values with joints in `order`; Euler angles (degrees)
+    continuous in time (`euler_continuous`: no 180-degree flips, no whole-turn jumps), each
+    channel then shifted by whole turns so that the middle of its range over the take lies in
+    [-180, 180]: a constant shift changes no pose and no in-between, and keeps values within
+    180 degrees plus half of what the joint really turns through."""
     layout = _layout(motion.skeleton, order)
     values = np.zeros((motion.num_frames, layout.width))
     values[:, layout.pos_columns] = motion.positions[:, layout.pos_joints, layout.pos_axes]
     for full, (joints, columns) in layout.rotation_groups.items():
         present = columns >= 0
         angles = euler_continuous(quat_to_euler(motion.rotations[:, joints], full), full, flip=present.all(axis=1))
+        if len(angles):
+            angles -= 360.0 * np.rint((angles.max(axis=0) + angles.min(axis=0)) / 720.0)
         values[:, columns[present]] = angles[:, present]
     return values
 

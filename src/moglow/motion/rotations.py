@@ -11,6 +11,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX", "XYX", "XZX", "YXY", "YZY", "ZXZ", "ZYZ")
+TAIT_BRYAN_ORDERS = EULER_ORDERS[:6]  # three distinct axes: gimbal lock at a middle angle of +-90
 
 
 def _flat(a: np.ndarray, width: int) -> tuple[np.ndarray, tuple[int, ...]]:
@@ -88,6 +89,32 @@ def quat_to_euler(quat: np.ndarray, order: str, degrees: bool = True) -> np.ndar
     first, last = (np.remainder(x + np.pi, 2 * np.pi) - np.pi for x in (first, last))
     angles = np.stack([last, middle, first], axis=-1)  # back to the intrinsic order
     return np.degrees(angles) if degrees else angles
+
+
+def middle_angle_extent(quat: np.ndarray, orders: tuple[str, ...] = TAIT_BRYAN_ORDERS) -> np.ndarray:
+    """Largest |middle angle| (degrees, 0..90) over axis 0 (time) of (T, ..., 4) quaternions
+    written in each Tait-Bryan order: (len(orders), ...). 90 is that order's gimbal lock.
+
+    For order 'ABC' (R = RA RB RC) |sin(middle)| = |R[A, C]|, one matrix element, so no
+    Euler angles are computed. T = 0 gives 0.
+    """
+    q = np.moveaxis(np.asarray(quat, dtype=np.float64), -1, 0)
+    if q.ndim < 2 or q.shape[1] == 0:
+        return np.zeros((len(orders),) + q.shape[2:])
+    x, y, z, w = q / np.linalg.norm(q, axis=0)
+    # Off-diagonal elements of the rotation matrix of a unit quaternion.
+    element = {
+        (0, 1): 2 * (x * y - z * w), (1, 0): 2 * (x * y + z * w),
+        (0, 2): 2 * (x * z + y * w), (2, 0): 2 * (x * z - y * w),
+        (1, 2): 2 * (y * z - x * w), (2, 1): 2 * (y * z + x * w),
+    }  # fmt: skip
+    extents = []
+    for order in orders:
+        a, _, c = _check_order(order)
+        if a == c:
+            raise ValueError(f"Euler order {order!r} is a proper order; middle_angle_extent takes Tait-Bryan orders")
+        extents.append(np.abs(element[a, c]).max(axis=0))
+    return np.degrees(np.arcsin(np.clip(np.stack(extents), 0.0, 1.0)))
 
 
 def euler_continuous(angles: np.ndarray, order: str, degrees: bool = True, flip=True) -> np.ndarray:
