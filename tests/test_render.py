@@ -280,3 +280,45 @@ def test_mismatched_lengths_warn_and_same_named_takes_get_their_folders(take_9j,
     monkeypatch.setattr(video, "render_video", lambda motions, out, **kw: seen.update(kw))
     render_files([tmp_path / "low" / "sample_000.bvh", tmp_path / "high" / "sample_000.bvh"], tmp_path / "d.mp4")
     assert seen["labels"] == ["low/sample_000", "high/sample_000"]
+
+
+def upper_body(motion: Motion) -> Motion:
+    from moglow.motion.convert import subset_motion
+    from moglow.motion.joints import select_joints
+
+    return subset_motion(motion, select_joints(motion.skeleton, "upper-body"))
+
+
+def test_every_panel_frames_the_same_whole_floor(take_9j, take_067):
+    from moglow.render.scene import frame_cameras, panel_layers, share_floor
+
+    takes = [upper_body(take_067), take_067, take_9j]
+    stages = []
+    for take in takes:
+        model = body_model(take.skeleton)
+        stages.append(make_stage(model, body_keypoints(model, take), facing(model, take)))
+    assert len({s.floor_radius for s in stages}) > 1  # each take's own disc differs
+    stages = share_floor(stages)
+    size = (320, 400)
+    cameras = frame_cameras(stages, "front", size, top_band=40)
+    floors = [panel_layers(stage, camera, 100.0).floor_polygon for stage, camera in zip(stages, cameras)]
+    for floor in floors:
+        box = np.r_[floor.min(0), floor.max(0)]  # the same disc, framed alike (vertices turn with the facing)
+        np.testing.assert_allclose(box, np.r_[floors[0].min(0), floors[0].max(0)], atol=0.5)
+        assert (floor > 0).all() and (floor[:, 0] < size[0]).all() and (floor[:, 1] < size[1] - 40).all()
+    for stage, camera in zip(stages, cameras):  # the body and its shadow stay in the panel too
+        uv, _ = camera.project(stage.keypoints)
+        assert (uv > 0).all() and (uv[..., 0] < size[0]).all() and (uv[..., 1] < size[1] - 40).all()
+
+
+def test_a_legless_figure_hovers_with_only_its_trunk_shadow(take_067):
+    from moglow.render.scene import HOVER
+
+    take = upper_body(take_067)
+    model = body_model(take.skeleton)
+    assert not model.has_legs and body_model(take_067.skeleton).has_legs
+    stage = make_stage(model, body_keypoints(model, take), facing(model, take))
+    lowest = (stage.keypoints[:, model.capsules][..., 1] - model.radii[:, None]).min()
+    assert lowest - stage.floor_y == pytest.approx(HOVER * model.scale)  # nothing stands on the floor
+    shadowed = {model.skeleton.names[j] for j in model.capsules[model.shadowed].ravel() if j < take.skeleton.num_joints}
+    assert not any("Arm" in n or "Hand" in n for n in shadowed - {"LeftArm", "RightArm"})  # no arm shadows

@@ -69,7 +69,8 @@ class BodyModel:
     are depth-sorted together and share one outline; depth_bias (C,) BVH units by which a
     capsule sorts nearer than it is (the face marker, a decal on the head, shows exactly while
     it is on the head's near half).
-    scale is the shoulder width in BVH units; forward (3,) the horizontal rest-pose facing.
+    scale is the shoulder width in BVH units; forward (3,) the horizontal rest-pose facing;
+    has_legs: False for an upper-body skeleton (drawn hovering, `moglow.render.scene`).
     """
 
     skeleton: Skeleton
@@ -83,6 +84,7 @@ class BodyModel:
     groups: np.ndarray
     depth_bias: np.ndarray
     head: HeadSpec | None
+    has_legs: bool = True
 
     @property
     def num_keypoints(self) -> int:
@@ -172,6 +174,10 @@ def body_model(skeleton: Skeleton) -> BodyModel:
         capsules += [(J, J, "head", "head"), (J + 1, J + 1, "face", 0)]
 
     kinds = np.array([c[2] for c in capsules])
+    has_legs = bool(np.isin(kinds, ("leg", "foot")).any())
+    # A legless figure casts only its trunk's shadow: a soft spot under the hips, where the
+    # arms' shadows on the floor would read as legs.
+    shadowed = np.isin(kinds, TRUNK) if not has_legs else ~np.isin(kinds, ("finger", "palm", "face"))
     return BodyModel(
         skeleton=skeleton,
         scale=scale,
@@ -180,10 +186,11 @@ def body_model(skeleton: Skeleton) -> BodyModel:
         radii=np.array([RADIUS[k] for k in kinds]) * scale,
         colours=np.array([COLOURS[c[3]] for c in capsules], dtype=np.float64).reshape(-1, 3),
         outlined=~np.isin(kinds, ("finger", "palm", "face")),
-        shadowed=~np.isin(kinds, ("finger", "palm", "face")),
+        shadowed=shadowed,
         groups=np.where(np.isin(kinds, TRUNK), 0, np.arange(1, len(kinds) + 1)),
         depth_bias=np.where(kinds == "face", (RADIUS["head"] - RADIUS["face"]) * scale, 0.0),
         head=head,
+        has_legs=has_legs,
     )
 
 

@@ -27,7 +27,7 @@ from moglow.motion.skeleton import Motion
 from moglow.render.body import COLOURS, body_keypoints, body_model, facing
 from moglow.render.output import KEPT, check_output
 from moglow.render.panel import DPI, LABEL_BAND, Panel
-from moglow.render.scene import BACKGROUND, frame_cameras, make_stage, panel_layers
+from moglow.render.scene import BACKGROUND, frame_cameras, make_stage, panel_layers, share_floor
 
 LEVEL_COLOURS = ((0.17, 0.54, 0.62), (0.49, 0.45, 0.70), (0.88, 0.40, 0.31), (0.35, 0.60, 0.30), (0.85, 0.60, 0.15))
 REFERENCE_COLOUR = COLOURS[0]
@@ -62,6 +62,7 @@ def snapshot_figure(
     width, height = panel_size
     band = LABEL_BAND * height if labels is not None else 0.0
     fig = Figure(figsize=(len(stages) * width / DPI, height / DPI), dpi=DPI, facecolor=BACKGROUND)
+    stages = share_floor(stages)
     cameras = frame_cameras(stages, view, (width, height), band)
     for col, (stage, camera) in enumerate(zip(stages, cameras)):
         panel = Panel(

@@ -8,7 +8,7 @@ points at `dpi`; pixel coordinates as in `moglow.render.camera`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -23,6 +23,7 @@ OUTLINE_PX = 1.2  # outline thickness on each side of a capsule, pixels
 OUTLINE_DARKEN = 0.55
 DEPTH_FADE = 0.35  # the farthest parts are mixed this much towards the background
 SPHERE_STUB = 1e-3  # spheres are drawn 1e-3 px long (snapping off) so Agg draws their round caps
+HOVER = 0.5  # a legless figure's lowest point is this many shoulder widths above the floor
 
 
 @dataclass(frozen=True)
@@ -66,10 +67,11 @@ def resample_points(points: np.ndarray, fps: float, out_fps: float, num_frames: 
 
 
 def make_stage(model: BodyModel, keypoints: np.ndarray, facing: np.ndarray) -> Stage:
-    """The floor just below the lowest point the body reaches, a disc around the root's
-    average floor position wide enough for the whole take."""
+    """The floor just below the lowest point the body reaches (a legless figure hovers HOVER
+    shoulder widths above it, unsupported), a disc around the root's average floor position
+    wide enough for the whole take."""
     ends = keypoints[:, model.capsules]  # (T, C, 2, 3)
-    floor_y = float((ends[..., 1] - model.radii[:, None]).min())
+    floor_y = float((ends[..., 1] - model.radii[:, None]).min()) - (0.0 if model.has_legs else HOVER * model.scale)
     root_xz = keypoints[:, 0, [0, 2]]
     centre_xz = root_xz.mean(0)
     reach = np.linalg.norm(keypoints[..., [0, 2]] - centre_xz, axis=-1).max()
@@ -86,30 +88,41 @@ def _keypoint_radii(model: BodyModel) -> np.ndarray:
     return radii
 
 
-def _framing_points(stage: Stage, basis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Centre (3,) and points (N, 3) relative to it that must stay in view: every keypoint of
-    the take and its shadow on the floor, grown by its capsules' radius across the view."""
+def share_floor(stages: list[Stage]) -> list[Stage]:
+    """The stages with one floor radius (the largest), so that every panel draws the same
+    disc; the cameras (`frame_cameras`) then frame it alike."""
+    radius = max(s.floor_radius for s in stages)
+    return [replace(s, floor_radius=radius) for s in stages]
+
+
+def _framing_points(stage: Stage, basis: np.ndarray) -> np.ndarray:
+    """Points (N, 3) that must stay in view: every keypoint of the take and its shadow on the
+    floor, grown by its capsules' radius across the view, and the floor disc's rim."""
     pad = _keypoint_radii(stage.model)
     floor = stage.keypoints.copy()
     floor[..., 1] = stage.floor_y
     points = np.concatenate([stage.keypoints, floor], axis=1)  # (T, 2K, 3)
     pad = np.concatenate([pad, pad])[:, None, None] * np.concatenate([basis[:2], -basis[:2]])  # (2K, 4, 3)
-    points = (points[:, :, None] + pad).reshape(-1, 3)
-    centre = 0.5 * (points.min(0) + points.max(0))
-    return centre, points - centre
+    angle = np.linspace(0, 2 * np.pi, 96, endpoint=False)
+    rim = stage.floor_centre + stage.floor_radius * np.stack([np.cos(angle), 0 * angle, np.sin(angle)], axis=-1)
+    return np.concatenate([(points[:, :, None] + pad).reshape(-1, 3), rim])
 
 
 def _fits(stages: list[Stage], view: str, size: tuple[int, int], top_band: float, margin: float):
-    """(focal, [(basis, centre, distance that frames the stage)]) of each stage for `view`."""
+    """(focal, [(basis, target, distance that frames the stage)]) of each stage for `view`.
+    Every camera looks at its floor disc's centre raised by the same height (half the
+    tallest stage's extent above its floor), so equal discs are framed alike."""
     width, height = size
     usable = height - top_band
     focal = focal_length(usable)
     half = (0.5 * width * (1 - margin), 0.5 * usable * (1 - margin))
+    bases = [view_basis(view, stage.facing) for stage in stages]
+    points = [_framing_points(stage, basis) for stage, basis in zip(stages, bases)]
+    lift = max(0.5 * (p[:, 1].max() - s.floor_y) for p, s in zip(points, stages))
     framed = []
-    for stage in stages:
-        basis = view_basis(view, stage.facing)
-        centre, points = _framing_points(stage, basis)
-        framed.append((basis, centre, fit_distance(basis, points, focal, half)))
+    for stage, basis, p in zip(stages, bases, points):
+        target = stage.floor_centre + np.array([0.0, lift, 0.0])
+        framed.append((basis, target, fit_distance(basis, p - target, focal, half)))
     return focal, framed
 
 

@@ -24,7 +24,7 @@ from moglow.render.body import body_keypoints, body_model, facing
 from moglow.render.encode import VideoEncoder
 from moglow.render.output import check_output
 from moglow.render.panel import DPI, LABEL_BAND, Panel
-from moglow.render.scene import BACKGROUND, Stage, frame_cameras, make_stage, panel_layers, resample_points
+from moglow.render.scene import BACKGROUND, Stage, frame_cameras, make_stage, panel_layers, resample_points, share_floor
 from moglow.render.scene import framing_distance as scene_framing_distance
 
 
@@ -82,7 +82,7 @@ def render_video(
 
     out_fps = float(fps if fps is not None else motions[0].fps)
     num_frames = max(round(m.num_frames * out_fps / m.fps) for m in motions)
-    stages = [_stage(m, out_fps, num_frames) for m in motions]
+    stages = share_floor([_stage(m, out_fps, num_frames) for m in motions])
     band = LABEL_BAND * height if labels is not None or len(views) > 1 else 0.0
     fig = Figure(figsize=(len(stages) * width / DPI, len(views) * height / DPI), dpi=DPI, facecolor=BACKGROUND)
     canvas = FigureCanvasAgg(fig)
