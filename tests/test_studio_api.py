@@ -40,6 +40,7 @@ def wait(client, job_id, seconds=120.0):
 def test_models_say_what_inspect_says(client, checkpoint):
     (model,) = client.get("/api/models").json()
     assert model["id"] == "m0" and model["body"] == "upper" and model["root_control"] is False
+    assert model["name"] == f"{checkpoint.parent.name}/{checkpoint.name}"  # the run folder: two best.pt differ
     assert model["style"] == [
         {"name": "height", "percentiles": {"5": -10.0, "15": -5.0, "50": 0.0, "85": 5.0, "95": 10.0}}
     ]

@@ -88,7 +88,20 @@ def bones(driver, take):
     return np.array(driver.execute_script(f"return window.studio.viewer.bonePositions({take})"))
 
 
+def pixels(driver) -> np.ndarray:
+    """(H, W, 3) the 3D view's canvas as drawn now (its drawing buffer is preserved)."""
+    import base64
+    import io
+
+    from PIL import Image
+
+    url = driver.execute_script("return document.querySelector('#viewer canvas').toDataURL('image/png')")
+    image = Image.open(io.BytesIO(base64.b64decode(url.split(",", 1)[1]))).convert("RGB")
+    return np.asarray(image, dtype=np.float64)
+
+
 def test_studio_in_a_browser(server, browser, tmp_path):
+    from selenium.webdriver.common.action_chains import ActionChains
     from selenium.webdriver.common.by import By
     from selenium.webdriver.common.keys import Keys
 
@@ -131,6 +144,18 @@ def test_studio_in_a_browser(server, browser, tmp_path):
     for take in (0, 1):
         assert np.abs(poses[0.5][take] - poses[2.0][take]).max() > 0.1  # cm: each take moves on the timeline
     assert np.abs(poses[2.0][0] - poses[2.0][1]).max() > 0.1  # two different takes
+
+    # Paused: orbiting redraws the view, and so does resizing the window (it used to stay blank).
+    canvas = browser.find_element(By.CSS_SELECTOR, "#viewer canvas")
+    before = pixels(browser)
+    ActionChains(browser).move_to_element(canvas).click_and_hold().move_by_offset(120, 0).release().perform()
+    until(browser, "window.studio.audio.paused")
+    assert np.abs(pixels(browser) - before).max() > 50  # the figures moved on screen, without Play
+    browser.set_window_size(1100, 800)
+    until(browser, f"document.querySelector('#viewer canvas').width !== {before.shape[1]}")
+    resized = pixels(browser)
+    assert resized.std() > 5 and resized.shape != before.shape  # drawn at the new size, not blank
+    browser.set_window_size(1400, 900)
 
     browser.execute_script("arguments[0].value = 0; arguments[0].dispatchEvent(new Event('input'))", scrub)
     start = bones(browser, 1)

@@ -24,7 +24,8 @@ class Model:
 
     def info(self) -> dict:
         """The model as the API shows it: style channels with their saved training percentiles
-        (signal units), body (upper or full), root control, frame rate and the inspect text."""
+        (signal units), body (upper or full), root control, frame rate and the inspect text. Its
+        name is the run folder and file (`run-a/best.pt`), so that two runs' best.pt differ."""
         s = self.synthesizer
         channels = [
             {
@@ -35,7 +36,7 @@ class Model:
         ]
         return {
             "id": self.id,
-            "name": self.path.name,
+            "name": f"{self.path.parent.name}/{self.path.name}" if self.path.parent.name else self.path.name,
             "path": str(self.path),
             "fps": s.fps,
             "body": "full" if s.full_body else "upper",

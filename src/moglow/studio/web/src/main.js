@@ -194,6 +194,7 @@ $('generate').addEventListener('click', () => guarded(async () => {
     .map(([k, v]) => [k, typeof v === 'function' ? v() : v]));
   const request = { model: state.model.id, speech: state.speech.id, takes: Number($('takes').value),
     seed: Number($('seed').value), temperature: Number($('temperature').value), style };
+  if (state.model.root_control && !state.root) throw new Error('this model walks a path: draw a path on the floor plan first');
   if (state.model.root_control) request.root = state.root;
   $('generate').disabled = true;
   $('progress').hidden = false;
@@ -210,6 +211,11 @@ $('generate').addEventListener('click', () => guarded(async () => {
   }
 }));
 
+// A style value as people read it: 3 significant digits (29.1929242326617 -> 29.2).
+function roundValue(v) {
+  return typeof v === 'number' ? String(Number(v.toPrecision(3))) : String(v);
+}
+
 async function loadGenerations() {
   state.generations = await get('/api/generations');
   $('generations').innerHTML = '';
@@ -217,7 +223,7 @@ async function loadGenerations() {
     const box = document.createElement('div');
     box.className = `generation${state.generation?.id === g.id ? ' loaded' : ''}`;
     box.dataset.id = g.id;
-    const style = Object.entries(g.style).map(([k, v]) => `${k}=${typeof v === 'object' ? 'curve' : v}`).join(' ') || 'style at 50%';
+    const style = Object.entries(g.style).map(([k, v]) => `${k}=${typeof v === 'object' ? 'curve' : roundValue(v)}`).join(' ') || 'style at 50%';
     box.innerHTML = `<div><button class="load">Watch</button> ${escape(g.created)} · ${escape(g.speech_name)} · ${escape(g.model_name)}</div>
       <div><small>seed ${g.seed}, temperature ${g.temperature}, ${escape(style)}</small></div>
       <div>${Array.from({ length: g.takes }, (_, i) => `take ${i}: <a class="bvh" href="/api/generations/${g.id}/takes/${i}.bvh" download>BVH</a>

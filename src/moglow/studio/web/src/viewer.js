@@ -19,6 +19,7 @@ export class Viewer {
       this.renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
       container.appendChild(this.renderer.domElement);
       this.controls = new OrbitControls(this.camera, this.renderer.domElement);
+      this.controls.addEventListener('change', () => this.draw());  // orbiting while paused redraws
     } catch (e) {
       this.renderer = null; // no WebGL here: the takes still animate, nothing is drawn
       this.error = `3D view unavailable: ${e.message}`;
@@ -32,6 +33,12 @@ export class Viewer {
     this.renderer.setSize(w, h);
     this.camera.aspect = w / h;
     this.camera.updateProjectionMatrix();
+    this.draw();  // setSize clears the canvas: draw again, playing or not
+  }
+
+  // Draw the scene as it is posed now.
+  draw() {
+    if (this.renderer) this.renderer.render(this.scene, this.camera);
   }
 
   clear() {
@@ -85,7 +92,7 @@ export class Viewer {
       take.figure.update();
     }
     this.scene.updateMatrixWorld(true);
-    if (this.renderer) this.renderer.render(this.scene, this.camera);
+    this.draw();
   }
 
   // World positions [[x, y, z], ...] of take i's bones, as posed now (for tests and scripts).
