@@ -30,7 +30,8 @@ def channel_steps(text: str) -> tuple[np.ndarray, np.ndarray]:
     angle its rotation turns by (geodesic), both in degrees, (T - 1, J) each. Joints without
     rotation channels give 0."""
     motion = parse_bvh(text, "written")
-    values = frame_rows(text).reshape(motion.num_frames, -1)
+    width = sum(len(ch) for ch in motion.skeleton.channels)
+    values = frame_rows(text).reshape(motion.num_frames, width) if motion.num_frames else np.zeros((0, width))
     joint_of = np.array([j for j, ch in enumerate(motion.skeleton.channels) for _ in ch])
     is_rotation = np.array([c in ROTATION_CHANNELS for ch in motion.skeleton.channels for c in ch])
     T, J = motion.num_frames, motion.skeleton.num_joints
