@@ -180,6 +180,21 @@ def _studio(args: argparse.Namespace) -> None:
     run_studio(args.checkpoints, port=args.port, host=args.host, workdir=args.workdir)
 
 
+def _serve(args: argparse.Namespace) -> None:
+    try:
+        from moglow.serve.server import run_serve
+    except ModuleNotFoundError as e:
+        raise ConfigError(f"moglow serve needs the Python package {e.name}: pip install 'moglow[serve]'") from None
+    run_serve(
+        args.checkpoints,
+        port=args.port,
+        host=args.host,
+        threads=args.threads,
+        quantize=args.quantize,
+        max_streams=args.max_streams,
+    )
+
+
 def _study(args: argparse.Namespace) -> None:
     if args.action == "create":
         from moglow.study import create_study
@@ -394,6 +409,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--workdir", default="moglow-studio", help="folder for uploads and generations (nothing is overwritten)"
     )
     p.set_defaults(run=_studio)
+
+    p = sub.add_parser("serve", help="live gestures over a WebSocket for engines and browsers (docs/serve.md)")
+    p.add_argument("checkpoints", nargs="+", help="checkpoints to offer (a client names one by id m0, file or stem)")
+    p.add_argument("--port", type=int, default=8765)
+    p.add_argument("--host", default="127.0.0.1", help="interface to serve on (default 127.0.0.1: this machine only)")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
+    p.add_argument("--quantize", action="store_true", help="int8 dynamic quantisation of the conditioners (CPU)")
+    p.add_argument("--max-streams", type=int, default=16, help="streams at once; more are refused (close code 1013)")
+    p.set_defaults(run=_serve)
 
     p = sub.add_parser("study", help="perceptual rating studies: make stimuli, serve the rating page, analyse (Fig. 3)")
     actions = p.add_subparsers(dest="action", required=True, metavar="ACTION")

@@ -15,13 +15,13 @@ import shutil
 from pathlib import Path
 
 from starlette.applications import Starlette
-from starlette.datastructures import Headers
 from starlette.requests import Request
 from starlette.responses import FileResponse, HTMLResponse, JSONResponse, Response
 from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
 from moglow.errors import ConfigError, MoglowError
+from moglow.localonly import LOCAL_HOSTS, LocalOnly
 from moglow.render import render_files
 from moglow.studio.generate import GenerationRequest
 from moglow.studio.jobs import JobQueue
@@ -33,7 +33,6 @@ from moglow.synthesis.root_path import ROOT_COLUMNS
 log = logging.getLogger("moglow.studio")
 WEB = Path(__file__).parent / "web"
 BUNDLE = WEB / "dist" / "studio.js"
-LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 NOT_BUILT = """<!doctype html><meta charset="utf-8"><title>moglow studio</title>
 <h1>moglow studio: the page is not built</h1>
 <p>The JSON API under <code>/api</code> works. To get the page, install Node.js and npm, then run
@@ -43,30 +42,6 @@ time) and restart <code>moglow studio</code>.</p>"""
 
 def page_built() -> bool:
     return BUNDLE.is_file()
-
-
-class LocalOnly:
-    """ASGI middleware: refuse requests whose Host is not one of `hosts` (DNS rebinding) and
-    requests carrying an Origin other than the studio's own (other sites' pages)."""
-
-    def __init__(self, app, hosts):
-        self.app, self.hosts = app, None if hosts is None else set(hosts)
-
-    async def __call__(self, scope, receive, send):
-        if scope["type"] == "http":
-            headers = Headers(scope=scope)
-            host = headers.get("host", "")
-            name = host.rpartition("]")[0].lstrip("[") if host.startswith("[") else host.partition(":")[0]
-            origin = headers.get("origin")
-            problem = None
-            if self.hosts is not None and name not in self.hosts:
-                problem = f"host {host!r}: this studio answers at {', '.join(sorted(self.hosts))} only"
-            elif origin is not None and origin != f"{scope.get('scheme', 'http')}://{host}":
-                problem = f"origin {origin!r}: the studio's API answers its own page only"
-            if problem:
-                await JSONResponse({"error": problem}, 403)(scope, receive, send)
-                return
-        await self.app(scope, receive, send)
 
 
 def _error(status: int):

@@ -2,27 +2,13 @@
 
 from __future__ import annotations
 
-import socket
 import warnings
 from pathlib import Path
 
-from moglow.errors import ConfigError
-from moglow.studio.app import LOCAL_HOSTS, create_app, page_built
+from moglow.localonly import LOCAL_HOSTS, check_port
+from moglow.studio.app import create_app, page_built
 from moglow.studio.models import ModelCatalog
 from moglow.studio.store import Workdir
-
-
-def _check_port(host: str, port: int) -> None:
-    """ConfigError if the address cannot be bound (in use, or not this machine's)."""
-    family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    with socket.socket(family, socket.SOCK_STREAM) as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn binds: a just-killed server's port is free
-        try:
-            s.bind((host, port))
-        except OSError as e:
-            raise ConfigError(
-                f"`host={host}` `port={port}`: cannot serve there ({e.strerror}); give another `port`, e.g. `port=8001`"
-            ) from None
 
 
 def run_studio(
@@ -38,7 +24,7 @@ def run_studio(
     workdir = Path(workdir)
     checkpoints = list(checkpoints) or sorted(workdir.glob("*.pt"))
     catalog = ModelCatalog(checkpoints, threads=threads)
-    _check_port(host, port)
+    check_port(host, port)
     if host not in LOCAL_HOSTS:
         warnings.warn(
             f"--host {host}: the studio is reachable from other machines on that network, "

@@ -15,7 +15,8 @@ from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
 from moglow.errors import MoglowError
-from moglow.studio.app import LOCAL_HOSTS, LocalOnly, _error, _internal, _json
+from moglow.localonly import LOCAL_HOSTS, LocalOnly
+from moglow.studio.app import _error, _internal, _json
 from moglow.studio.store import NotFound
 from moglow.study.session import StudySessions
 

@@ -5,8 +5,7 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
-from moglow.studio.app import LOCAL_HOSTS
-from moglow.studio.serve import _check_port
+from moglow.localonly import LOCAL_HOSTS, check_port
 from moglow.study.app import create_study_app
 
 
@@ -15,7 +14,7 @@ def run_study_server(study_dir: str | Path, port: int = 8000, host: str = "127.0
     import uvicorn
 
     app = create_study_app(study_dir, hosts=None if host in ("0.0.0.0", "::") else (*LOCAL_HOSTS, host))
-    _check_port(host, port)
+    check_port(host, port)
     if host not in LOCAL_HOSTS:
         warnings.warn(
             f"--host {host}: the rating page is reachable from other machines on that network; "

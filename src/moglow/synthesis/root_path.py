@@ -69,7 +69,12 @@ class RootPath:
 
 def read_root_csv(path: str | Path, fps: float) -> RootPath:
     """The path of a `time,x,z,heading` CSV, sampled at frames t / fps from 0 to its last row."""
-    table = read_table(path, ROOT_COLUMNS, ConfigError)[1]
+    return root_path_of_rows(read_table(path, ROOT_COLUMNS, ConfigError)[1], fps, str(path))
+
+
+def root_path_of_rows(table: np.ndarray, fps: float, path: str) -> RootPath:
+    """The path of `time,x,z,heading` rows (N, 4) (seconds, BVH units, degrees; times
+    increasing) from the source `path`, sampled at frames t / fps from 0 to its last row."""
     too_far = np.abs(table[:, 1:]) > MAX_ROOT_VALUE
     if too_far.any():
         row, column = np.argwhere(too_far)[0]
@@ -87,7 +92,7 @@ def read_root_csv(path: str | Path, fps: float) -> RootPath:
     at = np.arange(int(np.floor(times[-1] * fps + 0.5)) + 1) / fps
     xz = sample_table(times, table[:, 1:3], at)
     heading = sample_table(times, np.unwrap(np.radians(table[:, 3])), at)[:, 0]
-    return RootPath(str(path), fps, xz, heading)
+    return RootPath(path, fps, xz, heading)
 
 
 def read_root_bvh(path: str | Path, pipeline: MotionPipeline) -> RootPath:

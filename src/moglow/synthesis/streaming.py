@@ -29,9 +29,17 @@ from moglow.synthesis.speech_stream import StreamingSpeechFeatures
 
 class StreamingSynthesizer:
     """One streamed performance of a `Request`'s sequences (see `Synthesizer.stream`), its
-    speech moved by `level_shift` (`MoGlow.match_level`)."""
+    speech moved by `level_shift` (`MoGlow.match_level`); keep=False keeps no past frames
+    (a live stream of any length in constant memory; `poses()` and `motions()` then refuse)."""
 
-    def __init__(self, synthesizer, request: Request, sample_rate: int | None = None, level_shift: float = 0.0):
+    def __init__(
+        self,
+        synthesizer,
+        request: Request,
+        sample_rate: int | None = None,
+        level_shift: float = 0.0,
+        keep: bool = True,
+    ):
         self.synthesizer = synthesizer
         self.sample_rate = int(synthesizer.speech_config.sample_rate if sample_rate is None else sample_rate)
         if self.sample_rate < 1:
@@ -46,6 +54,7 @@ class StreamingSynthesizer:
         self.root = synthesizer.root_path(request.root)
         self.rollout = synthesizer.rollout(request, synthesizer.style_plan(request.style), self.root)
         self._poses: list[torch.Tensor] = []
+        self.keep = bool(keep)
         self._received = 0
         self.finished = False
 
@@ -84,7 +93,8 @@ class StreamingSynthesizer:
 
     def _keep(self, poses: torch.Tensor) -> np.ndarray:
         """Record the rollout's new frames (k, N, Dm); return them as (N, k, Dm)."""
-        self._poses.append(poses)
+        if self.keep:
+            self._poses.append(poses)
         return poses.transpose(0, 1).cpu().numpy()
 
     @property
@@ -94,6 +104,8 @@ class StreamingSynthesizer:
 
     def poses(self) -> np.ndarray:
         """All pose frames emitted so far as (N, T, Dm) standardised features."""
+        if not self.keep:
+            raise ConfigError("streaming synthesis: this stream keeps no past frames (keep=False); use push's output")
         if not self._poses:
             return self.rollout.empty().transpose(0, 1).cpu().numpy()
         return torch.cat(self._poses).transpose(0, 1).cpu().numpy()

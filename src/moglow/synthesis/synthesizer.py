@@ -139,8 +139,11 @@ class Synthesizer:
                 f"(one frame at {self.fps:g} fps): give a longer recording"
             )
 
-    def style_plan(self, style: Mapping[str, StyleValue] | None) -> StylePlan:
-        """The checked style request (see `style.py`)."""
+    def style_plan(self, style: Mapping[str, StyleValue] | StylePlan | None) -> StylePlan:
+        """The checked style request (see `style.py`); a StylePlan (e.g. a live one that
+        changes while it streams) is used as it is."""
+        if isinstance(style, StylePlan):
+            return style
         return StylePlan(style, self.style_names, self.percentiles, self.fps)
 
     def root_path(self, root: str | Path | RootPath | None) -> RootPath | None:
@@ -367,12 +370,13 @@ class Synthesizer:
         return write_outputs(out, motions, arrays, settings, formats=formats)
 
     # -- streaming --------------------------------------------------------------------------
-    def stream(self, *, sample_rate: int | None = None, level_shift: float = 0.0, **request):
+    def stream(self, *, sample_rate: int | None = None, level_shift: float = 0.0, keep: bool = True, **request):
         """A `StreamingSynthesizer` fed audio chunks at `sample_rate` Hz (default: the
         checkpoint's); request: the fields of `Request`. The same request gives the same motion
         as `synthesize`, for a model whose dynamics read the speech when given the level_shift
         that `synthesize` applied (`level_shift` of the whole recording; a stream's level is not
-        known before it ends, and 0 leaves it as it is)."""
+        known before it ends, and 0 leaves it as it is). keep=False: the stream keeps no past
+        frames (constant memory; see `StreamingSynthesizer`)."""
         if self.baseline:
             raise ConfigError(
                 f"the checkpoint {self.source} is the {self.checkpoint.kind} baseline, which predicts a "
@@ -380,7 +384,7 @@ class Synthesizer:
             )
         from moglow.synthesis.streaming import StreamingSynthesizer
 
-        return StreamingSynthesizer(self, Request.of(request), sample_rate, level_shift)
+        return StreamingSynthesizer(self, Request.of(request), sample_rate, level_shift, keep)
 
 
 def _torch_device(device: str | torch.device) -> torch.device:
