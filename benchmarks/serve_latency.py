@@ -50,7 +50,11 @@ def checkpoint(path: Path, preset: str, lookahead: int) -> Path:
     config = replace(PRESETS[preset].model_config(pipeline.num_features, speech.num_features, 1), lookahead=lookahead)
     model = MoGlow(config, generator=0).eval()
     model.set_normalisation(np.zeros(speech.num_features), np.ones(speech.num_features), [0.0], [1.0])
-    style = {"names": ["height"], "channels": [{"name": "height", "source": "height"}], "percentiles": {"height": {"5": -1.0, "50": 0.0, "95": 1.0}}}
+    style = {
+        "names": ["height"],
+        "channels": [{"name": "height", "source": "height"}],
+        "percentiles": {"height": {"5": -1.0, "50": 0.0, "95": 1.0}},
+    }
     style["window_seconds"] = 4.0
     save_checkpoint(path, model, pipeline.to_dict(), speech.to_dict(), style, PRESETS[preset].to_dict(), 0)
     return path
@@ -143,7 +147,9 @@ def main() -> None:
     samples, rate = load_wav(TAKE.with_suffix(".wav"))
     samples = samples[int(10 * rate) : int((10 + args.seconds) * rate)]
     pcm = np.clip(np.round(samples * 32768), -32768, 32767).astype("<i2")
-    print(f"{args.preset}, {args.threads} threads, {args.seconds:g} s of speech per stream, {CHUNK_SECONDS * 1000:g} ms chunks\n")
+    print(
+        f"{args.preset}, {args.threads} threads, {args.seconds:g} s of speech per stream, {CHUNK_SECONDS * 1000:g} ms chunks\n"
+    )
     print("| lookahead | weights | streams | model latency (s) | median (s) | p95 (s) | streams keeping real time |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     with tempfile.TemporaryDirectory() as folder:

@@ -50,7 +50,7 @@ def test_each_run_style_gets_todays_model(name):
 
 
 def test_every_preset_is_a_file_named_as_it():
-    assert sorted(PRESETS) == sorted(p.stem for p in FOLDER.glob("*.toml")) == sorted(BEFORE)
+    assert sorted(PRESETS) == sorted(p.stem for p in FOLDER.glob("*.toml")) == sorted({*BEFORE, "cpu-small-live"})
     assert all(config.preset == name for name, config in PRESETS.items())
     assert PRESETS["cpu-small"].style_overrides == {
         "symmetry": {"dynamics_style_interaction": True},

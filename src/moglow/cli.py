@@ -17,7 +17,14 @@ from moglow.errors import ConfigError, MoglowError
 from moglow.folderlock import secondary_rank
 from moglow.training.config import CONFIG_KEYS, MODELS
 
-PRESET_NAMES = ["tiny", "cpu-small", "preferred", "paper", "paper-full-body"]  # moglow.training.presets.PRESETS
+PRESET_NAMES = [
+    "tiny",
+    "cpu-small",
+    "cpu-small-live",
+    "preferred",
+    "paper",
+    "paper-full-body",
+]  # moglow.training.presets.PRESETS
 
 
 def _inspect(args: argparse.Namespace) -> None:
