@@ -17,7 +17,14 @@ from moglow.errors import ConfigError, MoglowError
 from moglow.folderlock import secondary_rank
 from moglow.training.config import CONFIG_KEYS, MODELS
 
-PRESET_NAMES = ["tiny", "cpu-small", "preferred", "paper", "paper-full-body"]  # moglow.training.presets.PRESETS
+PRESET_NAMES = [
+    "tiny",
+    "cpu-small",
+    "cpu-small-live",
+    "preferred",
+    "paper",
+    "paper-full-body",
+]  # moglow.training.presets.PRESETS
 
 
 def _inspect(args: argparse.Namespace) -> None:
@@ -178,6 +185,21 @@ def _studio(args: argparse.Namespace) -> None:
     except ModuleNotFoundError as e:
         raise ConfigError(f"moglow studio needs the Python package {e.name}: pip install 'moglow[studio]'") from None
     run_studio(args.checkpoints, port=args.port, host=args.host, workdir=args.workdir)
+
+
+def _serve(args: argparse.Namespace) -> None:
+    try:
+        from moglow.serve.server import run_serve
+    except ModuleNotFoundError as e:
+        raise ConfigError(f"moglow serve needs the Python package {e.name}: pip install 'moglow[serve]'") from None
+    run_serve(
+        args.checkpoints,
+        port=args.port,
+        host=args.host,
+        threads=args.threads,
+        quantize=args.quantize,
+        max_streams=args.max_streams,
+    )
 
 
 def _study(args: argparse.Namespace) -> None:
@@ -394,6 +416,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--workdir", default="moglow-studio", help="folder for uploads and generations (nothing is overwritten)"
     )
     p.set_defaults(run=_studio)
+
+    p = sub.add_parser("serve", help="live gestures over a WebSocket for engines and browsers (docs/serve.md)")
+    p.add_argument("checkpoints", nargs="+", help="checkpoints to offer (a client names one by id m0, file or stem)")
+    p.add_argument("--port", type=int, default=8765)
+    p.add_argument("--host", default="127.0.0.1", help="interface to serve on (default 127.0.0.1: this machine only)")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
+    p.add_argument("--quantize", action="store_true", help="int8 dynamic quantisation of the conditioners (CPU)")
+    p.add_argument("--max-streams", type=int, default=16, help="streams at once; more are refused (close code 1013)")
+    p.set_defaults(run=_serve)
 
     p = sub.add_parser("study", help="perceptual rating studies: make stimuli, serve the rating page, analyse (Fig. 3)")
     actions = p.add_subparsers(dest="action", required=True, metavar="ACTION")

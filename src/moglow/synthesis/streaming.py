@@ -30,7 +30,8 @@ from moglow.synthesis.speech_stream import StreamingSpeechFeatures
 class StreamingSynthesizer:
     """One streamed performance of a `Request`'s sequences (see `Synthesizer.stream`), its
     speech features relative to `speech_level` (relative-level checkpoints; None: estimated
-    live) or moved by `level_shift` (`MoGlow.match_level`)."""
+    live) or moved by `level_shift` (`MoGlow.match_level`); keep=False keeps no past frames
+    (a live stream of any length in constant memory; `poses()` and `motions()` then refuse)."""
 
     def __init__(
         self,
@@ -39,6 +40,7 @@ class StreamingSynthesizer:
         sample_rate: int | None = None,
         level_shift: float = 0.0,
         speech_level: float | None = None,
+        keep: bool = True,
     ):
         self.synthesizer = synthesizer
         self.sample_rate = int(synthesizer.speech_config.sample_rate if sample_rate is None else sample_rate)
@@ -54,6 +56,7 @@ class StreamingSynthesizer:
         self.root = synthesizer.root_path(request.root)
         self.rollout = synthesizer.rollout(request, synthesizer.style_plan(request.style), self.root)
         self._poses: list[torch.Tensor] = []
+        self.keep = bool(keep)
         self._received = 0
         self.finished = False
 
@@ -92,7 +95,8 @@ class StreamingSynthesizer:
 
     def _keep(self, poses: torch.Tensor) -> np.ndarray:
         """Record the rollout's new frames (k, N, Dm); return them as (N, k, Dm)."""
-        self._poses.append(poses)
+        if self.keep:
+            self._poses.append(poses)
         return poses.transpose(0, 1).cpu().numpy()
 
     @property
@@ -102,6 +106,8 @@ class StreamingSynthesizer:
 
     def poses(self) -> np.ndarray:
         """All pose frames emitted so far as (N, T, Dm) standardised features."""
+        if not self.keep:
+            raise ConfigError("streaming synthesis: this stream keeps no past frames (keep=False); use push's output")
         if not self._poses:
             return self.rollout.empty().transpose(0, 1).cpu().numpy()
         return torch.cat(self._poses).transpose(0, 1).cpu().numpy()

@@ -163,8 +163,11 @@ class Synthesizer:
                 f"(one frame at {self.fps:g} fps): give a longer recording"
             )
 
-    def style_plan(self, style: Mapping[str, StyleValue] | None) -> StylePlan:
-        """The checked style request (see `style.py`)."""
+    def style_plan(self, style: Mapping[str, StyleValue] | StylePlan | None) -> StylePlan:
+        """The checked style request (see `style.py`); a StylePlan (e.g. a live one that
+        changes while it streams) is used as it is."""
+        if isinstance(style, StylePlan):
+            return style
         return StylePlan(style, self.style_names, self.percentiles, self.fps)
 
     def root_path(self, root: str | Path | RootPath | None) -> RootPath | None:
@@ -405,6 +408,7 @@ class Synthesizer:
         sample_rate: int | None = None,
         level_shift: float = 0.0,
         speech_level: float | None = None,
+        keep: bool = True,
         **request,
     ):
         """A `StreamingSynthesizer` fed audio chunks at `sample_rate` Hz (default: the
@@ -412,7 +416,8 @@ class Synthesizer:
         it ends: the same request gives the same motion as `synthesize` when given the
         recording's `speech_level` (relative-level features; not given, it is estimated as the
         audio arrives) or, for absolute levels whose dynamics read the speech, the `level_shift`
-        that `synthesize` applied (0 leaves the level as it is)."""
+        that `synthesize` applied (0 leaves the level as it is). keep=False: the stream keeps
+        no past frames (constant memory; see `StreamingSynthesizer`)."""
         if self.baseline:
             raise ConfigError(
                 f"the checkpoint {self.source} is the {self.checkpoint.kind} baseline, which predicts a "
@@ -420,7 +425,7 @@ class Synthesizer:
             )
         from moglow.synthesis.streaming import StreamingSynthesizer
 
-        return StreamingSynthesizer(self, Request.of(request), sample_rate, level_shift, speech_level)
+        return StreamingSynthesizer(self, Request.of(request), sample_rate, level_shift, speech_level, keep)
 
 
 def _torch_device(device: str | torch.device) -> torch.device:
