@@ -17,11 +17,12 @@ from moglow.studio.store import Workdir
 BASE = "http://127.0.0.1:8000"
 
 
-def saved_checkpoint(path, kind: str = "upper", root_control: bool = False):
+def saved_checkpoint(path, kind: str = "upper", root_control: bool = False, **tiny):
     """A tiny checkpoint with a 'height' style channel, saved at `path`: upper body, or full
-    body ('full') following a given root path (root_control)."""
+    body ('full') following a given root path (root_control); tiny: more `tiny_checkpoint`
+    options (speech_dynamics, speech)."""
     torch.set_num_threads(1)
-    c = tiny_checkpoint(kind, root_control=root_control)
+    c = tiny_checkpoint(kind, root_control=root_control, **tiny)
     return save_checkpoint(
         path, c.model, c.pipeline.to_dict(), c.speech_config.to_dict(), c.style, c.train_config, c.step
     )

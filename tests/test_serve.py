@@ -15,6 +15,8 @@ from starlette.testclient import TestClient
 from studio_app import saved_checkpoint
 from synthesis_checkpoints import speech_clip
 
+from moglow.audio import SpeechFeatureConfig
+from moglow.audio.features import DEFAULT_LEVEL_RANGE
 from moglow.serve.app import Limits
 from moglow.serve.frames import decode_binary
 from moglow.serve.models import LiveModels
@@ -110,6 +112,29 @@ def test_upper_body_frames_equal_synthesize(models, paths, tmp_path):
     assert skeleton["frame_bytes"] == 16 + 16 * offline.skeleton.num_joints == len(messages[1])
     assert end == {"type": "end", "frames": offline.num_frames} and (code, reason) == (1000, "end of stream")
     assert_same_motion(messages[1:-1], offline)
+
+
+def test_a_relative_level_model_given_the_speech_level_equals_synthesize(tmp_path):
+    """A model whose drive reads the speech relative to its level (what `moglow prepare` makes):
+    given the recording's speech_level the frames equal offline synthesis; estimating it live
+    they differ."""
+    speech = SpeechFeatureConfig(level_range=DEFAULT_LEVEL_RANGE)
+    path = saved_checkpoint(tmp_path / "relative.pt", speech_dynamics=True, speech=speech)
+    pcm, rate, wav = speech_wav(tmp_path)
+    synth = Synthesizer(path)
+    (offline,) = synth.synthesize(wav, seed=3)
+    level = synth.speech_level(wav)
+    received = []
+    with client(LiveModels([path], threads=1)) as c:
+        for given in (level, None):
+            with c.websocket_connect(URL) as ws:
+                ws.send_json({"type": "open", "sample_rate": rate, "seed": 3, "speech_level": given})
+                send_chunks(ws, pcm.tobytes(), step=2)
+                ws.send_json({"type": "end"})
+                received.append(until_close(ws)[0])
+    assert_same_motion(received[0][1:-1], offline)
+    live = frames_of(received[1][1:-1], offline.skeleton.num_joints)[2]
+    assert np.abs(live - offline.rotations).max() > 1e-3
 
 
 def test_fbc_frames_equal_synthesize_as_json(models, paths, tmp_path):

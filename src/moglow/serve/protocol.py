@@ -58,8 +58,9 @@ class OpenRequest:
     of the audio, Hz; encoding: 'int16' or 'float32' little-endian mono PCM; frames: 'binary' or
     'json'; seed, temperature: as `moglow synthesize`; style: {channel: value | "85%" | points
     (N, 2) of (seconds, value)}; root: points (N, 4) of (seconds, x, z, heading degrees), FB-C
-    models only. A later `speech_level` (the recording's speaking level) becomes one more field
-    here and one more entry of `stream_options`."""
+    models only; speech_level: the speaking level (log-mel nats, `moglow inspect` of a recording
+    from the same microphone) that relative-level models take the speech against (None: the
+    stream estimates it as the audio arrives)."""
 
     checkpoint: str | None = None
     sample_rate: int | None = None
@@ -69,11 +70,17 @@ class OpenRequest:
     temperature: float = 1.0
     style: dict = field(default_factory=dict)
     root: np.ndarray | None = None
+    speech_level: float | None = None
 
     def stream_options(self) -> dict:
         """The keyword arguments of `Synthesizer.stream` this request sets (style and root are
         resolved by the stream itself)."""
-        return {"sample_rate": self.sample_rate, "seed": self.seed, "temperature": self.temperature}
+        return {
+            "sample_rate": self.sample_rate,
+            "seed": self.seed,
+            "temperature": self.temperature,
+            "speech_level": self.speech_level,
+        }
 
 
 def parse_json(text: str) -> dict:
@@ -161,6 +168,8 @@ def parse_open(message: dict) -> OpenRequest:
         fields["style"] = parse_style(message["style"], curves=True)
     if message.get("root") is not None:
         fields["root"] = parse_points(message["root"], ("time", "x", "z", "heading"), "root")
+    if message.get("speech_level") is not None:
+        fields["speech_level"] = _number(message["speech_level"], "speech_level")
     return OpenRequest(**fields)
 
 
