@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 from starlette.testclient import TestClient
 
+from moglow.errors import ConfigError
 from moglow.formats.atomic import write_json
 from moglow.study.answers import ANSWERS, Answers
 from moglow.study.app import create_study_app
@@ -26,9 +27,13 @@ BASE = "http://127.0.0.1:8000"
 
 
 def fake_study(folder: Path, stimuli: int = 6, training: int = 1) -> Path:
-    """A study folder with `stimuli` tiny files as videos (the API does not decode them)."""
+    """A study folder with `stimuli` rated and `training` practice stimuli, tiny files as videos
+    (the API does not decode them)."""
     (folder / "stimuli").mkdir(parents=True)
-    items = []
+    items, practice = [], []
+    for k in range(training):
+        (folder / "stimuli" / f"p{k:02d}.mp4").write_bytes(b"practice %d" % k)
+        practice.append({"id": f"p{k:02d}", "condition": "GT", "segment": "s09", "video": f"stimuli/p{k:02d}.mp4"})
     for k in range(stimuli):
         (folder / "stimuli" / f"v{k:03d}.mp4").write_bytes(b"not really a video %d" % k)
         items.append(
@@ -48,7 +53,8 @@ def fake_study(folder: Path, stimuli: int = 6, training: int = 1) -> Path:
             "conditions": ["GT", "BL"],
             "bottom_line_conditions": ["BL"],
             "stimuli": items,
-            "training": [f"v{k:03d}" for k in range(1, 1 + training)],
+            "practice": practice,
+            "training": [p["id"] for p in practice],
             "seed": 0,
         },
     )
@@ -67,24 +73,78 @@ def test_sessions_orders_and_storage(tmp_path):
     assert c.get("/api/study").json() == {"question": question("human-likeness"), "training": 1, "stimuli": 6}
     first = c.post("/api/raters").json()
     assert first["total"] == 7 and first["done"] == 0
-    assert first["next"] == {"phase": "training", "stimulus": "v001", "video": "stimuli/v001.mp4", "position": 0}
-    assert c.get("/" + first["next"]["video"]).content == b"not really a video 1"
+    assert first["rated"] == 6 and first["training"] == 1
+    assert first["next"] == {
+        "phase": "training",
+        "stimulus": "p00",
+        "video": "stimuli/p00.mp4",
+        "position": 0,
+        "number": 1,
+    }
+    assert c.get("/" + first["next"]["video"]).content == b"practice 0"
     orders = []
     for _ in range(3):
         state = c.post("/api/raters").json()
-        seen = []
+        seen, numbers = [], []
         while state["next"]:
             seen.append(state["next"]["stimulus"])
+            numbers.append(state["next"]["number"])
             state = c.post(
                 f"/api/raters/{state['rater']}/ratings",
                 json={"stimulus": state["next"]["stimulus"], "phase": state["next"]["phase"], "score": 4},
             ).json()
-        assert state["done"] == 7 and seen[0] == "v001" and sorted(seen[1:]) == [f"v{k:03d}" for k in range(6)]
+        assert state["done"] == 7 and seen[0] == "p00" and sorted(seen[1:]) == [f"v{k:03d}" for k in range(6)]
+        assert numbers == [1, 1, 2, 3, 4, 5, 6]  # "Practice video 1 of 1", then "Video 1 of 6" ... "6 of 6"
         orders.append(seen[1:])
     assert len({tuple(o) for o in orders}) == 3  # a different balanced order per rater
     assert [o[0] for o in orders] == list(dict.fromkeys(o[0] for o in orders))  # each starts elsewhere
     answers = Answers(folder / ANSWERS)
     assert len(answers.ratings("main")) == 18 and len(answers.ratings("training")) == 3
+
+
+def test_practice_is_never_rated(tmp_path):
+    """A manifest whose practice video is also a rated stimulus (as format 1 made them: a rater
+    saw v004 at positions 1 and 3), or names none of the practice stimuli, is refused; a format-1
+    study is not served (its analysis still runs)."""
+    folder = fake_study(tmp_path / "study")
+    manifest = json.loads((folder / MANIFEST).read_text())
+    for training, practice in (
+        (["v004"], manifest["practice"]),
+        (["p00"], manifest["practice"] + [{"id": "v004", "video": "stimuli/v004.mp4"}]),
+        (["p07"], manifest["practice"]),
+    ):
+        write_json(folder / MANIFEST, {**manifest, "training": training, "practice": practice})
+        with pytest.raises(ConfigError, match="is not one of the practice stimuli or is also rated"):
+            create_study_app(folder)
+    write_json(folder / MANIFEST, {**manifest, "format_version": 1, "practice": [], "training": ["v004"]})
+    with pytest.raises(ConfigError, match="format 1 showed practice videos that were also rated"):
+        create_study_app(folder)
+
+
+def test_a_tampered_manifest_is_a_clear_error(tmp_path, capsys):
+    from moglow.cli import main
+
+    folder = fake_study(tmp_path / "study")
+    (folder / MANIFEST).write_text("[" * 100000 + "]" * 100000)
+    assert main(["study", "serve", str(folder), "--port", "1"]) == 2
+    err = capsys.readouterr().err
+    assert str(folder / MANIFEST) in err and "nested 100000 levels deep" in err and "Traceback" not in err
+    with open(folder / MANIFEST, "wb") as f:  # sparse: 300 MiB on disk in no time, never read
+        f.truncate(300 * 2**20)
+    assert main(["study", "analyse", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert str(folder / MANIFEST) in err and "300.0 MiB, more than" in err
+    write_json(
+        folder / MANIFEST,
+        {
+            **json.loads("{}"),
+            "format_version": 2,
+            "stimuli": [{"id": "v0", "video": "../../etc/passwd"}],
+            "question": {},
+        },
+    )
+    assert main(["study", "analyse", str(folder)]) == 2
+    assert "not a path inside the study folder" in capsys.readouterr().err
 
 
 def test_refusals_and_guard(tmp_path):

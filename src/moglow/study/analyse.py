@@ -166,10 +166,10 @@ def _markdown(result: dict, manifest: dict) -> str:
         "",
         f'Question: "{q["text"]}" (1 = {q["low"]}, 5 = {q["high"]}).',
         "",
-        f"{_count(result['raters'], 'rater')}, {result['judgements']} judgements; "
+        f"{_count(result['raters'], 'rater')}, {_count(result['judgements'], 'judgement')}; "
         f"{_count(len(result['excluded_raters']), 'rater')} excluded (scored a bottom-line stimulus above {result['threshold']}), removing "
-        f"{fmt(100 * (result['excluded_fraction'] or 0))} % of the judgements. {result['raters_complete']} raters "
-        f"rated every stimulus; kept ratings per stimulus: {fmt(per['min'])} to {fmt(per['max'])}, median "
+        f"{fmt(100 * (result['excluded_fraction'] or 0))} % of the judgements. "
+        f"{_count(result['raters_complete'], 'rater')} rated every stimulus; kept ratings per stimulus: {fmt(per['min'])} to {fmt(per['max'])}, median "
         f"{fmt(per['median'])} (the paper had 20).",
         "",
         "## Conditions",

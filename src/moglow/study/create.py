@@ -12,13 +12,15 @@ at the distance that frames the widest take). Extra conditions:
   `frozen` (the first system's pose at the segment's start held still; condition BL-frozen)
   or `jittered` (the first system's take with fresh random joint rotations every frame,
   JITTER_RADIANS; BL-jittered), each on `bottom_line_count` segments.
+Practice videos (`training`) are stimuli of their own, never rated ones: the systems' takes of
+practice segments held out of the rated segments (those left over by `max_segments` first),
+ceil(training / systems) segments, one video per (segment, system).
 Rendering resumes: the stimuli are made in STUDY_DIR.partial/ (each video written atomically,
 kept across runs of the same command), which becomes STUDY_DIR when complete.
 """
 
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 
@@ -29,6 +31,7 @@ from tqdm import tqdm
 from moglow.audio import load_wav
 from moglow.errors import ConfigError
 from moglow.formats.atomic import write_json
+from moglow.formats.jsonfile import read_json, read_json_object
 from moglow.formats.layout import SYNTHESIS_SETTINGS
 from moglow.motion.bvh import read_bvh
 from moglow.motion.rotations import expmap_to_quat, quat_multiply
@@ -49,7 +52,14 @@ def speech_keyed_takes(takes_dir: Path) -> dict[str, Path]:
     takes: dict[str, Path] = {}
     for bvh in sorted(takes_dir.rglob("*.bvh")):
         settings = bvh.parent / SYNTHESIS_SETTINGS
-        key = Path(json.loads(settings.read_text())["speech"]).stem if settings.is_file() else bvh.stem
+        key = bvh.stem
+        if settings.is_file():
+            speech = read_json_object(
+                settings, "give `moglow synthesize` output folders or BVH takes named like the WAVs", ConfigError
+            ).get("speech")
+            if not isinstance(speech, str):
+                raise ConfigError(f"{settings}: no `speech` naming the WAV these samples were made for")
+            key = Path(speech).stem
         takes.setdefault(key, bvh)
     return takes
 
@@ -82,6 +92,24 @@ def _segments(wavs: dict[str, Path], motions: dict[str, dict[str, Motion]], clip
                 }
             )
     return segments
+
+
+def _hold_out_practice(
+    segments: list[dict], max_segments: int | None, count: int, rng: np.random.Generator
+) -> tuple[list[dict], list[dict]]:
+    """(rated segments, practice segments): at most `max_segments` rated (drawn with `rng`),
+    `count` practice segments outside them, from those left over first, then taken out of the
+    rated ones (the practice segments are never rated)."""
+    rated = list(range(len(segments)))
+    if max_segments is not None and max_segments < len(segments):
+        rated = sorted(int(i) for i in rng.choice(len(segments), max_segments, replace=False))
+    spare = [i for i in range(len(segments)) if i not in rated]
+    practice = sorted(int(i) for i in rng.choice(spare, min(count, len(spare)), replace=False)) if count else []
+    if len(practice) < count:
+        taken = rng.choice(rated, min(count - len(practice), len(rated)), replace=False)
+        practice = sorted(practice + [int(i) for i in taken])
+        rated = [i for i in rated if i not in practice]
+    return [segments[i] for i in rated], [segments[i] for i in practice]
 
 
 def _cut(motion: Motion, segment: dict) -> Motion:
@@ -137,7 +165,8 @@ def create_study(
 ) -> Path:
     """Make the study in `study_dir` (new or empty); returns its study.json. systems: {name:
     takes folder}; speech_dir: the WAVs the takes were made for; max_segments: at most this
-    many segments (chosen with `seed`); training: stimuli shown first as practice (not analysed)."""
+    many segments (chosen with `seed`); training: practice videos shown first (stimuli of their
+    own, from segments held out of the rated ones; not analysed)."""
     study_dir, speech_dir = check_output_dir(study_dir), Path(speech_dir)
     wording = question(question_name)
     if not systems:
@@ -172,8 +201,14 @@ def create_study(
     if not segments:
         raise ConfigError(f"`clip_seconds={clip_seconds:g}`: longer than the shared takes; give a shorter clip length")
     rng = np.random.default_rng(seed)
-    if max_segments is not None and max_segments < len(segments):
-        segments = [segments[i] for i in sorted(rng.choice(len(segments), max_segments, replace=False))]
+    rated, practice_segments = _hold_out_practice(segments, max_segments, -(-training // len(systems)), rng)
+    if len(rated) < 1 + (mismatched is not None):
+        raise ConfigError(
+            f"`training={training}`: the practice videos need {len(practice_segments)} segment(s) of their own, "
+            f"leaving {len(rated)} of the {len(segments)} to rate{' (MM needs two)' if mismatched else ''}; "
+            "give fewer practice videos, a shorter `clip_seconds` or more speech"
+        )
+    segments = rated
     if mismatched is not None and len(segments) < 2:
         raise ConfigError("`mismatched`: needs at least two segments to swap their speech; give more or longer speech")
     request = {
@@ -185,12 +220,15 @@ def create_study(
         "mismatched": mismatched,
         "clip_seconds": clip_seconds,
         "segments": segments,
+        "practice_segments": practice_segments,
         "training": training,
         "seed": seed,
         "size": list(size),
     }
     staging = study_dir.with_name(f"{study_dir.name}.partial")
-    if (staging / "request.json").is_file() and json.loads((staging / "request.json").read_text()) != request:
+    if (staging / "request.json").is_file() and read_json(
+        staging / "request.json", ConfigError, f"remove {staging} and run the command again"
+    ) != request:
         raise ConfigError(
             f"{staging}: holds an unfinished study made with other options; remove it or repeat that command"
         )
@@ -199,11 +237,12 @@ def create_study(
     write_json(staging / "request.json", request)
 
     plan = []  # (condition, segment, motion, speech segment, bottom line, note)
-    for seg in segments:
+    for seg in segments + practice_segments:
         wav = staging / "speech" / f"{seg['id']}.wav"
         if not wav.is_file():
             samples, rate = load_wav(wavs[Path(seg["speech"]).stem])
             sf.write(wav, samples[round(seg["start_seconds"] * rate) : round(seg["end_seconds"] * rate)], rate)
+    for seg in segments:
         for name in systems:
             plan.append((name, seg, _cut(motions[name][Path(seg["speech"]).stem], seg), seg, False, "takes"))
     if mismatched is not None:
@@ -240,8 +279,17 @@ def create_study(
         plan += [(condition, seg, source[seg["id"]], seg, True, note) for seg in picked]
 
     ids = [f"v{k:03d}" for k in rng.permutation(len(plan))]
+    names = list(systems)
+    practice_plan = [  # one video per (practice segment, system), shown in a shuffled order
+        (names[k % len(names)], seg, _cut(motions[names[k % len(names)]][Path(seg["speech"]).stem], seg), seg, False)
+        for k, seg in ((k, practice_segments[k // len(names)]) for k in range(training))
+    ]
+    practice_ids = [f"p{k:02d}" for k in range(len(practice_plan))]
+    training_order = [practice_ids[k] for k in rng.permutation(len(practice_plan))]
+    plan += [(c, seg, m, sp, b, "practice only: not rated, not analysed") for c, seg, m, sp, b in practice_plan]
+    ids += practice_ids
     distance = framing_distance([p[2] for p in plan], size=size)  # one camera distance: every figure at one scale
-    stimuli = []
+    stimuli, practice = [], []
     for sid, (condition, seg, motion, speech, bottom_line, note) in tqdm(
         list(zip(ids, plan)), desc="study stimuli", disable=None
     ):
@@ -255,7 +303,7 @@ def create_study(
                 progress=False,
                 min_distance=distance,
             )
-        stimuli.append(
+        (practice if sid in practice_ids else stimuli).append(
             {
                 "id": sid,
                 "condition": condition,
@@ -267,7 +315,6 @@ def create_study(
             }
         )
     stimuli.sort(key=lambda s: s["id"])
-    regular = [s["id"] for s in stimuli if not s["bottom_line"]]
     conditions = (
         list(systems) + (["MM"] if mismatched else []) + sorted({s["condition"] for s in stimuli if s["bottom_line"]})
     )
@@ -278,7 +325,9 @@ def create_study(
         "bottom_line_conditions": sorted({s["condition"] for s in stimuli if s["bottom_line"]}),
         "segments": segments,
         "stimuli": stimuli,
-        "training": [regular[i] for i in sorted(rng.choice(len(regular), min(training, len(regular)), replace=False))],
+        "practice_segments": practice_segments,
+        "practice": practice,
+        "training": training_order,
         "clip_seconds": clip_seconds,
         "seed": seed,
         "systems": request["systems"],

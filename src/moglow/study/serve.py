@@ -22,9 +22,10 @@ def run_study_server(study_dir: str | Path, port: int = 8000, host: str = "127.0
             "anyone with the address can rate"
         )
     shown = f"[{host}]" if ":" in host else host
-    stimuli = len(app.state.sessions.stimuli)
+    rated, practice = len(app.state.sessions.stimuli), len(app.state.sessions.manifest["training"])
+    counts = f"{rated} rated stimul{'i' if rated != 1 else 'us'}, {practice} practice video{'s' * (practice != 1)}"
     print(
-        f"moglow study: send raters to http://{shown}:{port}/  ({stimuli} stimuli; answers in "
+        f"moglow study: send raters to http://{shown}:{port}/  ({counts}; answers in "
         f"{Path(study_dir) / 'answers.sqlite'}; Ctrl+C stops)"
     )
     uvicorn.run(app, host=host, port=port, log_level="warning")

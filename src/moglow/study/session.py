@@ -1,5 +1,5 @@
-"""A rater's session: the training examples, then every stimulus in the rater's balanced
-order; where the rater stands is read back from the answers, so a closed tab or a restarted
+"""A rater's session: the practice videos (stimuli of their own), then every rated stimulus in
+the rater's balanced order; where the rater stands is read back from the answers, so a closed tab or a restarted
 server resumes at the first stimulus not yet rated."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from pathlib import Path
 from moglow.errors import ConfigError
 from moglow.studio.store import NotFound
 from moglow.study.answers import ANSWERS, Answers
-from moglow.study.manifest import load_manifest
+from moglow.study.manifest import FORMAT_VERSION, MANIFEST, load_manifest
 from moglow.study.order import rater_order
 
 
@@ -18,8 +18,22 @@ class StudySessions:
 
     def __init__(self, study_dir: str | Path):
         self.dir = Path(study_dir)
-        self.manifest = load_manifest(self.dir)
-        self.stimuli = {s["id"]: s for s in self.manifest["stimuli"]}
+        self.manifest = load_manifest(self.dir, versions=(FORMAT_VERSION,))
+        self.stimuli = {s["id"]: s for s in self.manifest["stimuli"]}  # the rated ones
+        self.practice = {s["id"]: s for s in self.manifest.get("practice", [])}
+        self.manifest.setdefault("training", [])
+        silent = [s["id"] for s in [*self.stimuli.values(), *self.practice.values()] if not s.get("video")]
+        if silent:
+            raise ConfigError(
+                f"{self.dir / MANIFEST}: stimulus {silent[0][:20]!r} names no `video`; make the study again"
+            )
+        shown = [t for t in self.manifest["training"] if t not in self.practice or t in self.stimuli]
+        shown += [t for t in self.practice if t in self.stimuli]
+        if shown:
+            raise ConfigError(
+                f"{self.dir / MANIFEST}: practice video {str(shown[0])[:20]!r} is not one of the practice stimuli "
+                "or is also rated; make the study again with `moglow study create`"
+            )
         self.answers = Answers(self.dir / ANSWERS)
 
     def plan(self, rater: str) -> list[tuple[str, str]]:
@@ -31,7 +45,10 @@ class StudySessions:
         return [("training", s) for s in self.manifest["training"]] + [("main", s) for s in main]
 
     def state(self, rater: str) -> dict:
-        """{'rater', 'question', 'total', 'done', 'training', 'next': {'phase', 'stimulus', 'video'} or None}."""
+        """{'rater', 'question', 'total', 'done', 'training', 'rated', 'next': {'phase', 'stimulus',
+        'video', 'position', 'number'} or None}: total and done count practice and rated videos;
+        training is the number of practice videos, rated the number of rated ones; number is the
+        next video's place among its phase's (1 = the first practice or the first rated video)."""
         plan = self.plan(rater)
         rated = self.answers.rated(rater)
         todo = [item for item in plan if item not in rated]
@@ -43,6 +60,7 @@ class StudySessions:
                 "stimulus": stimulus,
                 "video": f"stimuli/{stimulus}.mp4",
                 "position": plan.index(todo[0]),
+                "number": plan.index(todo[0]) + 1 - (len(self.manifest["training"]) if phase == "main" else 0),
             }
         return {
             "rater": rater,
@@ -50,6 +68,7 @@ class StudySessions:
             "total": len(plan),
             "done": len(plan) - len(todo),
             "training": len(self.manifest["training"]),
+            "rated": len(self.stimuli),
             "next": nxt,
         }
 
@@ -70,6 +89,7 @@ class StudySessions:
         return self.state(rater)
 
     def video(self, stimulus: str) -> Path:
-        if stimulus not in self.stimuli:
+        item = self.stimuli.get(stimulus) or self.practice.get(stimulus)
+        if item is None:
             raise NotFound(f"stimulus {stimulus[:20]!r}: no such stimulus in this study")
-        return self.dir / self.stimuli[stimulus]["video"]
+        return self.dir / item["video"]

@@ -1,7 +1,8 @@
 // The rating page: a rater id (kept in the address and in localStorage, so closing the tab
-// resumes), the instructions, then one video at a time, rated 1-5 once it has played to the end.
+// resumes), the instructions, then the practice videos (stimuli of their own, not scored) and
+// the rated videos, one at a time, each rated 1-5 once it has played to the end (and replayable).
 const $ = (id) => document.getElementById(id);
-const study = { state: null, ended: false };
+const study = { state: null, ended: false, plays: 0 };  // plays: times the current video ended
 window.study = study;
 
 async function api(path, body) {
@@ -22,22 +23,26 @@ function remember(rater) {
 function show(state) {
   study.state = state;
   study.ended = false;
+  study.plays = 0;
   const q = state.question;
   $("intro").hidden = true;
   $("finished").hidden = state.next !== null;
   $("rating").hidden = state.next === null;
   $("rater-id").textContent = state.rater;
   if (state.next === null) return;
-  $("progress").textContent = `Video ${state.done + 1} of ${state.total}`;
-  $("bar").max = state.total;
-  $("bar").value = state.done;
-  $("phase").textContent = state.next.phase === "training" ? "Practice video (not scored)" : "";
+  const practice = state.next.phase === "training";
+  const count = practice ? state.training : state.rated;  // "Video k of n" counts the rated videos only
+  $("progress").textContent = `${practice ? "Practice video" : "Video"} ${state.next.number} of ${count}`;
+  $("bar").max = count;
+  $("bar").value = state.next.number - 1;
+  $("phase").textContent = practice ? "Practice, not scored: to get used to the range of motion you will see." : "";
   $("question").textContent = q.text;
   $("low").textContent = `1: ${q.low}`;
   $("high").textContent = `5: ${q.high}`;
   $("video").src = state.next.video;
   $("video").load();
   $("play").disabled = false;
+  $("play").textContent = "Play";
   $("hint").textContent = "Play the video to the end, then rate it.";
   for (const b of $("scale").children) b.disabled = true;
 }
@@ -71,10 +76,17 @@ async function init() {
     b.addEventListener("click", () => rate(s));
     $("scale").append(b);
   }
-  $("play").addEventListener("click", () => { $("play").disabled = true; $("video").play(); });
+  $("play").addEventListener("click", () => {
+    $("play").disabled = true;
+    if ($("video").ended) $("video").currentTime = 0;
+    $("video").play();
+  });
   $("video").addEventListener("ended", () => {
     study.ended = true;
-    $("hint").textContent = "Now rate the video.";
+    study.plays += 1;
+    $("play").disabled = false;
+    $("play").textContent = "Play again";
+    $("hint").textContent = "Now rate the video (or play it again).";
     for (const b of $("scale").children) b.disabled = false;
   });
   $("video").addEventListener("error", () => {
@@ -94,7 +106,8 @@ async function init() {
   try {
     const info = await api("api/study");
     $("intro-question").textContent = info.question.text;
-    $("intro-training").textContent = info.training;
+    $("intro-training").textContent = info.training === 0 ? "" : `The first ${info.training === 1 ? "video is" :
+      `${info.training} videos are`} practice, to get used to the range of motion you will see (not scored).`;
   } catch (e) {
     $("error").textContent = e.message;
   }
