@@ -31,19 +31,27 @@ def make(tmp_path, **kwargs):
 def test_create_study(tmp_path):
     path, systems, speech = make(tmp_path)
     manifest = load_manifest(path.parent)
-    assert [s["id"] for s in manifest["segments"]] == ["s00", "s01", "s02", "s03"]  # 2 WAVs x 2 clips of 1.5 s
+    # 2 WAVs x 2 clips of 1.5 s; one held out for the 2 practice videos (GT's and OTHER's take of it)
+    rated = [s["id"] for s in manifest["segments"]]
+    (held,) = [s["id"] for s in manifest["practice_segments"]]
+    assert sorted(rated + [held]) == ["s00", "s01", "s02", "s03"]
     assert manifest["conditions"] == ["GT", "OTHER", "MM", "BL-OTHER", "BL-frozen"]
     by = {}
     for s in manifest["stimuli"]:
         by.setdefault(s["condition"], []).append(s)
         assert (path.parent / s["video"]).stat().st_size > 0
+        assert held not in (s["segment"], s["speech_segment"])  # no rated video shows or plays the practice's
     for name in ("GT", "OTHER", "MM"):
-        assert sorted(s["segment"] for s in by[name]) == ["s00", "s01", "s02", "s03"]  # same segments
+        assert sorted(s["segment"] for s in by[name]) == rated  # same segments
     assert all(s["speech_segment"] != s["segment"] for s in by["MM"])
     assert all(s["speech_segment"] == s["segment"] for s in by["GT"] + by["OTHER"])
     assert len(by["BL-OTHER"]) == len(by["BL-frozen"]) == 1 and all(s["bottom_line"] for s in by["BL-frozen"])
-    assert len(manifest["training"]) == 2
-    assert all(not next(s for s in manifest["stimuli"] if s["id"] == t)["bottom_line"] for t in manifest["training"])
+    practice = {p["id"]: p for p in manifest["practice"]}
+    assert sorted(manifest["training"]) == sorted(practice) and len(practice) == 2
+    assert not set(practice) & {s["id"] for s in manifest["stimuli"]}  # never among the rated stimuli
+    assert sorted(p["condition"] for p in practice.values()) == ["GT", "OTHER"]
+    assert all(p["segment"] == held and (path.parent / p["video"]).stat().st_size > 0 for p in practice.values())
+    assert (path.parent / "speech" / f"{held}.wav").is_file()
     assert manifest["question"]["text"] == "How human-like does the gesture motion appear?"
     video = path.parent / by["GT"][0]["video"]
     facts = probe(video)
@@ -79,7 +87,11 @@ def test_create_resumes_and_refuses_other_options(tmp_path, monkeypatch):
     monkeypatch.setattr(module, "render_video", real)
     create_study(tmp_path / "study", systems, speech, **kwargs)
     after = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "study" / "stimuli").glob("*.mp4")}
-    assert len(after) == 4 and all(after[n] == t for n, t in made.items())  # kept, not rendered again
+    # 2 rated segments x 2 systems and 2 practice videos of a segment left over by max_segments
+    assert len(after) == 6 and all(after[n] == t for n, t in made.items())  # kept, not rendered again
+    manifest = load_manifest(tmp_path / "study")
+    assert len(manifest["segments"]) == 2 and len(manifest["practice_segments"]) == 1
+    assert manifest["practice_segments"][0] not in manifest["segments"]
 
 
 def test_every_stimulus_at_one_scale(tmp_path, monkeypatch):
@@ -102,7 +114,7 @@ def test_every_stimulus_at_one_scale(tmp_path, monkeypatch):
     )
     motions = [m for m, _ in seen]
     frozen = [m for m in motions if np.ptp(m.rotations, axis=0).max() == 0]
-    assert len(frozen) == 1 and len(motions) == 10  # 4 segments x 2 systems, one frozen, one jittered
+    assert len(frozen) == 1 and len(motions) == 10  # 3 rated segments x 2 systems, 2 practice, frozen, jittered
     jerk = [np.abs(np.diff(m.rotations, 3, axis=0)).mean() for m in motions]
     assert sorted(jerk)[-1] > 5 * sorted(jerk)[-2]  # the jittered take shakes, no other does
     distances = {d for _, d in seen}
@@ -131,6 +143,8 @@ def test_create_errors(tmp_path, capsys):
     assert "no such checkpoint" in capsys.readouterr().err
     assert main(args + ["--training", "-1"]) == 2
     assert "0 or more practice videos" in capsys.readouterr().err
+    assert main(args + ["--training", "7", "--clip-seconds", "1.5"]) == 2  # 4 segments, all needed for practice
+    assert "practice videos need 4 segment(s) of their own, leaving 0 of the 4 to rate" in capsys.readouterr().err
     assert (
         main(["study", "create", str(tmp_path / "s"), "--speech", str(speech), "--systems", f"MM={systems['GT']}"]) == 2
     )
@@ -142,3 +156,19 @@ def test_create_errors(tmp_path, capsys):
     )
     assert "none of its WAVs has a take" in capsys.readouterr().err
     assert not (tmp_path / "s").exists() or not any((tmp_path / "s").iterdir())
+
+
+def test_a_tampered_settings_file_is_a_clear_error(tmp_path, capsys):
+    """A synthesis folder's settings.json nested 100000 deep, or oversized, is refused naming
+    the file (exit 2), not a RecursionError or an unbounded read."""
+    systems, speech, _ = study_inputs(tmp_path / "in")
+    settings = systems["OTHER"] / "settings.json"
+    args = ["study", "create", str(tmp_path / "s"), "--speech", str(speech), "--systems", f"GT={systems['GT']}"]
+    settings.write_text('{"speech": ' + "[" * 100000 + "]" * 100000 + "}")
+    assert main(args + [f"OTHER={systems['OTHER']}"]) == 2
+    err = capsys.readouterr().err
+    assert str(settings) in err and "nested 100001 levels deep" in err and "Traceback" not in err
+    with open(settings, "wb") as f:
+        f.truncate(300 * 2**20)  # sparse: never read
+    assert main(args + [f"OTHER={systems['OTHER']}"]) == 2
+    assert str(settings) in (err := capsys.readouterr().err) and "more than the 256 MiB" in err
