@@ -1,6 +1,7 @@
 """moglow study end to end in a real headless browser (Debian's chromium driven by Selenium):
 a study made from tiny takes, rated by two simulated raters through the page (one scores the
-bottom line 5 and is excluded), one closing the tab half-way and resuming; then analysed.
+bottom line 5 and is excluded), one closing the tab half-way and resuming, a video replayed;
+then analysed. And the layout: at 1000x900 the rating scale and its anchors are on screen.
 
 Needs chromium and chromedriver (.ci/run installs them); skipped without them.
 MOGLOW_STUDY_SCREENSHOT=PATH saves a screenshot of the page, a video played and ready to rate
@@ -72,7 +73,13 @@ def rate_one(driver, score_of):
     driver.find_element("id", "play").click()
     until(driver, "window.study.ended")
     assert driver.execute_script("return document.getElementById('video').ended")
+    play = driver.find_element("id", "play")
+    assert play.is_enabled() and play.text == "Play again" and all(b.is_enabled() for b in buttons)
     done = state["done"]
+    if done == 2:  # replay once played: the video plays to its end again, the scale stays open
+        play.click()
+        until(driver, "window.study.plays === 2")
+        assert all(b.is_enabled() for b in buttons)
     if os.environ.get("MOGLOW_STUDY_SCREENSHOT") and done == 1:
         driver.save_screenshot(os.environ["MOGLOW_STUDY_SCREENSHOT"])
     buttons[score_of(state["next"]) - 1].click()
@@ -86,7 +93,10 @@ def test_two_raters_in_a_browser(study, browser):  # noqa: F811
     bottom = {s["id"] for s in manifest["stimuli"] if s["bottom_line"]}
     honest = {"GT": 4, "OTHER": 3, "BL-frozen": 1}
     conditions = {s["id"]: s["condition"] for s in manifest["stimuli"]}
-    for _rater, score_of in (("careful", lambda n: honest[conditions[n["stimulus"]]]), ("careless", lambda n: 5)):
+    practice = {p["id"] for p in manifest["practice"]}
+    shown = {**conditions, **{p["id"]: p["condition"] for p in manifest["practice"]}}
+    assert manifest["training"] == sorted(practice) and not practice & set(conditions)
+    for _rater, score_of in (("careful", lambda n: honest[shown[n["stimulus"]]]), ("careless", lambda n: 5)):
         browser.delete_all_cookies()
         browser.get(url)
         browser.execute_script("localStorage.clear()")
@@ -95,8 +105,12 @@ def test_two_raters_in_a_browser(study, browser):  # noqa: F811
         assert "How human-like" in browser.find_element("id", "intro-question").text
         browser.find_element("id", "start").click()
         until(browser, "window.study.state && window.study.state.next")
+        assert browser.find_element("id", "progress").text == "Practice video 1 of 1"
+        assert "not scored" in browser.find_element("id", "phase").text
         rated = [rate_one(browser, score_of) for _ in range(3)]
-        assert "Video 4 of 6" in browser.find_element("id", "progress").text
+        # 1 practice video and 2 rated: the counter counts the 5 rated videos only
+        assert browser.find_element("id", "progress").text == "Video 3 of 5"
+        assert browser.find_element("id", "phase").text == ""
         browser.get(url)  # the tab closed and opened again at the study's address: resumes
         until(browser, "window.study.state && window.study.state.done === 3")
         while browser.execute_script("return window.study.state.next !== null"):
@@ -104,8 +118,45 @@ def test_two_raters_in_a_browser(study, browser):  # noqa: F811
         until(browser, "!document.getElementById('finished').hidden")
         assert browser.find_element("id", "rater-id").text == browser.execute_script("return window.study.state.rater")
         assert sorted(rated[1:]) == sorted(conditions) and bottom <= set(rated)
+        assert rated[0] in practice and rated[0] not in rated[1:]  # the practice video is never rated
     analyse_study(folder)
     result = json.loads((folder / "analysis" / "analysis.json").read_text())
     assert result["raters"] == 2 and len(result["excluded_raters"]) == 1
     assert result["conditions"]["GT"]["mean"] == 4 and result["conditions"]["OTHER"]["mean"] == 3
     assert result["excluded_fraction"] == pytest.approx(0.5)
+
+
+ON_SCREEN = """
+const boxes = {};
+for (const el of [...document.querySelectorAll('#scale button'), ...['low', 'high', 'play', 'question', 'progress']
+    .map((id) => document.getElementById(id))]) {
+  const r = el.getBoundingClientRect();
+  boxes[el.id || 'score ' + el.textContent] = [r.left, r.top, r.right, r.bottom];
+}
+const v = document.getElementById('video').getBoundingClientRect();
+return {boxes, width: innerWidth, height: innerHeight, scroll: document.scrollingElement.scrollHeight,
+        video: v.height};
+"""
+
+
+def test_scale_and_anchors_on_screen_at_1000x900(study, browser):  # noqa: F811
+    """The paper-sized portrait video, the 1-5 scale and its anchors all fit a 1000x900 window
+    without scrolling, on a practice and on a rated video."""
+    folder, url = study
+    browser.set_window_size(1000, 900)
+    browser.get(url)
+    browser.execute_script("localStorage.clear()")
+    browser.get(url)
+    until(browser, "document.getElementById('intro-question').textContent")
+    browser.find_element("id", "start").click()
+    for _ in range(2):
+        until(
+            browser, "window.study.state && window.study.state.next && document.getElementById('video').readyState >= 1"
+        )
+        page = browser.execute_script(ON_SCREEN)
+        assert page["scroll"] <= page["height"]  # nothing below the fold
+        for name, (left, top, right, bottom) in page["boxes"].items():
+            assert 0 <= left and right <= page["width"] and 0 <= top and bottom <= page["height"], (name, page)
+        assert page["video"] > 0.5 * page["height"]  # the video takes what the controls leave
+        assert browser.find_element("id", "low").text.startswith("1: not at all")
+        rate_one(browser, lambda n: 3)
