@@ -135,6 +135,56 @@ def test_json_nested_past_the_depth_bound_is_refused_everywhere(data_dir, tmp_pa
     assert main(command) == 2 and "nested 100000 levels deep" in _err(capsys)
 
 
+def _sparse(path: Path, mib: int) -> Path:
+    """`path` holding `mib` MiB of zeros, made in no time (a sparse file), never to be read."""
+    with open(path, "wb") as f:
+        f.truncate(mib * 2**20)
+    return path
+
+
+def test_moglows_own_files_tampered_deep_or_oversized_are_one_clear_message(corpus, data_dir, tmp_path, capsys):
+    """A run's config.json, an experiment's experiment.json, the studio's records and a lock,
+    nested 100000 deep or oversized, are refused naming the file (exit 2; a lock is stale)."""
+    deep = "[" * 100_000 + "]" * 100_000
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "resume.pt").write_bytes(b"")
+    for content in (deep, None):
+        if content is None:
+            _sparse(run / "config.json", 300)
+        else:
+            (run / "config.json").write_text(content)
+        assert main(["train", str(corpus), "--out", str(run), "--resume"]) == 2
+        err = _err(capsys)
+        assert str(run / "config.json") in err
+        assert ("nested 100000 levels deep" if content else "300.0 MiB, more than the 256 MiB") in err
+    exp = tmp_path / "exp"
+    exp.mkdir()
+    (exp / "experiment.json").write_text('{"corpus_sha256": ' + deep + "}")
+    assert main(["experiment", str(corpus), "--data", str(data_dir / "zeggs-9j"), "--out", str(exp)]) == 2
+    err = _err(capsys)
+    assert str(exp / "experiment.json") in err and "nested 100001 levels deep" in err
+
+    from moglow.studio.store import read_store_file
+
+    (tmp_path / "info.json").write_text(deep)
+    with pytest.raises(MoglowError, match=r"info\.json: not valid JSON \(nested 100000 levels deep"):
+        read_store_file(tmp_path / "info.json")
+    with pytest.raises(MoglowError, match=r"info\.json: holds 20\.0 MiB, more than the 16 MiB"):
+        read_store_file(_sparse(tmp_path / "info.json", 20))
+    folder = tmp_path / "held"
+    old = time.time() - 60
+    for content in (deep, None):  # a lock that is not moglow's small record is stale
+        lock = lock_path(folder)
+        if content is None:
+            _sparse(lock, 1)
+        else:
+            lock.write_text(content)
+        os.utime(lock, (old, old))
+        with folder_lock(folder, "train"):
+            assert json.loads(lock.read_text())["pid"] == os.getpid()
+
+
 def test_request_bodies_of_the_studio_and_study_are_bounded_in_size_and_depth(tmp_path):
     pytest.importorskip("starlette")
     from starlette.testclient import TestClient

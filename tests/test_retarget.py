@@ -162,7 +162,7 @@ def test_a_json_map_maps_other_names(take, tmp_path):
             "the map makes a cycle: Hips is above Spine3 in the take but Spine3 is below Hips",
         ),
         ('["Hips"]', "expected an object of joint names"),
-        ("{", "not JSON"),
+        ("{", "not valid JSON"),
     ],
 )
 def test_bad_maps_exit_2_with_one_message_and_write_nothing(data_dir, tmp_path, capsys, map_text, message):

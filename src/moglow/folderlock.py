@@ -20,8 +20,10 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from moglow.errors import ConfigError, WriteError
+from moglow.errors import ConfigError, MoglowError, WriteError
+from moglow.formats.jsonfile import read_json
 
+LOCK_BYTES = 64 * 2**10  # a lock holds {"pid", "host", "command"}: a bigger one is not ours, so stale
 WRITE_GRACE_SECONDS = 5.0  # an empty or unreadable lock older than this is stale
 TMP_FILE = re.compile(r"^\..+\.(?P<pid>\d+)\.tmp$")  # atomic writes: .NAME.PID.tmp
 
@@ -46,9 +48,9 @@ def _alive(pid: int) -> bool:
 def _owner(path: Path) -> dict | None:
     """The {'pid', 'host', 'command'} of the lock at `path`, or None if it is gone or unreadable."""
     try:
-        owner = json.loads(path.read_text())
+        owner = read_json(path, limit=LOCK_BYTES)
         return owner if isinstance(owner, dict) and isinstance(owner.get("pid"), int) else None
-    except (OSError, ValueError):
+    except MoglowError:  # gone, unreadable, oversized, nested too deep or not JSON: stale
         return None
 
 

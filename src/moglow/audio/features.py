@@ -51,6 +51,7 @@ from scipy.signal import get_window, resample_poly
 from moglow.audio.pitch import log_f0_track, yin, yin_frame_length
 from moglow.audio.wav import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, load_wav
 from moglow.errors import ConfigError
+from moglow.formats.jsonfile import loads
 from moglow.limits import MAX_FPS, MIN_FPS
 
 MAX_MELS = 512  # mel bands (the paper: 27; librosa's default: 128)
@@ -150,7 +151,7 @@ class SpeechFeatureConfig:
             if not sep:
                 raise ConfigError(f"speech feature setting {item!r}: expected key=value, e.g. `prosody=true`")
             try:
-                d[key.strip()] = json.loads(text.strip())
+                d[key.strip()] = loads(text.strip())
             except json.JSONDecodeError:
                 raise ConfigError(
                     f"speech feature setting {item!r}: the value must be true, false, a number or null"

@@ -27,7 +27,6 @@ On a full-body corpus the systems are FB-U and FB-C.
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import time
@@ -50,6 +49,7 @@ from moglow.evaluation.report import REPORT_JSON
 from moglow.experiment import summary
 from moglow.experiment.systems import System, select_systems
 from moglow.formats.atomic import atomic_folder, write_json, write_text
+from moglow.formats.jsonfile import read_json_object
 from moglow.motion.bvh import read_bvh, write_bvh
 from moglow.motion.skeleton import Motion
 from moglow.style.channels import StyleChannel
@@ -58,10 +58,28 @@ from moglow.synthesis.checkpoint import load_checkpoint
 from moglow.training.train import train
 
 STATE = "experiment.json"
+STATE_FIX = "give a new `out` folder, or remove the file and run the experiment again to remake it"
 
 
 def _write_json(path: Path, data: dict) -> None:
     write_json(path, data, indent=2, sort_keys=False)
+
+
+def _fold_split(manifest: Path):
+    """The split a fold's corpus was prepared with (its manifest.json's source.split), None if
+    it holds none (then the fold is prepared again)."""
+    source = read_json_object(manifest, STATE_FIX, CorpusError).get("source")
+    return source.get("split") if isinstance(source, dict) else None
+
+
+def _report_paths(report: dict) -> list[str] | None:
+    """The sorted folder paths an evaluation report.json was made of; None if it names none."""
+    groups = report.get("groups")
+    if not isinstance(groups, dict) or not all(
+        isinstance(g, dict) and isinstance(g.get("path"), str) for g in groups.values()
+    ):
+        return None
+    return sorted(g["path"] for g in groups.values())
 
 
 def _test_interval(corpus: Corpus) -> tuple[str, float, float]:
@@ -125,7 +143,7 @@ def _train(system: System, corpus_dir: Path, runs: Path, preset: str, overrides:
     """Train (or resume) one system (the preset, then its settings, then `overrides`); its done record."""
     done = runs / f"{system.name}.done.json"
     if done.is_file():
-        return json.loads(done.read_text())
+        return read_json_object(done, STATE_FIX, ConfigError)
     run = runs / system.name
     progress = runs / f"{system.name}.seconds"
     before = float(progress.read_text()) if progress.is_file() else 0.0
@@ -208,9 +226,14 @@ def fold_corpora(corpus: Corpus, data_dir: Path, out: Path, folds: int) -> list[
     for k, ranges in enumerate(fold_ranges(durations, folds)):
         path, spec = out / f"fold{k}" / "corpus", split_spec(ranges)
         done = path / "manifest.json"
-        if not (done.is_file() and json.loads(done.read_text())["source"]["split"] == spec):
+        if not (done.is_file() and _fold_split(done) == spec):
             prepare_corpus(data_dir, path, split=spec, progress=False, **_prepare_options(corpus.manifest))
-        remade = {t: i["duration_seconds"] for t, i in json.loads(done.read_text())["takes"].items()}
+        try:
+            remade = {
+                t: i["duration_seconds"] for t, i in read_json_object(done, STATE_FIX, CorpusError)["takes"].items()
+            }
+        except (KeyError, TypeError, AttributeError):
+            raise CorpusError(f"{done}: no `takes` with their durations; {STATE_FIX}") from None
         if remade != durations:
             raise CorpusError(
                 f"`data_dir={data_dir}`: its takes are not those {corpus.directory} was prepared from; give that folder"
@@ -332,7 +355,7 @@ def run_experiment(
     chosen = select_systems(full_body, systems)
     out.mkdir(parents=True, exist_ok=True)
     state_path = out / STATE
-    state = json.loads(state_path.read_text()) if state_path.is_file() else {}
+    state = read_json_object(state_path, STATE_FIX, ConfigError) if state_path.is_file() else {}
     before = (state.get("corpus_sha256"), state.get("preset"), state.get("folds", 1), state.get("seeds", 1))
     if state and before != (fingerprint, preset, folds, seeds):
         raise ConfigError(
@@ -374,12 +397,12 @@ def _evaluation(folders: list[Path], reference: Path, target: Path, corpus_dir: 
     """The evaluation report of `folders`, made again only when the folders changed."""
     names = sorted(str(f) for f in folders)
     if (target / REPORT_JSON).is_file():
-        report = json.loads((target / REPORT_JSON).read_text())
-        if sorted(g["path"] for g in report["groups"].values()) == names:
+        report = read_json_object(target / REPORT_JSON, STATE_FIX, ConfigError)
+        if _report_paths(report) == names:
             return report
     fresh = target.with_name(f"{target.name}.new")
     shutil.rmtree(fresh, ignore_errors=True)
     evaluate(folders, [reference], fresh, corpus=corpus_dir, fgd_encoder=encoder)
     shutil.rmtree(target, ignore_errors=True)
     os.replace(fresh, target)
-    return json.loads((target / REPORT_JSON).read_text())
+    return read_json_object(target / REPORT_JSON, STATE_FIX, ConfigError)

@@ -27,28 +27,31 @@ def nesting_depth(text: str | bytes) -> int:
     return int(np.cumsum(steps, dtype=np.int64).max(initial=0))
 
 
-def loads(text: str | bytes):
-    """json.loads of `text`; json.JSONDecodeError (a ValueError) if it nests deeper than MAX_DEPTH."""
+def loads(text: str | bytes, **options):
+    """json.loads of `text` (with json.loads's keyword `options`, e.g. object_pairs_hook);
+    json.JSONDecodeError (a ValueError) if it nests deeper than MAX_DEPTH."""
     depth = nesting_depth(text)
     if depth > MAX_DEPTH:
         raise json.JSONDecodeError(f"nested {depth} levels deep, more than the {MAX_DEPTH} moglow reads", "", 0)
-    return json.loads(text)
+    return json.loads(text, **options)
 
 
-def read_json(path: str | Path, error: type[MoglowError] = MoglowError, fix: str = "", limit: int = MAX_JSON_BYTES):
-    """The JSON value in the regular file `path` (at most `limit` bytes); `error` naming the
-    file, the problem and `fix` if it cannot be read or parsed."""
+def read_json(
+    path: str | Path, error: type[MoglowError] = MoglowError, fix: str = "", limit: int = MAX_JSON_BYTES, **options
+):
+    """The JSON value in the regular file `path` (at most `limit` bytes; `options` as for
+    `loads`); `error` naming the file, the problem and `fix` if it cannot be read or parsed."""
     data = read_bytes(path, error, limit, "JSON file", fix)
     try:
-        return loads(data.decode("utf-8"))
+        return loads(data.decode("utf-8"), **options)
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
         raise error(f"{path}: not valid JSON ({e})" + (f"; {fix}" if fix else "")) from None
 
 
-def read_json_object(path: Path, fix: str, error: type[MoglowError] = MoglowError) -> dict:
-    """The JSON object in `path`; `error` naming the file, the problem and `fix` if it cannot be
-    read, is not JSON or is not an object."""
-    data = read_json(path, error, fix)
+def read_json_object(path: Path, fix: str, error: type[MoglowError] = MoglowError, limit: int = MAX_JSON_BYTES) -> dict:
+    """The JSON object in `path` (at most `limit` bytes); `error` naming the file, the problem
+    and `fix` if it cannot be read, is not JSON or is not an object."""
+    data = read_json(path, error, fix, limit)
     if not isinstance(data, dict):
         raise error(f"{path}: not a JSON object; {fix}")
     return data

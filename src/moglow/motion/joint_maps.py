@@ -12,15 +12,16 @@ A JSON map is an object `{"SOURCE_JOINT": "TARGET_JOINT", ...}` and replaces the
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
 import numpy as np
 
 from moglow.errors import RetargetError
+from moglow.formats.jsonfile import read_json
 from moglow.motion.skeleton import Skeleton
 
+MAP_BYTES = 4 * 2**20  # a joint map names a few hundred joints
 _SIDES = ("Left", "Right")
 _FINGERS = ("Thumb", "Index", "Middle", "Ring", "Pinky")
 _LIMBS = ("Shoulder", "Arm", "ForeArm", "Hand", "UpLeg", "Leg", "Foot", "ForeFoot", "ToeBase", "ToeBaseEnd")
@@ -110,11 +111,16 @@ def load_map(path: str | os.PathLike) -> dict[str, str]:
         return seen
 
     try:
-        data = json.loads(path.read_text(), object_pairs_hook=pairs)
-    except OSError as err:
-        raise RetargetError(f"{path}: cannot read the map ({err.strerror})", field="map") from None
-    except json.JSONDecodeError as err:
-        raise RetargetError(f"{path}: not JSON ({err.msg}, line {err.lineno})", field="map") from None
+        data = read_json(
+            path,
+            RetargetError,
+            "give a JSON object of source joint to target joint",
+            MAP_BYTES,
+            object_pairs_hook=pairs,
+        )
+    except RetargetError as err:
+        err.field = "map"
+        raise
     if not isinstance(data, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in data.items()):
         raise RetargetError(
             f'{path}: expected an object of joint names, {{"SOURCE_JOINT": "TARGET_JOINT", ...}}', field="map"

@@ -9,7 +9,6 @@ another host, or sent from another origin, are refused (403).
 from __future__ import annotations
 
 import contextlib
-import json
 import logging
 import shutil
 from pathlib import Path
@@ -27,7 +26,7 @@ from moglow.render import render_files
 from moglow.studio.generate import GenerationRequest
 from moglow.studio.jobs import JobQueue
 from moglow.studio.models import ModelCatalog
-from moglow.studio.store import NotFound, TooLarge, Workdir, label, new_id
+from moglow.studio.store import NotFound, TooLarge, Workdir, label, new_id, read_store_file
 from moglow.synthesis.output import sample_name
 from moglow.synthesis.root_path import ROOT_COLUMNS
 
@@ -170,7 +169,7 @@ def create_app(models: ModelCatalog, workdir: Workdir, hosts=LOCAL_HOSTS, start_
 
     def render_take(request: Request) -> JSONResponse:
         bvh = take_file(request)
-        info = json.loads((bvh.parent / "studio.json").read_text())
+        info = read_store_file(bvh.parent / "studio.json")
         speech = workdir.path("uploads", info["speech"], ".wav")
         url = request.url.path
 

@@ -4,7 +4,6 @@ signals saved beside them (studio.json)."""
 
 from __future__ import annotations
 
-import json
 import math
 import numbers
 import time
@@ -19,7 +18,7 @@ from moglow.formats.layout import SYNTHESIS_FEATURES, sample_name
 from moglow.motion.bvh import read_bvh
 from moglow.studio.jobs import Job
 from moglow.studio.models import Model
-from moglow.studio.store import Workdir, write_json
+from moglow.studio.store import Workdir, read_store_file, write_json
 from moglow.style import STYLE_SIGNALS
 from moglow.synthesis.root_path import ROOT_COLUMNS
 
@@ -90,7 +89,7 @@ class GenerationRequest:
             raise StyleError("style: give an object of channel name to value")
         self.style = {str(k): style_value(str(k), v, workdir) for k, v in style.items()}
         self.root = root_value(body.get("root"), workdir)
-        speech = json.loads(workdir.path("uploads", self.speech_id, ".json").read_text())
+        speech = read_store_file(workdir.path("uploads", self.speech_id, ".json"))
         self.speech_name, self.workdir = speech["name"], workdir
         synthesizer = self.model.synthesizer  # what would fail in the queue is refused now
         frames = math.floor(speech["seconds"] * synthesizer.fps + 0.5)  # as speech_features counts them

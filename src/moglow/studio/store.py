@@ -11,7 +11,6 @@ Nothing is overwritten: each upload and generation gets a new id.
 
 from __future__ import annotations
 
-import json
 import numbers
 import os
 import re
@@ -24,12 +23,24 @@ import numpy as np
 from moglow.audio import load_wav
 from moglow.errors import AudioError, MoglowError, StyleError
 from moglow.formats import atomic
+from moglow.formats.jsonfile import read_json_object
 from moglow.formats.tables import read_table
 
 ID = re.compile(r"^[0-9a-f]{12}$")
 MAX_UPLOAD_BYTES = 64 * 2**20
 MAX_SPEECH_SECONDS = 600.0
 WAVEFORM_BINS = 1000
+
+
+STORE_JSON_BYTES = 16 * 2**20  # the studio's own small records (an upload's info, a generation's studio.json)
+
+
+def read_store_file(path: Path) -> dict:
+    """A record of the work folder (bounded, depth-limited); a MoglowError naming the file if it
+    is unreadable, oversized, nested too deep or not a JSON object."""
+    return read_json_object(
+        path, "delete it (and its upload or generation) from the work folder", limit=STORE_JSON_BYTES
+    )
 
 
 class NotFound(MoglowError):
@@ -129,14 +140,14 @@ class Workdir:
 
     def speech(self, item_id: str) -> dict:
         """An upload's info with its waveform ([min, max] pairs)."""
-        info = json.loads(self.path("uploads", item_id, ".json").read_text())
+        info = read_store_file(self.path("uploads", item_id, ".json"))
         samples, _ = load_wav(self.path("uploads", item_id, ".wav"))
         return {**info, "waveform": waveform(samples)}
 
     def speeches(self) -> list[dict]:
         """Every upload's info, oldest first."""
         files = sorted((self.root / "uploads").glob("*.json"), key=os.path.getmtime)
-        return [json.loads(p.read_text()) for p in files if ID.match(p.stem)]
+        return [read_store_file(p) for p in files if ID.match(p.stem)]
 
     def workdir_wavs(self) -> list[str]:
         """Names of the WAV files lying in the work folder itself (to pick instead of uploading)."""
@@ -201,4 +212,4 @@ class Workdir:
     def generations(self) -> list[dict]:
         """studio.json of every complete generation, oldest first."""
         files = sorted((self.root / "generations").glob("*/studio.json"), key=os.path.getmtime)
-        return [json.loads(p.read_text()) for p in files if ID.match(p.parent.name)]
+        return [read_store_file(p) for p in files if ID.match(p.parent.name)]

@@ -11,7 +11,6 @@ a new run starts there again, replacing it.
 from __future__ import annotations
 
 import importlib.util
-import json
 import logging
 import os
 import shutil
@@ -33,9 +32,10 @@ from moglow.data.corpus import Corpus
 from moglow.data.fingerprint import corpus_fingerprint
 from moglow.data.manifest import PIPELINE
 from moglow.data.windows import OrderedWindowDataset, WindowDataset
-from moglow.errors import CheckpointError, ConfigError, WriteError
+from moglow.errors import CheckpointError, ConfigError, CorpusError, MoglowError, WriteError
 from moglow.folderlock import folder_lock, secondary_rank
 from moglow.formats.atomic import write_json
+from moglow.formats.jsonfile import read_json_object
 from moglow.formats.layout import BEST, LAST, LOGS, METRICS, RESUME, RUN_FILES
 from moglow.formats.layout import RUN_CONFIG as CONFIG
 from moglow.limits import cpu_count, fits_in_memory
@@ -63,6 +63,8 @@ FIELD_SOURCES = {
     "motion_dim": "motion_dim (the corpus)",
     "speech_dim": "speech_dim (the corpus)",
 }
+
+RUN_FIX = "start a new run with another `out`"  # the fix of an unreadable run config
 
 
 def train(
@@ -171,7 +173,9 @@ def _fit(
         write_json(out / CONFIG, saved | ({FINGERPRINT: fingerprint} if fingerprint else {}))
 
     payload = {
-        "pipeline": json.loads((corpus.directory / PIPELINE).read_text()),
+        "pipeline": read_json_object(
+            corpus.directory / PIPELINE, "prepare the corpus again with `moglow prepare`", CorpusError
+        ),
         "speech_config": corpus.manifest["speech"],
         "style": _style_entry(corpus, config.style),
         "train_config": config.to_dict(),
@@ -272,8 +276,8 @@ def _run_config(
     if not (out / RESUME).is_file():
         raise _no_resume_state(out)
     try:
-        saved = TrainConfig.from_dict(json.loads(path.read_text())["train"], source=str(path))
-    except (json.JSONDecodeError, KeyError, TypeError) as e:
+        saved = TrainConfig.from_dict(read_json_object(path, RUN_FIX, ConfigError)["train"], source=str(path))
+    except (KeyError, TypeError) as e:
         raise ConfigError(f"{path}: unreadable run config ({e}); start a new run with another `out`") from None
     if preset is not None and preset != saved.preset:
         raise ConfigError(
@@ -322,8 +326,8 @@ def _first_checkpoint(out: Path) -> bool:
     checkpoint (step <= checkpoint_every): a run killed while saving it, which starts again.
     An unreadable one was cut short while being written, so it counts too."""
     try:
-        every = int(json.loads((out / CONFIG).read_text())["train"]["checkpoint_every"])
-    except (OSError, ValueError, KeyError, TypeError):
+        every = int(read_json_object(out / CONFIG, RUN_FIX, ConfigError)["train"]["checkpoint_every"])
+    except (MoglowError, ValueError, KeyError, TypeError):
         return False
     for name in (BEST, LAST):
         try:
@@ -402,7 +406,7 @@ def _check_resumable(out: Path, corpus_dir: Path, fingerprint: str, model_config
     resume.pt holds), after checking the corpus is the one the run started on and gives the saved
     model's sizes."""
     path = out / RESUME
-    config = json.loads((out / CONFIG).read_text())
+    config = read_json_object(out / CONFIG, RUN_FIX, ConfigError)
     if config.get(FINGERPRINT, fingerprint) != fingerprint:
         raise ConfigError(
             f"the corpus at {corpus_dir} changed since the run in {out} started (re-prepared?); resume on the "
