@@ -20,7 +20,7 @@ from moglow.errors import ConfigError
 from moglow.formats.atomic import write_json
 from moglow.study.answers import ANSWERS, Answers
 from moglow.study.app import create_study_app
-from moglow.study.manifest import FORMAT_VERSION, MANIFEST, question
+from moglow.study.manifest import FORMAT_VERSION, MANIFEST, load_manifest, question
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = "http://127.0.0.1:8000"
@@ -119,6 +119,7 @@ def test_practice_is_never_rated(tmp_path):
     write_json(folder / MANIFEST, {**manifest, "format_version": 1, "practice": [], "training": ["v004"]})
     with pytest.raises(ConfigError, match="format 1 showed practice videos that were also rated"):
         create_study_app(folder)
+    assert load_manifest(folder)["format_version"] == 1  # what `study analyse` reads
 
 
 def test_a_tampered_manifest_is_a_clear_error(tmp_path, capsys):
