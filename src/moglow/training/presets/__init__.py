@@ -2,7 +2,8 @@
 
 A file holds flat TrainConfig keys as `--set` takes them (`hidden = 256`), and a table per style
 channel of the model fields set in the runs that control it (`[style.radius]`, `speech_dynamics
-= false`). The preset's name is the file's name.
+= false`). The preset's name is the file's name. `base = "cpu-small"` starts from another
+preset of this folder: the file then holds only what it changes (style tables merge per key).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ def load_preset(path: str | Path) -> TrainConfig:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
         raise ConfigError(f"preset file {path}: unreadable ({e}); fix the file or give another preset") from None
+    data = _with_base(data, path)
     styles = data.pop("style", {})
     for key in data:
         if key in FLAG_FIELDS:
@@ -57,6 +59,24 @@ def load_preset(path: str | Path) -> TrainConfig:
     return TrainConfig.from_dict(
         {**settings, "preset": path.stem, "style_overrides": overrides}, source=f"preset file {path}"
     )
+
+
+def _with_base(data: dict, path: Path, seen: tuple[str, ...] = ()) -> dict:
+    """The TOML table `data` of the preset file `path` on top of its `base` preset's (recursively)."""
+    base = data.pop("base", None)
+    if base is None:
+        return data
+    source = FOLDER / f"{base}.toml"
+    if not isinstance(base, str) or not source.is_file() or base in seen + (path.stem,):
+        raise ConfigError(
+            f"preset file {path}: base = {base!r}: give another preset of {FOLDER} by name "
+            f"({', '.join(p.stem for p in sorted(FOLDER.glob('*.toml')))}), without cycles"
+        )
+    under = _with_base(tomllib.loads(source.read_text(encoding="utf-8")), source, seen + (path.stem,))
+    styles = {**under.pop("style", {})}
+    for channel, table in data.pop("style", {}).items():
+        styles[channel] = {**styles.get(channel, {}), **table}
+    return {**under, **data, **({"style": styles} if styles else {})}
 
 
 def _typed(value, kind: type, where: str):
