@@ -4,8 +4,8 @@
 // {"names": [J], "frames": [N], "positions": [N][J][3], "skinned": bool}.
 // Usage: node gltf_world_positions.mjs FILE JOINTS [STEP]
 import { readFileSync } from 'node:fs';
-import { AnimationMixer, LoopOnce, Vector3 } from 'three';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+import { worldPositions } from './play_clip.mjs';
 
 // node has no ProgressEvent, which three.js's FileLoader raises while it reads a .gltf's data URI
 globalThis.ProgressEvent ??= class ProgressEvent extends Event {
@@ -23,23 +23,7 @@ const data = bytes.buffer.slice(bytes.byteOffset, bytes.byteOffset + bytes.byteL
 const gltf = await new GLTFLoader().parseAsync(file.endsWith('.gltf') ? bytes.toString('utf8') : data, '');
 const joints = await Promise.all(Array.from({ length: count }, (_, i) => gltf.parser.getDependency('node', i)));
 const clip = gltf.animations[0];
-const times = clip.tracks[0].times; // the keyframe times as three.js stores them (float32)
 let skinned = false;
 gltf.scene.traverse((object) => { skinned ||= object.isSkinnedMesh === true; });
-
-const mixer = new AnimationMixer(gltf.scene);
-const action = mixer.clipAction(clip);
-action.setLoop(LoopOnce, 1);
-action.clampWhenFinished = true;
-action.play();
-
-const frames = [];
-const positions = [];
-const world = new Vector3();
-for (let i = 0; i < times.length; i += step) {
-  mixer.setTime(times[i]); // exactly on keyframe i
-  gltf.scene.updateMatrixWorld(true);
-  frames.push(i);
-  positions.push(joints.map((node) => node.getWorldPosition(world).toArray()));
-}
+const { frames, positions } = worldPositions(gltf.scene, clip, joints, step);
 process.stdout.write(JSON.stringify({ names: joints.map((n) => n.name), frames, positions, skinned }));

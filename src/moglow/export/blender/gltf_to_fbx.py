@@ -8,18 +8,15 @@ leaf bones, and the animation baked on every frame without simplification.
 """
 
 import sys
+from pathlib import Path
 
 import bpy
-import numpy
 
-# Debian's Blender 3.4.1 glTF importer uses numpy.bool, which numpy 1.24 removed
-if not hasattr(numpy, "bool") or numpy.bool is not bool:
-    numpy.bool = bool
+sys.path.insert(0, str(Path(__file__).parent))
+from scene import empty_scene  # noqa: E402  (beside this script, not the moglow package)
 
 source, out, fps = sys.argv[sys.argv.index("--") + 1 :]
-bpy.ops.wm.read_factory_settings(use_empty=True)
-scene = bpy.context.scene
-scene.render.fps, scene.render.fps_base = round(float(fps)), round(float(fps)) / float(fps)
+scene = empty_scene(float(fps))
 bpy.ops.import_scene.gltf(filepath=source)
 actions = list(bpy.data.actions)
 if actions:
