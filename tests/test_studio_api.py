@@ -278,3 +278,41 @@ def test_without_the_built_page_the_api_still_answers(client, monkeypatch, tmp_p
     page = client.get("/")
     assert page.status_code == 200 and "make studio" in page.text and "node" in page.text.lower()
     assert client.get("/api/models").status_code == 200
+
+
+def test_the_live_endpoint_on_the_studio_origin_equals_a_generation(client, tmp_path):
+    """/api/live is moglow serve's stream over the studio's models: its frames are the take that
+    /api/generate makes of the same speech and seed (the page's live view uses it)."""
+    import io
+
+    import numpy as np
+    import soundfile as sf
+
+    from moglow.motion.bvh import read_bvh
+    from moglow.serve.frames import decode_binary
+
+    data = wav_bytes(2.0)
+    samples, rate = sf.read(io.BytesIO(data), dtype="float32")
+    (model,) = client.get("/api/models").json()
+    assert model["sample_rate"] == rate
+    info = upload(client, data).json()
+    status = wait(client, client.post("/api/generate", json={"model": "m0", "speech": info["id"], "takes": 1}).json()["id"])
+    take = read_bvh(tmp_path / "work" / "generations" / status["result"]["generation"] / "sample_000.bvh")
+
+    with client.websocket_connect("ws://127.0.0.1:8000/api/live", headers={"origin": BASE}) as ws:  # the page's own origin passes
+        ws.send_text('{"type": "open", "checkpoint": "m0", "encoding": "float32", "seed": 0}')
+        skeleton = ws.receive_json()
+        assert skeleton["type"] == "skeleton" and skeleton["joints"] == list(take.skeleton.names)
+        for start in range(0, len(samples), 800):
+            ws.send_bytes(samples[start : start + 800].astype("<f4").tobytes())
+        ws.send_text('{"type": "end"}')
+        frames = []
+        while (message := ws.receive()).get("bytes") is not None:
+            frames.append(decode_binary(message["bytes"], len(skeleton["joints"])))
+        assert '"end"' in message["text"] and ws.receive()["code"] == 1000
+    assert [f[0] for f in frames] == list(range(take.num_frames))
+    roots = np.array([f[1] for f in frames])
+    assert np.abs(roots - take.positions[:, 0]).max() < 1e-3  # BVH text rounds to 6 digits
+
+    with pytest.raises(Exception), client.websocket_connect("ws://127.0.0.1:8000/api/live", headers={"origin": "http://evil.example"}):
+        pass  # other sites' pages are refused, as for the API

@@ -45,8 +45,8 @@ def server(tmp_path):
     thread.join(10)
 
 
-@pytest.fixture
-def browser(tmp_path):
+def chromium(tmp_path, *flags):
+    """Headless chromium (Selenium) downloading into tmp_path/downloads, with more `flags`."""
     if not (CHROMIUM and DRIVER):
         pytest.skip("chromium and chromedriver are not installed (apt-get install chromium chromium-driver)")
     from selenium import webdriver
@@ -62,13 +62,34 @@ def browser(tmp_path):
         "--use-angle=swiftshader",
         "--enable-unsafe-swiftshader",
         "--autoplay-policy=no-user-gesture-required",
+        *flags,
     ):
         options.add_argument(flag)
-    (tmp_path / "downloads").mkdir()
+    (tmp_path / "downloads").mkdir(exist_ok=True)
     options.add_experimental_option(
         "prefs", {"download.default_directory": str(tmp_path / "downloads"), "download.prompt_for_download": False}
     )
-    driver = webdriver.Chrome(service=Service(DRIVER), options=options)
+    return webdriver.Chrome(service=Service(DRIVER), options=options)
+
+
+@pytest.fixture
+def browser(tmp_path):
+    driver = chromium(tmp_path)
+    yield driver
+    driver.quit()
+
+
+@pytest.fixture
+def microphone(tmp_path):
+    """A browser whose microphone plays 6 s of the sample speech (looped), granted without asking."""
+    wav = tmp_path / "microphone.wav"
+    wav.write_bytes(wav_bytes(6.0))
+    driver = chromium(
+        tmp_path,
+        "--use-fake-device-for-media-stream",
+        "--use-fake-ui-for-media-stream",
+        f"--use-file-for-fake-audio-capture={wav}",
+    )
     yield driver
     driver.quit()
 
@@ -189,3 +210,44 @@ def test_studio_in_a_browser(server, browser, tmp_path):
     (downloaded,) = (tmp_path / "downloads").glob("*.bvh")
     motion = read_bvh(downloaded)
     assert motion.num_frames == 60 and motion.fps == 20.0
+
+
+def test_live_view_gestures_as_the_microphone_speaks(server, microphone):
+    """The live view: the fake microphone's speech goes to /api/live, the figure moves with the
+    frames that come back, about 20 of them a second, a style slider acts while it runs, and Stop
+    ends the stream cleanly (every frame, the end message, close code 1000)."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.common.keys import Keys
+
+    browser = microphone
+    browser.get(server)
+    until(browser, "window.studio && window.studio.ready")
+    browser.find_element(By.ID, "live-mic").click()
+    until(browser, "window.studio.state.live && window.studio.state.live.frames >= 5", seconds=60)
+    assert browser.find_element(By.ID, "error").text == ""
+    assert browser.execute_script("return window.studio.viewer.takes.length") == 1
+    first, image = bones(browser, 0), pixels(browser)
+    start = browser.execute_script("return window.studio.state.live.frames")
+    time.sleep(1.0)
+    browser.find_element(By.CSS_SELECTOR, "input.slider[data-channel=height]").send_keys(Keys.END)  # live style
+    until(browser, f"window.studio.state.live.frames >= {start + 60}", seconds=60)
+    assert np.abs(bones(browser, 0) - first).max() > 0.1  # cm: the figure gestures
+    assert np.abs(pixels(browser) - image).max() > 50  # and is drawn moving
+    stats = browser.execute_script("return window.studio.state.live")
+    assert stats["styles"] >= 1 and stats["close"] is None  # the style update was taken, the stream goes on
+
+    browser.find_element(By.ID, "live-stop").click()
+    stats = until(browser, "window.studio.state.live.close && window.studio.state.live", seconds=60)
+    assert stats["close"]["code"] == 1000 and stats["error"] is None
+    assert stats["ended"]["frames"] == stats["frames"] and stats["indices"] == list(range(stats["frames"]))
+    assert "ended" in browser.find_element(By.ID, "live-status").text
+    assert not browser.find_element(By.ID, "live-mic").get_attribute("disabled")
+
+    # The rate: frames arrive as the speech is spoken, 20 a second (the model's rate). Measured
+    # over the steady part (after the first frames, before Stop), in windows of 1 s, so that a
+    # pause of the loaded machine in one window does not decide it: the median window holds 20.
+    arrivals = np.array(stats["arrivals"][5:]) / 1000.0
+    steady = arrivals[arrivals < arrivals[0] + np.floor(arrivals[-1] - arrivals[0] - 0.5)]
+    windows = np.histogram(steady, bins=np.arange(steady[0], steady[-1], 1.0))[0]
+    assert len(windows) >= 2 and 17 <= np.median(windows) <= 23, windows
+    assert 15 <= (len(steady) - 1) / (steady[-1] - steady[0]) <= 25

@@ -3,7 +3,8 @@
 Every error a user can fix is answered as {"error": message} with the message the CLI gives
 (400, 404 for unknown ids, 413 for oversized uploads); anything else is logged on the server
 and answered with a generic 500, so no stack trace reaches the browser. Requests naming
-another host, or sent from another origin, are refused (403).
+another host, or sent from another origin, are refused (403). `/api/live` is `moglow serve`'s
+WebSocket endpoint (docs/serve.md) over the studio's models, on the studio's own origin.
 """
 
 from __future__ import annotations
@@ -17,13 +18,14 @@ from pathlib import Path
 from starlette.applications import Starlette
 from starlette.requests import Request
 from starlette.responses import FileResponse, HTMLResponse, JSONResponse, Response
-from starlette.routing import Mount, Route
+from starlette.routing import Mount, Route, WebSocketRoute
 from starlette.staticfiles import StaticFiles
 
 from moglow.errors import ConfigError, MoglowError
 from moglow.formats.jsonfile import loads
 from moglow.localonly import LOCAL_HOSTS, LocalOnly
 from moglow.render import render_files
+from moglow.serve.app import LiveServer
 from moglow.studio.generate import GenerationRequest
 from moglow.studio.jobs import JobQueue
 from moglow.studio.models import ModelCatalog
@@ -62,6 +64,7 @@ def create_app(models: ModelCatalog, workdir: Workdir, hosts=LOCAL_HOSTS, start_
     answers to (None: any, for a server on all interfaces); start_worker=False leaves the job
     queue stopped until app.state.jobs.start()."""
     jobs = JobQueue()
+    live = LiveServer(models.live_lookup)
 
     def index(request: Request) -> Response:
         return HTMLResponse((WEB / "index.html").read_text() if page_built() else NOT_BUILT)
@@ -173,6 +176,7 @@ def create_app(models: ModelCatalog, workdir: Workdir, hosts=LOCAL_HOSTS, start_
         Route(take + ".bvh", take_bvh),
         Route(take + ".mp4", take_video),
         Route(take + ".mp4", render_take, methods=["POST"]),
+        WebSocketRoute("/api/live", live.endpoint),
     ]
     if (WEB / "dist").is_dir():
         routes.append(Mount("/static", StaticFiles(directory=WEB / "dist")))
@@ -183,6 +187,7 @@ def create_app(models: ModelCatalog, workdir: Workdir, hosts=LOCAL_HOSTS, start_
             jobs.start()
         yield
         jobs.stop()
+        live.close()
 
     app = Starlette(
         routes=routes,
@@ -195,7 +200,7 @@ def create_app(models: ModelCatalog, workdir: Workdir, hosts=LOCAL_HOSTS, start_
         },
     )
     app.add_middleware(LocalOnly, hosts=hosts)
-    app.state.jobs, app.state.workdir, app.state.models = jobs, workdir, models
+    app.state.jobs, app.state.workdir, app.state.models, app.state.live = jobs, workdir, models, live
     return app
 
 

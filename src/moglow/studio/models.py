@@ -42,6 +42,7 @@ class Model:
             "body": "full" if s.full_body else "upper",
             "root_control": s.given_root,
             "lookahead_seconds": s.lookahead_seconds,
+            "sample_rate": s.speech_config.sample_rate,
             "style": channels,
             "inspect": self.inspect,
         }
@@ -69,3 +70,11 @@ class ModelCatalog:
 
     def info(self) -> list[dict]:
         return [m.info() for m in self.models.values()]
+
+    def live_lookup(self, model_id: str | None) -> Synthesizer:
+        """The Synthesizer a live stream's open message names by id (None: the only model)."""
+        if model_id is None and len(self.models) == 1:
+            return next(iter(self.models.values())).synthesizer
+        if model_id is None:
+            raise ConfigError(f"checkpoint: the studio offers several models; name one of {', '.join(self.models)}")
+        return self.get(model_id).synthesizer

@@ -41,4 +41,4 @@ def run_studio(
     print(
         f"moglow studio: http://{shown}:{port}/  ({len(catalog.models)} model(s), work folder {workdir}; Ctrl+C stops)"
     )
-    uvicorn.run(app, host=host, port=port, log_level="warning")
+    uvicorn.run(app, host=host, port=port, log_level="warning", ws_max_size=(1 << 20) + 1024)

@@ -3,10 +3,11 @@
 // the audio on one timeline. `window.studio` exposes the state for scripts and tests.
 import { get, postFile, postJSON, waitJob } from './api.js';
 import { drawLine, drawMarks, drawStylePlot, drawWaveform } from './plot.js';
+import { LiveStream } from './live.js';
 import { Viewer } from './viewer.js';
 
 const $ = (id) => document.getElementById(id);
-const state = { models: [], model: null, speech: null, style: {}, root: null, generation: null, generations: [] };
+const state = { models: [], model: null, speech: null, style: {}, root: null, generation: null, generations: [], live: null };
 const audio = $('audio');
 const viewer = new Viewer($('viewer'));
 
@@ -93,6 +94,7 @@ function styleControl(channel) {
   const update = () => {
     shown.textContent = `${Number(slider.value).toPrecision(3)}`;
     set(Number(slider.value));
+    live?.style({ [channel.name]: Number(slider.value) });  // a live stream follows the slider from its next frame
   };
   slider.addEventListener('input', update);
   update();
@@ -187,6 +189,65 @@ function rootPoints() {
   return rows.filter((row, i) => i === 0 || row[0] > rows[i - 1][0]);
 }
 
+// -- live: the microphone or the chosen speech, as if spoken, streamed to /api/live ----------
+let live = null;
+
+function liveStyle() {
+  // the style the stream opens with: constant sliders as they are, drawn curves as drawn (from the stream's start)
+  return Object.fromEntries(Object.entries(state.style).filter(([, v]) => v !== undefined)
+    .map(([k, v]) => [k, typeof v === 'function' ? v() : v]));
+}
+
+async function startLive(source) {
+  if (live) throw new Error('a live stream is running: stop it first');
+  if (!state.model) throw new Error('no model');
+  if (source.kind === 'wav' && !state.speech) throw new Error('choose or upload a speech WAV to play as if live');
+  const open = { seed: Number($('seed').value), temperature: Number($('temperature').value), style: liveStyle() };
+  if (state.model.root_control) open.root = state.root || { points: [[0, 0, 0, 0]] };  // no path drawn: standing in place
+  audio.pause();
+  state.generation = null;
+  document.querySelectorAll('.generation').forEach((b) => b.classList.remove('loaded'));
+  drawStylePlot($('plot'), null, [], 0, null);
+  $('labels').textContent = '';
+  const stream = new LiveStream(state.model, open, {
+    onSkeleton: (message) => { viewer.showLive(message); $('labels').textContent = `live · ${state.model.name}`; },
+    onFrame: (index, root, rotations) => {
+      viewer.pose(root, rotations);
+      $('time').textContent = `${(index / state.model.fps).toFixed(2)} s live`;
+    },
+    onStatus: (text) => { $('live-status').textContent = text; },
+    onDone: (stats) => {
+      live = null;
+      liveButtons(false);
+      const how = stats.close && stats.close.code === 1000 ? 'ended' : `closed (${stats.close?.code}): ${stats.error || stats.close?.reason || ''}`;
+      $('live-status').textContent = `live stream ${how}; ${stats.frames} frames`;
+      if (stats.error) showError(new Error(stats.error));
+    },
+  });
+  live = stream;
+  state.live = stream.stats;
+  liveButtons(true);
+  try {
+    await stream.start(source.kind === 'wav' ? { kind: 'wav', url: `/api/speech/${state.speech.id}/audio` } : source);
+  } catch (e) {
+    stream.release();
+    stream.socket?.close();
+    live = null;
+    liveButtons(false);
+    throw e;
+  }
+}
+
+function liveButtons(running) {
+  $('live-mic').disabled = running;
+  $('live-wav').disabled = running;
+  $('live-stop').disabled = !running;
+}
+
+$('live-mic').addEventListener('click', () => guarded(() => startLive({ kind: 'mic' })));
+$('live-wav').addEventListener('click', () => guarded(() => startLive({ kind: 'wav' })));
+$('live-stop').addEventListener('click', () => guarded(async () => { await live?.stop(); }));
+
 // -- generate -----------------------------------------------------------------------------------
 $('generate').addEventListener('click', () => guarded(async () => {
   if (!state.speech) throw new Error('choose or upload a speech WAV first');
@@ -244,6 +305,7 @@ async function makeVideo(id, button) {
 }
 
 async function loadGeneration(id) {
+  if (live) await live.stop();
   const generation = await get(`/api/generations/${id}`);
   const texts = await Promise.all(Array.from({ length: generation.takes }, (_, i) => fetch(`/api/generations/${id}/takes/${i}.bvh`).then((r) => r.text())));
   viewer.show(texts);
@@ -302,7 +364,7 @@ function escape(text) {
   return String(text).replace(/[&<>"']/g, (c) => ({ '&': '&amp;', '<': '&lt;', '>': '&gt;', '"': '&quot;', "'": '&#39;' })[c]);
 }
 
-window.studio = { state, viewer, audio, seek, ready: false };
+window.studio = { state, viewer, audio, seek, ready: false, stopLive: () => live?.stop() };
 guarded(async () => {
   await loadModels();
   await loadSpeechList();

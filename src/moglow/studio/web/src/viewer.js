@@ -53,15 +53,51 @@ export class Viewer {
     const loader = new BVHLoader();
     for (const [i, text] of texts.entries()) {
       const { skeleton, clip } = loader.parse(text);
-      const group = new THREE.Group();
-      const root = skeleton.bones[0];
-      group.add(root);
-      const mixer = new THREE.AnimationMixer(root);
+      const mixer = new THREE.AnimationMixer(skeleton.bones[0]);
       mixer.clipAction(clip).play();
-      this.scene.add(group);
-      this.takes.push({ group, skeleton, mixer, clip, figure: stickFigure(skeleton, COLOURS[i % COLOURS.length], group) });
+      this.addTake(skeleton, i, { mixer, clip });
     }
     this.setTime(0);
+    this.frameTakes();
+    this.setTime(0);
+  }
+
+  // One figure for a live stream's skeleton message (joints, parents, offsets), posed by pose().
+  showLive(message) {
+    this.clear();
+    const bones = message.joints.map((name, j) => {
+      const bone = new THREE.Bone();
+      bone.name = name;
+      bone.position.fromArray(message.offsets[j]);
+      return bone;
+    });
+    bones.forEach((bone, j) => { if (message.parents[j] >= 0) bones[message.parents[j]].add(bone); });
+    this.addTake(new THREE.Skeleton(bones), 0, { live: true, framed: false });
+    this.setTime(0);
+  }
+
+  // Pose the live figure: root position [3] (BVH units) and local rotations (J * 4 quaternions x, y, z, w).
+  pose(root, rotations) {
+    const take = this.takes[0];
+    if (!take?.live) return;
+    const bones = take.skeleton.bones;
+    bones[0].position.set(root[0], root[1], root[2]);
+    bones.forEach((bone, j) => bone.quaternion.set(rotations[4 * j], rotations[4 * j + 1], rotations[4 * j + 2], rotations[4 * j + 3]));
+    take.figure.update();
+    this.scene.updateMatrixWorld(true);
+    if (!take.framed) { take.framed = true; this.frameTakes(); }  // framed on the first pose: the root's place is known then
+    this.draw();
+  }
+
+  addTake(skeleton, i, extra) {
+    const group = new THREE.Group();
+    group.add(skeleton.bones[0]);
+    this.scene.add(group);
+    this.takes.push({ group, skeleton, figure: stickFigure(skeleton, COLOURS[i % COLOURS.length], group), ...extra });
+  }
+
+  // Space the takes by the figures' size, lay the floor and aim the camera.
+  frameTakes() {
     const box = this.figureBox();
     const size = Math.max(box.max.y - Math.min(box.min.y, 0), 1);  // the figure's height above the floor
     const middle = (box.min.y + box.max.y) / 2;  // look at the joints' middle (an upper body floats at hip height)
@@ -75,7 +111,6 @@ export class Viewer {
     this.camera.position.set(0, middle + size * 0.25, size * (0.8 + 0.4 * this.takes.length));
     if (this.controls) { this.controls.target.set(0, middle, 0); this.controls.update(); } else this.camera.lookAt(0, middle, 0);
     this.camera.updateProjectionMatrix();
-    this.setTime(0);
   }
 
   // The box around the first figure's joints, as posed now.
@@ -88,7 +123,7 @@ export class Viewer {
   // Pose every take at t seconds (held at its last frame past its end) and draw.
   setTime(t) {
     for (const take of this.takes) {
-      take.mixer.setTime(Math.min(t, take.clip.duration));
+      if (take.mixer) take.mixer.setTime(Math.min(t, take.clip.duration));
       take.figure.update();
     }
     this.scene.updateMatrixWorld(true);
