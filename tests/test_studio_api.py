@@ -280,6 +280,9 @@ def test_without_the_built_page_the_api_still_answers(client, monkeypatch, tmp_p
     assert client.get("/api/models").status_code == 200
 
 
+LIVE = "ws://127.0.0.1:8000/api/live"
+
+
 def test_the_live_endpoint_on_the_studio_origin_equals_a_generation(client, tmp_path):
     """/api/live is moglow serve's stream over the studio's models: its frames are the take that
     /api/generate makes of the same speech and seed (the page's live view uses it)."""
@@ -296,10 +299,12 @@ def test_the_live_endpoint_on_the_studio_origin_equals_a_generation(client, tmp_
     (model,) = client.get("/api/models").json()
     assert model["sample_rate"] == rate
     info = upload(client, data).json()
-    status = wait(client, client.post("/api/generate", json={"model": "m0", "speech": info["id"], "takes": 1}).json()["id"])
+    status = wait(
+        client, client.post("/api/generate", json={"model": "m0", "speech": info["id"], "takes": 1}).json()["id"]
+    )
     take = read_bvh(tmp_path / "work" / "generations" / status["result"]["generation"] / "sample_000.bvh")
 
-    with client.websocket_connect("ws://127.0.0.1:8000/api/live", headers={"origin": BASE}) as ws:  # the page's own origin passes
+    with client.websocket_connect(LIVE, headers={"origin": BASE}) as ws:  # the page's own origin passes
         ws.send_text('{"type": "open", "checkpoint": "m0", "encoding": "float32", "seed": 0}')
         skeleton = ws.receive_json()
         assert skeleton["type"] == "skeleton" and skeleton["joints"] == list(take.skeleton.names)
@@ -314,5 +319,9 @@ def test_the_live_endpoint_on_the_studio_origin_equals_a_generation(client, tmp_
     roots = np.array([f[1] for f in frames])
     assert np.abs(roots - take.positions[:, 0]).max() < 1e-3  # BVH text rounds to 6 digits
 
-    with pytest.raises(Exception), client.websocket_connect("ws://127.0.0.1:8000/api/live", headers={"origin": "http://evil.example"}):
-        pass  # other sites' pages are refused, as for the API
+    from starlette.websockets import WebSocketDisconnect
+
+    evil = {"origin": "http://evil.example"}
+    with pytest.raises(WebSocketDisconnect) as refused, client.websocket_connect(LIVE, headers=evil):
+        pass
+    assert refused.value.code == 1008  # other sites' pages are refused, as for the API
