@@ -271,6 +271,36 @@ def test_a_take_becomes_an_mp4(client):
     assert clip.status_code == 200 and clip.content[4:8] == b"ftyp"
 
 
+def test_a_take_downloads_as_glb(client, tmp_path):
+    """The .glb of a take is moglow export's glTF: the take's joints as nodes, one clip of its
+    frames, a capsule mesh; its joint positions are the BVH's forward kinematics (in metres)."""
+    import numpy as np
+    import pygltflib
+
+    from moglow.export.gltf import read_gltf_skeleton
+    from moglow.motion.bvh import read_bvh
+
+    info = upload(client, wav_bytes(1.0)).json()
+    done = wait(client, client.post("/api/generate", json={"model": "m0", "speech": info["id"]}).json()["id"])
+    generation = done["result"]["generation"]
+    answer = client.get(f"/api/generations/{generation}/takes/0.glb")
+    assert answer.status_code == 200 and answer.content[:4] == b"glTF"
+    assert answer.headers["content-type"] == "model/gltf-binary"
+    assert f'filename="{generation}_sample_000.glb"' in answer.headers["content-disposition"]
+    saved = tmp_path / "take.glb"
+    saved.write_bytes(answer.content)
+    gltf = pygltflib.GLTF2().load(str(saved))
+    take = read_bvh(tmp_path / "work" / "generations" / generation / "sample_000.bvh")
+    (animation,) = gltf.animations
+    times = gltf.accessors[animation.samplers[0].input]
+    assert times.count == take.num_frames and gltf.meshes and gltf.skins  # a moving figure in any viewer
+    rest = read_gltf_skeleton(saved)
+    assert list(rest.skeleton.names) == list(take.skeleton.names)
+    assert np.allclose(rest.skeleton.offsets, take.skeleton.offsets[:] * 0.01, atol=1e-6)  # cm -> m
+    assert client.get(f"/api/generations/{generation}/takes/0.glb").content == answer.content  # written once
+    assert client.get(f"/api/generations/{generation}/takes/5.glb").status_code == 404
+
+
 def test_without_the_built_page_the_api_still_answers(client, monkeypatch, tmp_path):
     import moglow.studio.app as app_module
 

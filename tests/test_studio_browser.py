@@ -211,6 +211,13 @@ def test_studio_in_a_browser(server, browser, tmp_path):
     motion = read_bvh(downloaded)
     assert motion.num_frames == 60 and motion.fps == 20.0
 
+    browser.find_element(By.CSS_SELECTOR, ".generation a.glb").click()  # the take for engines: glTF binary
+    deadline = time.monotonic() + 30
+    while not list((tmp_path / "downloads").glob("*.glb")) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    (glb,) = (tmp_path / "downloads").glob("*.glb")
+    assert glb.read_bytes()[:4] == b"glTF"
+
 
 def test_live_view_gestures_as_the_microphone_speaks(server, microphone):
     """The live view: the fake microphone's speech goes to /api/live, the figure moves with the

@@ -22,8 +22,10 @@ from starlette.routing import Mount, Route, WebSocketRoute
 from starlette.staticfiles import StaticFiles
 
 from moglow.errors import ConfigError, MoglowError
+from moglow.export.gltf import write_gltf
 from moglow.formats.jsonfile import loads
 from moglow.localonly import LOCAL_HOSTS, LocalOnly
+from moglow.motion.bvh import read_bvh
 from moglow.render import render_files
 from moglow.serve.app import LiveServer
 from moglow.studio.generate import GenerationRequest
@@ -140,6 +142,15 @@ def create_app(models: ModelCatalog, workdir: Workdir, hosts=LOCAL_HOSTS, start_
         path = take_file(request)
         return FileResponse(path, media_type="text/plain", filename=f"{path.parent.name}_{path.name}")
 
+    def take_glb(request: Request) -> FileResponse:
+        """The take as glTF 2.0 binary (`moglow export TAKE.bvh TAKE.glb`: skeleton, clip,
+        capsule mesh), written once next to the BVH and kept."""
+        bvh = take_file(request)
+        path = bvh.with_suffix(".glb")
+        if not path.is_file():
+            write_gltf(read_bvh(bvh), path, source=f"take {request.path_params['take']}")
+        return FileResponse(path, media_type="model/gltf-binary", filename=f"{path.parent.name}_{path.name}")
+
     def take_video(request: Request) -> FileResponse:
         path = take_file(request).with_suffix(".mp4")
         if not path.is_file():
@@ -174,6 +185,7 @@ def create_app(models: ModelCatalog, workdir: Workdir, hosts=LOCAL_HOSTS, start_
         Route("/api/generations", list_generations),
         Route("/api/generations/{id}", get_generation),
         Route(take + ".bvh", take_bvh),
+        Route(take + ".glb", take_glb),
         Route(take + ".mp4", take_video),
         Route(take + ".mp4", render_take, methods=["POST"]),
         WebSocketRoute("/api/live", live.endpoint),

@@ -288,6 +288,7 @@ async function loadGenerations() {
     box.innerHTML = `<div><button class="load">Watch</button> ${escape(g.created)} · ${escape(g.speech_name)} · ${escape(g.model_name)}</div>
       <div><small>seed ${g.seed}, temperature ${g.temperature}, ${escape(style)}</small></div>
       <div>${Array.from({ length: g.takes }, (_, i) => `take ${i}: <a class="bvh" href="/api/generations/${g.id}/takes/${i}.bvh" download>BVH</a>
+        <a class="glb" href="/api/generations/${g.id}/takes/${i}.glb" download title="glTF 2.0 binary: skeleton, animation, capsule mesh (Blender, Unity, Unreal, Godot, three.js)">glTF</a>
         <button class="mp4" data-take="${i}">MP4</button>`).join(' · ')}</div>`;
     box.querySelector('.load').addEventListener('click', () => guarded(() => loadGeneration(g.id)));
     box.querySelectorAll('.mp4').forEach((b) => b.addEventListener('click', () => guarded(() => makeVideo(g.id, b))));
