@@ -269,6 +269,10 @@ def test_a_take_becomes_an_mp4(client):
     assert video["status"] == "done" and video["result"] == {"url": url}
     clip = client.get(url)
     assert clip.status_code == 200 and clip.content[4:8] == b"ftyp"
+    at = clip.content.index(b"tkhd")  # the track header's last 8 bytes: width, height (16.16 fixed point)
+    end = at - 4 + int.from_bytes(clip.content[at - 4 : at], "big")
+    width, height = (int.from_bytes(clip.content[i : i + 4], "big") >> 16 for i in (end - 8, end - 4))
+    assert (width, height) == (640, 800)  # large enough to judge hands (it was 320x400)
 
 
 def test_a_take_downloads_as_glb(client, tmp_path):

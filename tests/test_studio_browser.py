@@ -16,10 +16,12 @@ import time
 
 import numpy as np
 import pytest
-from studio_app import saved_checkpoint, studio_app, wav_bytes
+from studio_app import saved_checkpoint, wav_bytes
 
 from moglow.motion.bvh import read_bvh
+from moglow.studio import ModelCatalog, create_app
 from moglow.studio.app import page_built
+from moglow.studio.store import Workdir
 
 pytestmark = pytest.mark.slow
 CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
@@ -34,7 +36,8 @@ def server(tmp_path):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    app = studio_app(saved_checkpoint(tmp_path / "tiny.pt"), tmp_path / "work")
+    checkpoints = [saved_checkpoint(tmp_path / "tiny.pt"), saved_checkpoint(tmp_path / "fbc.pt", "full", True)]
+    app = create_app(ModelCatalog(checkpoints, threads=1), Workdir(tmp_path / "work"))
     server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
@@ -258,3 +261,128 @@ def test_live_view_gestures_as_the_microphone_speaks(server, microphone):
     windows = np.histogram(steady, bins=np.arange(steady[0], steady[-1], 1.0))[0]
     assert len(windows) >= 2 and 17 <= np.median(windows) <= 23, windows
     assert 15 <= (len(steady) - 1) / (steady[-1] - steady[0]) <= 25
+
+
+def api(server, method, path, body=None, **params):
+    """The studio's JSON answer (as a script calls it: no Origin)."""
+    import httpx
+
+    if isinstance(body, bytes):
+        answer = httpx.request(method, server + path.lstrip("/"), content=body, params=params, timeout=60)
+    else:
+        answer = httpx.request(method, server + path.lstrip("/"), json=body, params=params, timeout=60)
+    assert answer.status_code < 300, answer.text
+    return answer.json()
+
+
+def generated(server, request) -> str:
+    job = api(server, "POST", "/api/generate", request)
+    deadline = time.monotonic() + 300
+    while job["status"] not in ("done", "failed") and time.monotonic() < deadline:
+        time.sleep(0.2)
+        job = api(server, "GET", f"/api/jobs/{job['id']}")
+    assert job["status"] == "done", job
+    return job["result"]["generation"]
+
+
+def plot_ink(driver, top, bottom, left):
+    """Drawn (non-transparent) pixels of the plot canvas in CSS rows [top, bottom) right of CSS x `left`,
+    leaving out the playhead."""
+    return driver.execute_script(
+        """const [top, bottom, left] = arguments; const c = document.getElementById('plot');
+        const r = c.width / c.clientWidth, g = c.getContext('2d'), x0 = Math.ceil(left * r), y0 = Math.ceil(top * r);
+        const data = g.getImageData(x0, y0, c.width - x0, Math.max(1, Math.floor(bottom * r) - y0)).data;
+        const skip = window.studio.plot.playhead * r; let ink = 0;
+        for (let i = 0; i < data.length; i += 4) { const x = x0 + (i / 4) % (c.width - x0); if (Math.abs(x - skip) > 4 * r && data[i + 3] > 0) ink++; }
+        return ink;""",
+        top,
+        bottom,
+        left,
+    )
+
+
+def test_views_figures_labels_plot_and_watch(server, browser, tmp_path):
+    """Issue 24's studio items: reopening shows the latest generation; a solid figure (capsules,
+    a head, thin fingers) whose lowest point rests on the floor; each take's label under it; the
+    plot's title clear of its lines, y-axis values, text at its size at a narrow width; Watch on
+    an older generation brings back its model and speech; the camera follows an FB-C walk."""
+    from selenium.webdriver.common.by import By
+
+    a = api(server, "POST", "/api/speech", wav_bytes(3.0), name="walk.wav")
+    b = api(server, "POST", "/api/speech", wav_bytes(2.0), name="talk.wav")
+    walk = [[0.0, 0, 0, 0], [3.0, 0, 400, 0]]  # 4 m towards the camera (+z)
+    old = generated(server, {"model": "m1", "speech": a["id"], "takes": 2, "root": {"points": walk}})
+    new = generated(server, {"model": "m0", "speech": b["id"], "takes": 2, "style": {"height": 8.0}})
+
+    browser.get(server)
+    until(browser, "window.studio && window.studio.ready")
+    assert browser.find_element(By.ID, "error").text == ""
+    state = browser.execute_script("return {g: window.studio.state.generation.id, s: window.studio.state.speech.id}")
+    assert state == {"g": new, "s": b["id"]}  # reopening shows the latest generation, its speech and waveform
+    assert browser.execute_script("return window.studio.viewer.takes.length") == 2
+
+    # The figure: capsules for trunk and arms, a head above the shoulders (this skeleton has no Head joint), hands.
+    parts = browser.execute_script("return window.studio.viewer.figureParts(0)")
+    scale = browser.execute_script("return window.studio.viewer.takes[0].figure.scale")
+    assert {"torso", "arm", "head", "hand"} <= {p["kind"] for p in parts}, parts
+    head = [p for p in parts if p["kind"] == "head"]
+    assert len(head) == 1 and head[0]["name"] == "Spine3"
+
+    # On the floor: over the take, the lowest joint is just above the floor (a capsule's radius), never below.
+    floor = browser.execute_script("return window.studio.viewer.floorY")
+    lowest = []
+    for t in np.linspace(0, 2.0, 9):
+        browser.execute_script("window.studio.seek(arguments[0])", float(t))
+        lowest.append(min(bones(browser, k)[:, 1].min() for k in (0, 1)))
+    assert 0 <= min(lowest) - floor <= 0.3 * scale, (min(lowest), floor, scale)
+
+    # Labels under each figure: centred on its root on screen, below its hips.
+    browser.execute_script("window.studio.seek(1.0)")
+    view = browser.find_element(By.ID, "viewer").rect
+    for k in (0, 1):
+        label = browser.find_elements(By.CSS_SELECTOR, "#labels .take-label")[k]
+        assert label.text == f"take {k} · seed {k}"
+        root = browser.execute_script(f"return window.studio.viewer.screenPositions({k})[0]")
+        box = label.rect
+        assert abs(box["x"] + box["width"] / 2 - view["x"] - root[0]) < 15
+        assert box["y"] - view["y"] > root[1]
+
+    # The plot: y-axis values, nothing drawn through the title, text at its size when narrow.
+    layout = browser.execute_script("return window.studio.plot")
+    (band,) = layout["bands"]
+    assert band["ticks"][0] <= 8.0 <= band["ticks"][-1] and len(band["ticks"]) == 3
+    assert plot_ink(browser, band["title"][0], band["title"][1] - 1, layout["axis"] + band["titleWidth"] + 4) == 0
+    assert plot_ink(browser, band["plot"][0], band["plot"][1], layout["axis"]) > 0  # the lines are there
+    browser.set_window_size(760, 900)
+    until(browser, "window.studio.plot.width < 500")
+    layout = browser.execute_script("return window.studio.plot")
+    ratio = browser.execute_script("return window.devicePixelRatio")
+    assert layout["ratio"] == pytest.approx(ratio, rel=0.02)  # 11 px text stays 11 px (was scaled to a third)
+    browser.set_window_size(1400, 900)
+
+    # Watch on the older generation: its model and speech come back in their panels.
+    browser.find_element(By.CSS_SELECTOR, f".generation[data-id='{old}'] button.load").click()
+    until(browser, f"window.studio.state.generation.id === '{old}' && window.studio.state.speech.id === '{a['id']}'")
+    assert browser.find_element(By.ID, "model").get_attribute("value") == "m1"
+    assert "full body" in browser.find_element(By.ID, "model-info").text
+    assert browser.find_element(By.ID, "speech").get_attribute("value") == a["id"]
+
+    # The full skeleton's figure: legs, feet, a head, and each finger bone a thin capsule, not a ball.
+    parts = browser.execute_script("return window.studio.viewer.figureParts(0)")
+    kinds = {p["kind"] for p in parts}
+    assert {"torso", "arm", "leg", "foot", "head", "finger", "palm"} <= kinds, kinds
+    head = max(p["radius"] for p in parts if p["kind"] == "head")
+    assert max(p["radius"] for p in parts if p["kind"] in ("finger", "palm")) < 0.2 * head
+    assert len([p for p in parts if p["kind"] == "finger"]) >= 20
+    assert "hand" not in kinds  # fingers drawn: no blob
+
+    # The camera follows the walk: every joint of both takes on screen at its start and its end.
+    view = browser.find_element(By.ID, "viewer").rect
+    for t in (0.0, 1.5, 2.95):
+        browser.execute_script("window.studio.seek(arguments[0])", t)
+        for k in (0, 1):
+            screen = np.array(browser.execute_script(f"return window.studio.viewer.screenPositions({k})"))
+            assert (screen[:, 0] > 0).all() and (screen[:, 0] < view["width"]).all(), (t, k)
+            assert (screen[:, 1] > 0).all() and (screen[:, 1] < view["height"]).all() and (screen[:, 2] < 1).all()
+    if os.environ.get("MOGLOW_STUDIO_SCREENSHOT"):
+        browser.save_screenshot(os.environ["MOGLOW_STUDIO_SCREENSHOT"].replace(".png", "-fbc.png"))

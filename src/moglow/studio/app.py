@@ -45,6 +45,9 @@ NOT_BUILT = """<!doctype html><meta charset="utf-8"><title>moglow studio</title>
 time) and restart <code>moglow studio</code>.</p>"""
 
 
+VIDEO_SIZE = (640, 800)  # width, height of a take's MP4 (moglow render's default, 320x400, is too small to judge hands)
+
+
 def page_built() -> bool:
     return BUNDLE.is_file()
 
@@ -165,7 +168,7 @@ def create_app(models: ModelCatalog, workdir: Workdir, hosts=LOCAL_HOSTS, start_
 
         def run(job) -> dict:
             if not bvh.with_suffix(".mp4").is_file():
-                render_files([bvh], bvh.with_suffix(".mp4"), wav=speech)
+                render_files([bvh], bvh.with_suffix(".mp4"), wav=speech, size=VIDEO_SIZE)
             return {"url": url}
 
         return JSONResponse(jobs.status(jobs.submit("video", run)), 202)

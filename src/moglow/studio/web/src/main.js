@@ -207,10 +207,9 @@ async function startLive(source) {
   audio.pause();
   state.generation = null;
   document.querySelectorAll('.generation').forEach((b) => b.classList.remove('loaded'));
-  drawStylePlot($('plot'), null, [], 0, null);
-  $('labels').textContent = '';
+  window.studio.plot = drawStylePlot($('plot'), null, [], 0, null);
   const stream = new LiveStream(state.model, open, {
-    onSkeleton: (message) => { viewer.showLive(message); $('labels').textContent = `live · ${state.model.name}`; },
+    onSkeleton: (message) => { viewer.showLive(message); viewer.setLabels([`live · ${state.model.name}`]); },
     onFrame: (index, root, rotations) => {
       viewer.pose(root, rotations);
       $('time').textContent = `${(index / state.model.fps).toFixed(2)} s live`;
@@ -309,13 +308,18 @@ async function loadGeneration(id) {
   if (live) await live.stop();
   const generation = await get(`/api/generations/${id}`);
   const texts = await Promise.all(Array.from({ length: generation.takes }, (_, i) => fetch(`/api/generations/${id}/takes/${i}.bvh`).then((r) => r.text())));
+  if (state.model?.id !== generation.model && state.models.some((m) => m.id === generation.model)) {
+    $('model').value = generation.model;  // the model, speech and waveform panels show what this generation used
+    selectModel(generation.model);
+  }
+  if (state.speech?.id !== generation.speech) await useSpeech({ id: generation.speech }).catch(() => {});
   viewer.show(texts);
   state.generation = generation;
   audio.src = `/api/speech/${generation.speech}/audio`;
   $('scrub').max = generation.seconds;
   $('loop-start').value = 0;
   $('loop-end').value = generation.seconds.toFixed(2);
-  $('labels').textContent = Array.from({ length: generation.takes }, (_, i) => `take ${i}`).join('   ') + ` (seed ${generation.seed}…)`;
+  viewer.setLabels(Array.from({ length: generation.takes }, (_, i) => `take ${i} · seed ${generation.seed + i}`));
   document.querySelectorAll('.generation').forEach((b) => b.classList.toggle('loaded', b.dataset.id === id));
   seek(0);
 }
@@ -331,7 +335,7 @@ function show(t) {
   $('scrub').value = t;
   $('time').textContent = `${t.toFixed(2)} s`;
   const loop = $('loop').checked ? [Number($('loop-start').value), Number($('loop-end').value)] : null;
-  drawStylePlot($('plot'), state.generation, state.model?.style || [], t, loop);
+  window.studio.plot = drawStylePlot($('plot'), state.generation, state.model?.style || [], t, loop);
 }
 
 function tick() {
@@ -360,15 +364,18 @@ audio.addEventListener('pause', () => { $('play').textContent = 'Play'; show(aud
 $('scrub').addEventListener('input', () => seek(Number($('scrub').value)));
 $('loop').addEventListener('change', () => show(audio.currentTime));
 $('model').addEventListener('change', () => selectModel($('model').value));
+new ResizeObserver(() => show(audio.currentTime)).observe($('plot'));  // the plot keeps its text size at any width
 
 function escape(text) {
   return String(text).replace(/[&<>"']/g, (c) => ({ '&': '&amp;', '<': '&lt;', '>': '&gt;', '"': '&quot;', "'": '&#39;' })[c]);
 }
 
-window.studio = { state, viewer, audio, seek, ready: false, stopLive: () => live?.stop() };
+window.studio = { state, viewer, audio, seek, loadGeneration, ready: false, stopLive: () => live?.stop() };
 guarded(async () => {
   await loadModels();
   await loadSpeechList();
   await loadGenerations();
+  const last = state.generations[state.generations.length - 1];
+  if (last) await loadGeneration(last.id);  // reopening shows the latest generation
   if (viewer.error) showError(new Error(viewer.error));
 }).finally(() => { window.studio.ready = true; requestAnimationFrame(tick); });

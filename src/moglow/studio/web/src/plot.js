@@ -45,44 +45,81 @@ export function drawMarks(g, percentiles, low, high) {
   }
 }
 
-// The requested style (dashed) and each take's realised style of the loaded generation, the loop range and the playhead.
-export function drawStylePlot(canvas, generation, channels, time, loop) {
+// Size a canvas's drawing buffer to its size on the page (times the pixel ratio), so that text
+// keeps its size in CSS pixels at any width; returns the 2D context scaled to CSS pixels.
+export function fitCanvas(canvas) {
+  const ratio = window.devicePixelRatio || 1;
+  const width = Math.max(1, Math.round(canvas.clientWidth * ratio)), height = Math.max(1, Math.round(canvas.clientHeight * ratio));
+  if (canvas.width !== width || canvas.height !== height) { canvas.width = width; canvas.height = height; }
   const g = canvas.getContext('2d');
-  const { width, height } = canvas;
+  g.setTransform(ratio, 0, 0, ratio, 0, 0);
+  return { g, width: canvas.clientWidth, height: canvas.clientHeight, ratio };
+}
+
+const AXIS = 44, TITLE = 16, FONT = '11px sans-serif';
+
+// The requested style (dashed) and each take's realised style of the loaded generation, one band
+// per channel: the title in a strip of its own above the band's plot, y-axis values at the left,
+// the loop range and the playhead. Returns the layout (CSS pixels) for scripts and tests.
+export function drawStylePlot(canvas, generation, channels, time, loop) {
+  const { g, width, height } = fitCanvas(canvas);
   g.clearRect(0, 0, width, height);
-  if (!generation) return;
+  const layout = { width, height, ratio: canvas.width / Math.max(width, 1), axis: AXIS, bands: [] };
+  if (!generation) return layout;
   const seconds = generation.seconds;
+  const x = (t) => AXIS + (t / seconds) * (width - AXIS);
   if (loop) {
     g.fillStyle = 'rgba(70,130,200,0.12)';
-    g.fillRect((loop[0] / seconds) * width, 0, ((loop[1] - loop[0]) / seconds) * width, height);
+    g.fillRect(x(loop[0]), 0, x(loop[1]) - x(loop[0]), height);
   }
   const names = Object.keys(generation.requested);
   const band = height / Math.max(names.length, 1);
+  g.font = FONT;
   names.forEach((name, c) => {
     const all = [generation.requested[name], ...generation.realised.map((r) => r[name] || [])].flat();
     const saved = Object.values((channels.find((ch) => ch.name === name) || {}).percentiles || {});
-    const low = Math.min(...all, ...saved), high = Math.max(...all, ...saved);
-    const view = bandContext(g, c * band, band);
-    drawLine(view, generation.requested[name], low, high, '#222', true);
-    generation.realised.forEach((r, i) => r[name] && drawLine(view, r[name], low, high, COLOURS[i % COLOURS.length]));
+    let low = Math.min(...all, ...saved), high = Math.max(...all, ...saved);
+    if (!(high > low)) { low -= 1; high += 1; }
+    const top = c * band + TITLE, plotHeight = band - TITLE - 6;
+    const y = (v) => top + 2 + (plotHeight - 4) * (1 - (v - low) / (high - low));  // 2 px inside the plot: a line at the top is whole
+    const line = (values, colour, dashed) => {
+      g.strokeStyle = colour;
+      g.setLineDash(dashed ? [6, 4] : []);
+      g.lineWidth = dashed ? 2 : 1.5;
+      g.beginPath();
+      values.forEach((v, i) => {
+        const px = AXIS + (values.length > 1 ? i / (values.length - 1) : 0) * (width - AXIS);
+        if (i) g.lineTo(px, y(v)); else g.moveTo(px, y(v));
+      });
+      g.stroke();
+      g.setLineDash([]);
+    };
+    const ticks = [low, (low + high) / 2, high];
+    g.fillStyle = '#555';
+    g.strokeStyle = '#e4e4e4';
+    g.lineWidth = 1;
+    g.textAlign = 'right';
+    g.textBaseline = 'middle';
+    for (const v of ticks) {
+      g.fillText(Number(v.toPrecision(3)).toString(), AXIS - 4, Math.min(Math.max(y(v), top + 6), top + plotHeight - 6));
+      g.beginPath(); g.moveTo(AXIS, y(v)); g.lineTo(width, y(v)); g.stroke();
+    }
+    g.save();
+    g.beginPath();
+    g.rect(AXIS, top, width - AXIS, plotHeight + 2);
+    g.clip();  // the lines stay in the band's plot, under the title strip
+    line(generation.requested[name], '#222', true);
+    generation.realised.forEach((r, i) => r[name] && line(r[name], COLOURS[i % COLOURS.length], false));
+    g.restore();
+    const title = `${name}: requested (dashed), realised per take`;
     g.fillStyle = '#333';
-    g.font = '11px sans-serif';
-    g.fillText(`${name}: requested (dashed), realised per take`, 4, c * band + 12);
+    g.textAlign = 'left';
+    g.textBaseline = 'alphabetic';
+    g.fillText(title, AXIS, c * band + 12);
+    layout.bands.push({ name, title: [c * band, top], plot: [top, top + plotHeight], ticks, titleWidth: g.measureText(title).width });
   });
   g.fillStyle = '#000';
-  g.fillRect((time / seconds) * width, 0, 1.5, height);
-}
-
-// A 2D context drawing into a horizontal band [top, top + height) of g's canvas.
-function bandContext(g, top, height) {
-  return {
-    canvas: { width: g.canvas.width, height },
-    set strokeStyle(v) { g.strokeStyle = v; },
-    set lineWidth(v) { g.lineWidth = v; },
-    setLineDash: (d) => g.setLineDash(d),
-    beginPath: () => g.beginPath(),
-    moveTo: (x, y) => g.moveTo(x, y + top),
-    lineTo: (x, y) => g.lineTo(x, y + top),
-    stroke: () => g.stroke(),
-  };
+  g.fillRect(x(time), 0, 1.5, height);
+  layout.playhead = x(time);
+  return layout;
 }
