@@ -269,6 +269,40 @@ def test_a_take_becomes_an_mp4(client):
     assert video["status"] == "done" and video["result"] == {"url": url}
     clip = client.get(url)
     assert clip.status_code == 200 and clip.content[4:8] == b"ftyp"
+    at = clip.content.index(b"tkhd")  # the track header's last 8 bytes: width, height (16.16 fixed point)
+    end = at - 4 + int.from_bytes(clip.content[at - 4 : at], "big")
+    width, height = (int.from_bytes(clip.content[i : i + 4], "big") >> 16 for i in (end - 8, end - 4))
+    assert (width, height) == (640, 800)  # large enough to judge hands (it was 320x400)
+
+
+def test_a_take_downloads_as_glb(client, tmp_path):
+    """The .glb of a take is moglow export's glTF: the take's joints as nodes, one clip of its
+    frames, a capsule mesh; its joint positions are the BVH's forward kinematics (in metres)."""
+    import numpy as np
+    import pygltflib
+
+    from moglow.export.gltf import read_gltf_skeleton
+    from moglow.motion.bvh import read_bvh
+
+    info = upload(client, wav_bytes(1.0)).json()
+    done = wait(client, client.post("/api/generate", json={"model": "m0", "speech": info["id"]}).json()["id"])
+    generation = done["result"]["generation"]
+    answer = client.get(f"/api/generations/{generation}/takes/0.glb")
+    assert answer.status_code == 200 and answer.content[:4] == b"glTF"
+    assert answer.headers["content-type"] == "model/gltf-binary"
+    assert f'filename="{generation}_sample_000.glb"' in answer.headers["content-disposition"]
+    saved = tmp_path / "take.glb"
+    saved.write_bytes(answer.content)
+    gltf = pygltflib.GLTF2().load(str(saved))
+    take = read_bvh(tmp_path / "work" / "generations" / generation / "sample_000.bvh")
+    (animation,) = gltf.animations
+    times = gltf.accessors[animation.samplers[0].input]
+    assert times.count == take.num_frames and gltf.meshes and gltf.skins  # a moving figure in any viewer
+    rest = read_gltf_skeleton(saved)
+    assert list(rest.skeleton.names) == list(take.skeleton.names)
+    assert np.allclose(rest.skeleton.offsets, take.skeleton.offsets[:] * 0.01, atol=1e-6)  # cm -> m
+    assert client.get(f"/api/generations/{generation}/takes/0.glb").content == answer.content  # written once
+    assert client.get(f"/api/generations/{generation}/takes/5.glb").status_code == 404
 
 
 def test_without_the_built_page_the_api_still_answers(client, monkeypatch, tmp_path):
@@ -278,3 +312,50 @@ def test_without_the_built_page_the_api_still_answers(client, monkeypatch, tmp_p
     page = client.get("/")
     assert page.status_code == 200 and "make studio" in page.text and "node" in page.text.lower()
     assert client.get("/api/models").status_code == 200
+
+
+LIVE = "ws://127.0.0.1:8000/api/live"
+
+
+def test_the_live_endpoint_on_the_studio_origin_equals_a_generation(client, tmp_path):
+    """/api/live is moglow serve's stream over the studio's models: its frames are the take that
+    /api/generate makes of the same speech and seed (the page's live view uses it)."""
+    import io
+
+    import numpy as np
+    import soundfile as sf
+
+    from moglow.motion.bvh import read_bvh
+    from moglow.serve.frames import decode_binary
+
+    data = wav_bytes(2.0)
+    samples, rate = sf.read(io.BytesIO(data), dtype="float32")
+    (model,) = client.get("/api/models").json()
+    assert model["sample_rate"] == rate
+    info = upload(client, data).json()
+    status = wait(
+        client, client.post("/api/generate", json={"model": "m0", "speech": info["id"], "takes": 1}).json()["id"]
+    )
+    take = read_bvh(tmp_path / "work" / "generations" / status["result"]["generation"] / "sample_000.bvh")
+
+    with client.websocket_connect(LIVE, headers={"origin": BASE}) as ws:  # the page's own origin passes
+        ws.send_text('{"type": "open", "checkpoint": "m0", "encoding": "float32", "seed": 0}')
+        skeleton = ws.receive_json()
+        assert skeleton["type"] == "skeleton" and skeleton["joints"] == list(take.skeleton.names)
+        for start in range(0, len(samples), 800):
+            ws.send_bytes(samples[start : start + 800].astype("<f4").tobytes())
+        ws.send_text('{"type": "end"}')
+        frames = []
+        while (message := ws.receive()).get("bytes") is not None:
+            frames.append(decode_binary(message["bytes"], len(skeleton["joints"])))
+        assert '"end"' in message["text"] and ws.receive()["code"] == 1000
+    assert [f[0] for f in frames] == list(range(take.num_frames))
+    roots = np.array([f[1] for f in frames])
+    assert np.abs(roots - take.positions[:, 0]).max() < 1e-3  # BVH text rounds to 6 digits
+
+    from starlette.websockets import WebSocketDisconnect
+
+    evil = {"origin": "http://evil.example"}
+    with pytest.raises(WebSocketDisconnect) as refused, client.websocket_connect(LIVE, headers=evil):
+        pass
+    assert refused.value.code == 1008  # other sites' pages are refused, as for the API

@@ -3,7 +3,8 @@
 Every error a user can fix is answered as {"error": message} with the message the CLI gives
 (400, 404 for unknown ids, 413 for oversized uploads); anything else is logged on the server
 and answered with a generic 500, so no stack trace reaches the browser. Requests naming
-another host, or sent from another origin, are refused (403).
+another host, or sent from another origin, are refused (403). `/api/live` is `moglow serve`'s
+WebSocket endpoint (docs/serve.md) over the studio's models, on the studio's own origin.
 """
 
 from __future__ import annotations
@@ -16,13 +17,16 @@ from pathlib import Path
 from starlette.applications import Starlette
 from starlette.requests import Request
 from starlette.responses import FileResponse, HTMLResponse, JSONResponse, Response
-from starlette.routing import Mount, Route
+from starlette.routing import Mount, Route, WebSocketRoute
 from starlette.staticfiles import StaticFiles
 
 from moglow.errors import ConfigError, MoglowError
+from moglow.export.gltf import write_gltf
 from moglow.formats.jsonfile import loads
 from moglow.localonly import LOCAL_HOSTS, LocalOnly
+from moglow.motion.bvh import read_bvh
 from moglow.render import render_files
+from moglow.serve.app import LiveServer
 from moglow.studio.generate import GenerationRequest
 from moglow.studio.jobs import JobQueue
 from moglow.studio.models import ModelCatalog
@@ -38,6 +42,9 @@ NOT_BUILT = """<!doctype html><meta charset="utf-8"><title>moglow studio</title>
 <p>The JSON API under <code>/api</code> works. To get the page, install Node.js and npm, then run
 <code>make studio</code> in the moglow source folder (it bundles three.js from npm; nothing is fetched at run
 time) and restart <code>moglow studio</code>.</p>"""
+
+
+VIDEO_SIZE = (640, 800)  # width, height of a take's MP4 (moglow render's default, 320x400, is too small to judge hands)
 
 
 def page_built() -> bool:
@@ -61,6 +68,7 @@ def create_app(models: ModelCatalog, workdir: Workdir, hosts=LOCAL_HOSTS, start_
     answers to (None: any, for a server on all interfaces); start_worker=False leaves the job
     queue stopped until app.state.jobs.start()."""
     jobs = JobQueue()
+    live = LiveServer(models.live_lookup)
 
     def index(request: Request) -> Response:
         return HTMLResponse((WEB / "index.html").read_text() if page_built() else NOT_BUILT)
@@ -136,6 +144,15 @@ def create_app(models: ModelCatalog, workdir: Workdir, hosts=LOCAL_HOSTS, start_
         path = take_file(request)
         return FileResponse(path, media_type="text/plain", filename=f"{path.parent.name}_{path.name}")
 
+    def take_glb(request: Request) -> FileResponse:
+        """The take as glTF 2.0 binary (`moglow export TAKE.bvh TAKE.glb`: skeleton, clip,
+        capsule mesh), written once next to the BVH and kept."""
+        bvh = take_file(request)
+        path = bvh.with_suffix(".glb")
+        if not path.is_file():
+            write_gltf(read_bvh(bvh), path, source=f"take {request.path_params['take']}")
+        return FileResponse(path, media_type="model/gltf-binary", filename=f"{path.parent.name}_{path.name}")
+
     def take_video(request: Request) -> FileResponse:
         path = take_file(request).with_suffix(".mp4")
         if not path.is_file():
@@ -150,7 +167,7 @@ def create_app(models: ModelCatalog, workdir: Workdir, hosts=LOCAL_HOSTS, start_
 
         def run(job) -> dict:
             if not bvh.with_suffix(".mp4").is_file():
-                render_files([bvh], bvh.with_suffix(".mp4"), wav=speech)
+                render_files([bvh], bvh.with_suffix(".mp4"), wav=speech, size=VIDEO_SIZE)
             return {"url": url}
 
         return JSONResponse(jobs.status(jobs.submit("video", run)), 202)
@@ -170,8 +187,10 @@ def create_app(models: ModelCatalog, workdir: Workdir, hosts=LOCAL_HOSTS, start_
         Route("/api/generations", list_generations),
         Route("/api/generations/{id}", get_generation),
         Route(take + ".bvh", take_bvh),
+        Route(take + ".glb", take_glb),
         Route(take + ".mp4", take_video),
         Route(take + ".mp4", render_take, methods=["POST"]),
+        WebSocketRoute("/api/live", live.endpoint),
     ]
     if (WEB / "dist").is_dir():
         routes.append(Mount("/static", StaticFiles(directory=WEB / "dist")))
@@ -182,6 +201,7 @@ def create_app(models: ModelCatalog, workdir: Workdir, hosts=LOCAL_HOSTS, start_
             jobs.start()
         yield
         jobs.stop()
+        live.close()
 
     app = Starlette(
         routes=routes,
@@ -194,7 +214,7 @@ def create_app(models: ModelCatalog, workdir: Workdir, hosts=LOCAL_HOSTS, start_
         },
     )
     app.add_middleware(LocalOnly, hosts=hosts)
-    app.state.jobs, app.state.workdir, app.state.models = jobs, workdir, models
+    app.state.jobs, app.state.workdir, app.state.models, app.state.live = jobs, workdir, models, live
     return app
 
 

@@ -3,10 +3,11 @@
 // the audio on one timeline. `window.studio` exposes the state for scripts and tests.
 import { get, postFile, postJSON, waitJob } from './api.js';
 import { drawLine, drawMarks, drawStylePlot, drawWaveform } from './plot.js';
+import { LiveStream } from './live.js';
 import { Viewer } from './viewer.js';
 
 const $ = (id) => document.getElementById(id);
-const state = { models: [], model: null, speech: null, style: {}, root: null, generation: null, generations: [] };
+const state = { models: [], model: null, speech: null, style: {}, root: null, generation: null, generations: [], live: null };
 const audio = $('audio');
 const viewer = new Viewer($('viewer'));
 
@@ -93,6 +94,7 @@ function styleControl(channel) {
   const update = () => {
     shown.textContent = `${Number(slider.value).toPrecision(3)}`;
     set(Number(slider.value));
+    live?.style({ [channel.name]: Number(slider.value) });  // a live stream follows the slider from its next frame
   };
   slider.addEventListener('input', update);
   update();
@@ -187,6 +189,64 @@ function rootPoints() {
   return rows.filter((row, i) => i === 0 || row[0] > rows[i - 1][0]);
 }
 
+// -- live: the microphone or the chosen speech, as if spoken, streamed to /api/live ----------
+let live = null;
+
+function liveStyle() {
+  // the style the stream opens with: constant sliders as they are, drawn curves as drawn (from the stream's start)
+  return Object.fromEntries(Object.entries(state.style).filter(([, v]) => v !== undefined)
+    .map(([k, v]) => [k, typeof v === 'function' ? v() : v]));
+}
+
+async function startLive(source) {
+  if (live) throw new Error('a live stream is running: stop it first');
+  if (!state.model) throw new Error('no model');
+  if (source.kind === 'wav' && !state.speech) throw new Error('choose or upload a speech WAV to play as if live');
+  const open = { seed: Number($('seed').value), temperature: Number($('temperature').value), style: liveStyle() };
+  if (state.model.root_control) open.root = state.root || { points: [[0, 0, 0, 0]] };  // no path drawn: standing in place
+  audio.pause();
+  state.generation = null;
+  document.querySelectorAll('.generation').forEach((b) => b.classList.remove('loaded'));
+  window.studio.plot = drawStylePlot($('plot'), null, [], 0, null);
+  const stream = new LiveStream(state.model, open, {
+    onSkeleton: (message) => { viewer.showLive(message); viewer.setLabels([`live · ${state.model.name}`]); },
+    onFrame: (index, root, rotations) => {
+      viewer.pose(root, rotations);
+      $('time').textContent = `${(index / state.model.fps).toFixed(2)} s live`;
+    },
+    onStatus: (text) => { $('live-status').textContent = text; },
+    onDone: (stats) => {
+      live = null;
+      liveButtons(false);
+      const how = stats.close && stats.close.code === 1000 ? 'ended' : `closed (${stats.close?.code}): ${stats.error || stats.close?.reason || ''}`;
+      $('live-status').textContent = `live stream ${how}; ${stats.frames} frames`;
+      if (stats.error) showError(new Error(stats.error));
+    },
+  });
+  live = stream;
+  state.live = stream.stats;
+  liveButtons(true);
+  try {
+    await stream.start(source.kind === 'wav' ? { kind: 'wav', url: `/api/speech/${state.speech.id}/audio` } : source);
+  } catch (e) {
+    stream.release();
+    stream.socket?.close();
+    live = null;
+    liveButtons(false);
+    throw e;
+  }
+}
+
+function liveButtons(running) {
+  $('live-mic').disabled = running;
+  $('live-wav').disabled = running;
+  $('live-stop').disabled = !running;
+}
+
+$('live-mic').addEventListener('click', () => guarded(() => startLive({ kind: 'mic' })));
+$('live-wav').addEventListener('click', () => guarded(() => startLive({ kind: 'wav' })));
+$('live-stop').addEventListener('click', () => guarded(async () => { await live?.stop(); }));
+
 // -- generate -----------------------------------------------------------------------------------
 $('generate').addEventListener('click', () => guarded(async () => {
   if (!state.speech) throw new Error('choose or upload a speech WAV first');
@@ -227,6 +287,7 @@ async function loadGenerations() {
     box.innerHTML = `<div><button class="load">Watch</button> ${escape(g.created)} · ${escape(g.speech_name)} · ${escape(g.model_name)}</div>
       <div><small>seed ${g.seed}, temperature ${g.temperature}, ${escape(style)}</small></div>
       <div>${Array.from({ length: g.takes }, (_, i) => `take ${i}: <a class="bvh" href="/api/generations/${g.id}/takes/${i}.bvh" download>BVH</a>
+        <a class="glb" href="/api/generations/${g.id}/takes/${i}.glb" download title="glTF 2.0 binary: skeleton, animation, capsule mesh (Blender, Unity, Unreal, Godot, three.js)">glTF</a>
         <button class="mp4" data-take="${i}">MP4</button>`).join(' · ')}</div>`;
     box.querySelector('.load').addEventListener('click', () => guarded(() => loadGeneration(g.id)));
     box.querySelectorAll('.mp4').forEach((b) => b.addEventListener('click', () => guarded(() => makeVideo(g.id, b))));
@@ -244,15 +305,21 @@ async function makeVideo(id, button) {
 }
 
 async function loadGeneration(id) {
+  if (live) await live.stop();
   const generation = await get(`/api/generations/${id}`);
   const texts = await Promise.all(Array.from({ length: generation.takes }, (_, i) => fetch(`/api/generations/${id}/takes/${i}.bvh`).then((r) => r.text())));
+  if (state.model?.id !== generation.model && state.models.some((m) => m.id === generation.model)) {
+    $('model').value = generation.model;  // the model, speech and waveform panels show what this generation used
+    selectModel(generation.model);
+  }
+  if (state.speech?.id !== generation.speech) await useSpeech({ id: generation.speech }).catch(() => {});
   viewer.show(texts);
   state.generation = generation;
   audio.src = `/api/speech/${generation.speech}/audio`;
   $('scrub').max = generation.seconds;
   $('loop-start').value = 0;
   $('loop-end').value = generation.seconds.toFixed(2);
-  $('labels').textContent = Array.from({ length: generation.takes }, (_, i) => `take ${i}`).join('   ') + ` (seed ${generation.seed}…)`;
+  viewer.setLabels(Array.from({ length: generation.takes }, (_, i) => `take ${i} · seed ${generation.seed + i}`));
   document.querySelectorAll('.generation').forEach((b) => b.classList.toggle('loaded', b.dataset.id === id));
   seek(0);
 }
@@ -268,7 +335,7 @@ function show(t) {
   $('scrub').value = t;
   $('time').textContent = `${t.toFixed(2)} s`;
   const loop = $('loop').checked ? [Number($('loop-start').value), Number($('loop-end').value)] : null;
-  drawStylePlot($('plot'), state.generation, state.model?.style || [], t, loop);
+  window.studio.plot = drawStylePlot($('plot'), state.generation, state.model?.style || [], t, loop);
 }
 
 function tick() {
@@ -297,15 +364,18 @@ audio.addEventListener('pause', () => { $('play').textContent = 'Play'; show(aud
 $('scrub').addEventListener('input', () => seek(Number($('scrub').value)));
 $('loop').addEventListener('change', () => show(audio.currentTime));
 $('model').addEventListener('change', () => selectModel($('model').value));
+new ResizeObserver(() => show(audio.currentTime)).observe($('plot'));  // the plot keeps its text size at any width
 
 function escape(text) {
   return String(text).replace(/[&<>"']/g, (c) => ({ '&': '&amp;', '<': '&lt;', '>': '&gt;', '"': '&quot;', "'": '&#39;' })[c]);
 }
 
-window.studio = { state, viewer, audio, seek, ready: false };
+window.studio = { state, viewer, audio, seek, loadGeneration, ready: false, stopLive: () => live?.stop() };
 guarded(async () => {
   await loadModels();
   await loadSpeechList();
   await loadGenerations();
+  const last = state.generations[state.generations.length - 1];
+  if (last) await loadGeneration(last.id);  // reopening shows the latest generation
   if (viewer.error) showError(new Error(viewer.error));
 }).finally(() => { window.studio.ready = true; requestAnimationFrame(tick); });
