@@ -184,7 +184,15 @@ def _studio(args: argparse.Namespace) -> None:
         from moglow.studio import run_studio
     except ModuleNotFoundError as e:
         raise ConfigError(f"moglow studio needs the Python package {e.name}: pip install 'moglow[studio]'") from None
-    run_studio(args.checkpoints, port=args.port, host=args.host, workdir=args.workdir)
+    run_studio(
+        args.checkpoints,
+        port=args.port,
+        host=args.host,
+        workdir=args.workdir,
+        token=args.token,
+        max_jobs=args.max_jobs,
+        max_jobs_per_client=args.max_jobs_per_client,
+    )
 
 
 def _serve(args: argparse.Namespace) -> None:
@@ -199,6 +207,8 @@ def _serve(args: argparse.Namespace) -> None:
         threads=args.threads,
         quantize=args.quantize,
         max_streams=args.max_streams,
+        max_streams_per_client=args.max_streams_per_client,
+        token=args.token,
     )
 
 
@@ -228,7 +238,13 @@ def _study(args: argparse.Namespace) -> None:
             raise ConfigError(
                 f"moglow study serve needs the Python package {e.name}: pip install 'moglow[studio]'"
             ) from None
-        run_study_server(Path(args.study_dir), port=args.port, host=args.host)
+        run_study_server(
+            Path(args.study_dir),
+            port=args.port,
+            host=args.host,
+            public_url=args.public_url,
+            raters_per_address=args.raters_per_address,
+        )
     else:
         from moglow.study import analyse_study
 
@@ -415,6 +431,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--workdir", default="moglow-studio", help="folder for uploads and generations (nothing is overwritten)"
     )
+    p.add_argument(
+        "--token",
+        default=None,
+        help="the token every request must present (default: $MOGLOW_TOKEN, else generated when --host is not "
+        "loopback; on loopback none unless given)",
+    )
+    p.add_argument("--max-jobs", type=int, default=32, help="jobs waiting or running in all; more get 429")
+    p.add_argument("--max-jobs-per-client", type=int, default=4, help="of them from one client address")
     p.set_defaults(run=_studio)
 
     p = sub.add_parser("serve", help="live gestures over a WebSocket for engines and browsers (docs/serve.md)")
@@ -424,6 +448,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
     p.add_argument("--quantize", action="store_true", help="int8 dynamic quantisation of the conditioners (CPU)")
     p.add_argument("--max-streams", type=int, default=16, help="streams at once; more are refused (close code 1013)")
+    p.add_argument("--max-streams-per-client", type=int, default=4, help="of them from one client address")
+    p.add_argument(
+        "--token",
+        default=None,
+        help="the token every request must present (default: $MOGLOW_TOKEN, else generated when --host is not "
+        "loopback; on loopback none unless given)",
+    )
     p.set_defaults(run=_serve)
 
     p = sub.add_parser("study", help="perceptual rating studies: make stimuli, serve the rating page, analyse (Fig. 3)")
@@ -462,6 +493,18 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("study_dir")
     a.add_argument("--port", type=int, default=8000)
     a.add_argument("--host", default="127.0.0.1", help="interface to serve on (default 127.0.0.1: this machine only)")
+    a.add_argument(
+        "--public-url",
+        default=None,
+        metavar="https://HOST/PREFIX/",
+        help="the address raters open through a reverse proxy (printed, its origin and host allowed, its prefix served)",
+    )
+    a.add_argument(
+        "--raters-per-address",
+        type=int,
+        default=20,
+        help="new rater sessions per client address and hour (429 past it)",
+    )
     a = actions.add_parser("analyse", help="screen raters, per-condition means, ANOVA, Tukey HSD, Figure 3")
     a.add_argument("study_dir")
     a.add_argument("--threshold", type=int, default=3, help="exclude raters scoring any bottom line above this")
@@ -490,7 +533,7 @@ FLAGS = {
     for name in (
         "bottom_line_count clip_seconds checkpoint corpus device fgd_encoder fps host joints labels metadata "
         "folds format map mesh mismatched model out port preset quantize question reference resume root root_control samples seed seeds "
-        "temperature speech split style systems to training units wav workdir"
+        "temperature speech split style systems to token training units wav workdir public_url"
     ).split()
 } | {
     "bottom_lines": "--bottom-line",

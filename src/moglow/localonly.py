@@ -15,11 +15,12 @@ LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 class LocalOnly:
     """Refuse requests and WebSocket connections whose Host is not one of `hosts` (DNS
     rebinding; None: any host) and those carrying an Origin other than the server's own (other
-    sites' pages; programs that send no Origin, such as game engines, pass). HTTP is answered
-    403 with {"error": reason}; a WebSocket is closed before it opens (HTTP 403)."""
+    sites' pages; programs that send no Origin, such as game engines, pass; `origins`: more
+    allowed, e.g. the public https:// origin of a reverse proxy). HTTP is answered 403 with
+    {"error": reason}; a WebSocket is closed before it opens (HTTP 403)."""
 
-    def __init__(self, app, hosts):
-        self.app, self.hosts = app, None if hosts is None else set(hosts)
+    def __init__(self, app, hosts, origins=()):
+        self.app, self.hosts, self.origins = app, None if hosts is None else set(hosts), set(origins)
 
     def problem(self, scope) -> str | None:
         """Why a request is refused, or None."""
@@ -30,7 +31,7 @@ class LocalOnly:
         scheme = {"ws": "http", "wss": "https"}.get(scope.get("scheme", "http"), scope.get("scheme", "http"))
         if self.hosts is not None and name not in self.hosts:
             return f"host {host!r}: this server answers at {', '.join(sorted(self.hosts))} only"
-        if origin is not None and origin != f"{scheme}://{host}":
+        if origin is not None and origin != f"{scheme}://{host}" and origin not in self.origins:
             return f"origin {origin!r}: this server answers its own page only"
         return None
 

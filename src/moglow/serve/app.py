@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
+from moglow.access import client_address
 from moglow.errors import MoglowError
 from moglow.serve import protocol
 from moglow.serve.protocol import ProtocolError, close_reason
@@ -30,11 +31,13 @@ log = logging.getLogger("moglow.serve")
 
 @dataclass(frozen=True)
 class Limits:
-    """max_streams: streams open at once (more are closed with 1013); max_message_bytes: of a
+    """max_streams: streams open at once (more are closed with 1013), max_streams_per_client:
+    of them from one client address (likewise); max_message_bytes: of a
     client message; idle_seconds: the longest wait for a client's next message; send_seconds:
     the longest wait for a client to take a frame; max_seconds: audio per stream."""
 
     max_streams: int = 16
+    max_streams_per_client: int = 4
     max_message_bytes: int = 1 << 20
     idle_seconds: float = 30.0
     send_seconds: float = 30.0
@@ -48,6 +51,7 @@ class LiveServer:
     def __init__(self, lookup: Callable, limits: Limits = Limits()):
         self.lookup, self.limits = lookup, limits
         self.active = 0
+        self.clients: dict[str, int] = {}  # open streams per client address
         self.opened = 0  # streams ever accepted (tests and logs)
         self._compute = ThreadPoolExecutor(1, thread_name_prefix="moglow-serve")
 
@@ -67,8 +71,19 @@ class LiveServer:
                 ),
             )
             return
+        client = client_address(websocket.scope)
+        if self.clients.get(client, 0) >= self.limits.max_streams_per_client:
+            await self._fail(
+                websocket,
+                ProtocolError(
+                    f"this client holds {self.limits.max_streams_per_client} streams, its limit; end one first",
+                    protocol.BUSY,
+                ),
+            )
+            return
         self.active += 1
         self.opened += 1
+        self.clients[client] = self.clients.get(client, 0) + 1
         try:
             await self._serve(websocket)
         except WebSocketDisconnect:
@@ -82,6 +97,9 @@ class LiveServer:
             await self._fail(websocket, ProtocolError("internal error; the server's log shows it", protocol.INTERNAL))
         finally:
             self.active -= 1
+            self.clients[client] -= 1
+            if not self.clients[client]:
+                del self.clients[client]
 
     async def _serve(self, websocket: WebSocket) -> None:
         message = await self._receive(websocket)

@@ -8,13 +8,16 @@
         live.style({"height": "15%"})
         rest = live.end()                 # the last frames, after the end of the audio
 
-`stream_wav` plays a whole recording through a server (as if live when `realtime`).
+`stream_wav` plays a whole recording through a server (as if live when `realtime`). A server
+beyond loopback asks for its token: `LiveClient(url, token=...)` (default: $MOGLOW_TOKEN) sends
+it as the header `Authorization: Bearer TOKEN`; a `?token=` in the url works as well.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import os
 import time
 from dataclasses import dataclass
 
@@ -45,10 +48,19 @@ class Frame:
 class LiveClient:
     """One stream. Fields of the open message as keyword arguments (checkpoint, sample_rate,
     encoding, frames, seed, temperature, style, root); `skeleton` holds the server's first
-    message once connected."""
+    message once connected. token: the server's token (default: $MOGLOW_TOKEN; None for a
+    server without one), sent in the Authorization header."""
 
-    def __init__(self, url: str = "ws://127.0.0.1:8765/stream", open_timeout: float = 30.0, **fields):
+    def __init__(
+        self,
+        url: str = "ws://127.0.0.1:8765/stream",
+        open_timeout: float = 30.0,
+        token: str | None = None,
+        **fields,
+    ):
         self.url, self.open_timeout = url, open_timeout
+        self.shown = url.split("?")[0]  # for messages: never a ?token=
+        self.token = token if token is not None else os.environ.get("MOGLOW_TOKEN") or None  # moglow.access.TOKEN_ENV
         self.fields = {"type": "open", **{k: v for k, v in fields.items() if v is not None}}
         if "root" in self.fields:
             self.fields["root"] = np.asarray(self.fields["root"], dtype=float).tolist()
@@ -64,14 +76,26 @@ class LiveClient:
         self.close()
 
     def connect(self) -> LiveClient:
+        from websockets.exceptions import InvalidStatus
         from websockets.sync.client import connect
 
         self._exit = contextlib.ExitStack()
-        self.socket = self._exit.enter_context(connect(self.url, open_timeout=self.open_timeout, max_size=None))
+        headers = {"Authorization": f"Bearer {self.token}"} if self.token else None
+        try:
+            self.socket = self._exit.enter_context(
+                connect(self.url, open_timeout=self.open_timeout, max_size=None, additional_headers=headers)
+            )
+        except InvalidStatus as e:
+            status = e.response.status_code
+            try:
+                why = json.loads(e.response.body)["error"]
+            except (ValueError, KeyError, TypeError):
+                why = f"HTTP {status}"
+            raise LiveError(f"{self.shown}: the server refused the connection ({why})", status) from None
         self.socket.send(json.dumps(self.fields))
         first = self._message(self.open_timeout)
         if not isinstance(first, dict) or first.get("type") != "skeleton":
-            raise LiveError(f"{self.url}: expected the skeleton message first, got {str(first)[:80]}")
+            raise LiveError(f"{self.shown}: expected the skeleton message first, got {str(first)[:80]}")
         self.skeleton = first
         return self
 
@@ -109,7 +133,7 @@ class LiveClient:
         while not self.ended:
             message = self._message(timeout)
             if message is None:
-                raise LiveError(f"{self.url}: no end message within {timeout:g} s")
+                raise LiveError(f"{self.shown}: no end message within {timeout:g} s")
             if isinstance(message, Frame):
                 frames.append(message)
         return frames
@@ -123,7 +147,9 @@ class LiveClient:
         except TimeoutError:
             return None
         except ConnectionClosed as e:
-            raise LiveError(f"{self.url}: the server closed the stream ({e})", getattr(e.rcvd, "code", None)) from None
+            raise LiveError(
+                f"{self.shown}: the server closed the stream ({e})", getattr(e.rcvd, "code", None)
+            ) from None
         if isinstance(data, bytes):
             return Frame(*decode_binary(data, len(self.skeleton["joints"])))
         message = json.loads(data)

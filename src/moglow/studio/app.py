@@ -3,7 +3,8 @@
 Every error a user can fix is answered as {"error": message} with the message the CLI gives
 (400, 404 for unknown ids, 413 for oversized uploads); anything else is logged on the server
 and answered with a generic 500, so no stack trace reaches the browser. Requests naming
-another host, or sent from another origin, are refused (403).
+another host, or sent from another origin, are refused (403); with a token (moglow.access),
+requests without it are refused (401); a client past its share of the job queue gets 429.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from starlette.responses import FileResponse, HTMLResponse, JSONResponse, Respon
 from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
+from moglow.access import TokenGuard, TooBusy, client_address, too_busy
 from moglow.errors import ConfigError, MoglowError
 from moglow.formats.jsonfile import loads
 from moglow.localonly import LOCAL_HOSTS, LocalOnly
@@ -57,11 +59,19 @@ async def _internal(request: Request, exc: Exception) -> JSONResponse:
     return JSONResponse({"error": "internal error; the server's terminal shows the details"}, 500)
 
 
-def create_app(models: ModelCatalog, workdir: Workdir, hosts=LOCAL_HOSTS, start_worker: bool = True) -> Starlette:
+def create_app(
+    models: ModelCatalog,
+    workdir: Workdir,
+    hosts=LOCAL_HOSTS,
+    start_worker: bool = True,
+    token: str | None = None,
+    jobs: JobQueue | None = None,
+) -> Starlette:
     """The studio app serving `models` with files in `workdir`. hosts: the host names it
-    answers to (None: any, for a server on all interfaces); start_worker=False leaves the job
-    queue stopped until app.state.jobs.start()."""
-    jobs = JobQueue()
+    answers to (None: any, for a server on all interfaces); token: the token every request
+    must present (None: none); jobs: the queue with its limits (default JobQueue());
+    start_worker=False leaves the job queue stopped until app.state.jobs.start()."""
+    jobs = JobQueue() if jobs is None else jobs
 
     def index(request: Request) -> Response:
         return HTMLResponse((WEB / "index.html").read_text() if page_built() else NOT_BUILT)
@@ -101,7 +111,7 @@ def create_app(models: ModelCatalog, workdir: Workdir, hosts=LOCAL_HOSTS, start_
 
     async def generate(request: Request) -> JSONResponse:
         generation = GenerationRequest(await _json(request), models.get, workdir)
-        return JSONResponse(jobs.status(jobs.submit("generate", generation.run)), 202)
+        return JSONResponse(jobs.status(jobs.submit("generate", generation.run, client_address(request.scope))), 202)
 
     def job_status(request: Request) -> JSONResponse:
         job = jobs.jobs.get(request.path_params["id"])
@@ -154,7 +164,7 @@ def create_app(models: ModelCatalog, workdir: Workdir, hosts=LOCAL_HOSTS, start_
                 render_files([bvh], bvh.with_suffix(".mp4"), wav=speech)
             return {"url": url}
 
-        return JSONResponse(jobs.status(jobs.submit("video", run)), 202)
+        return JSONResponse(jobs.status(jobs.submit("video", run, client_address(request.scope))), 202)
 
     take = "/api/generations/{id}/takes/{take:int}"
     routes = [
@@ -190,11 +200,13 @@ def create_app(models: ModelCatalog, workdir: Workdir, hosts=LOCAL_HOSTS, start_
         exception_handlers={
             NotFound: _error(404),
             TooLarge: _error(413),
+            TooBusy: too_busy,
             MoglowError: _error(400),
             Exception: _internal,
         },
     )
-    app.add_middleware(LocalOnly, hosts=hosts)
+    app.add_middleware(TokenGuard, token=token)
+    app.add_middleware(LocalOnly, hosts=hosts)  # outermost: a foreign host or origin is refused first
     app.state.jobs, app.state.workdir, app.state.models = jobs, workdir, models
     return app
 

@@ -1,14 +1,19 @@
 """A first-in first-out queue of studio jobs (generations, videos) run by one worker thread,
-so the server stays responsive and concurrent requests wait their turn, reporting their place."""
+so the server stays responsive and concurrent requests wait their turn, reporting their place.
+The queue is bounded: at most `max_per_client` unfinished jobs per client address and
+`max_jobs` in all; a job past either is refused (TooBusy: 429 with Retry-After)."""
 
 from __future__ import annotations
 
 import logging
+import math
 import threading
+import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from moglow.access import TooBusy
 from moglow.errors import MoglowError
 from moglow.studio.store import new_id
 
@@ -27,21 +32,46 @@ class Job:
     progress: float = 0.0
     result: dict | None = None
     error: str | None = None
+    client: str = ""
+
+
+MAX_JOBS = 32
+MAX_JOBS_PER_CLIENT = 4
 
 
 class JobQueue:
-    """Jobs run one at a time in submission order by a worker thread (started by `start`)."""
+    """Jobs run one at a time in submission order by a worker thread (started by `start`);
+    unfinished (queued or running) jobs: at most max_per_client per client, max_jobs in all."""
 
-    def __init__(self):
+    def __init__(self, max_jobs: int = MAX_JOBS, max_per_client: int = MAX_JOBS_PER_CLIENT):
+        self.max_jobs, self.max_per_client = max_jobs, max_per_client
+        self._seconds: deque[float] = deque([10.0], maxlen=8)  # recent jobs' durations, for Retry-After
         self.jobs: dict[str, Job] = {}
         self._waiting: deque[Job] = deque()
         self._ready = threading.Condition()
         self._thread: threading.Thread | None = None
         self._stopping = False
 
-    def submit(self, kind: str, run: Callable[[Job], dict]) -> Job:
-        job = Job(kind, run)
+    def submit(self, kind: str, run: Callable[[Job], dict], client: str = "") -> Job:
+        """Queue a job of `client` (its address); TooBusy when a limit is reached."""
+        job = Job(kind, run, client=client)
         with self._ready:
+            unfinished = [j for j in self.jobs.values() if j.status in ("queued", "running")]
+            mine = [j for j in unfinished if j.client == client]
+            each = sum(self._seconds) / len(self._seconds)
+            if len(mine) >= self.max_per_client:
+                wait = max(1, math.ceil(each * (1 + min(self._ahead(j) for j in mine))))
+                raise TooBusy(
+                    f"this client has {len(mine)} jobs waiting or running, its limit; try again when one is done "
+                    f"(in about {wait} s)",
+                    wait,
+                )
+            if len(unfinished) >= self.max_jobs:
+                wait = max(1, math.ceil(each))
+                raise TooBusy(
+                    f"the studio holds {len(unfinished)} jobs waiting or running, its limit; try again in about {wait} s",
+                    wait,
+                )
             self.jobs[job.id] = job
             self._waiting.append(job)
             self._ready.notify()
@@ -50,8 +80,11 @@ class JobQueue:
     def place(self, job: Job) -> int:
         """Jobs ahead of a queued one (0: it runs next), 0 for the others."""
         with self._ready:
-            ahead = list(self._waiting).index(job) if job in self._waiting else 0
-            running = any(j.status == "running" for j in self.jobs.values())
+            return self._ahead(job)
+
+    def _ahead(self, job: Job) -> int:
+        ahead = list(self._waiting).index(job) if job in self._waiting else 0
+        running = any(j.status == "running" for j in self.jobs.values())
         return ahead + (running and job.status == "queued")
 
     def status(self, job: Job) -> dict:
@@ -88,6 +121,7 @@ class JobQueue:
                     return
                 job = self._waiting.popleft()
                 job.status = "running"
+            start = time.monotonic()
             try:
                 job.result = job.run(job)
                 job.progress, job.status = 1.0, "done"
@@ -96,3 +130,5 @@ class JobQueue:
             except Exception:  # a bug: logged here in full, never sent to the browser
                 log.exception("studio job %s (%s) failed", job.id, job.kind)
                 job.error, job.status = "internal error; the server's terminal shows the details", "failed"
+            with self._ready:
+                self._seconds.append(time.monotonic() - start)

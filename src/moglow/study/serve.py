@@ -5,25 +5,38 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
+from moglow.access import address
 from moglow.localonly import LOCAL_HOSTS, check_port
-from moglow.study.app import create_study_app
+from moglow.study.app import RATERS_PER_ADDRESS, create_study_app
 
 
-def run_study_server(study_dir: str | Path, port: int = 8000, host: str = "127.0.0.1") -> None:
-    """Serve the study's rating page until Ctrl+C (or until killed: every rating is already stored)."""
+def run_study_server(
+    study_dir: str | Path,
+    port: int = 8000,
+    host: str = "127.0.0.1",
+    public_url: str | None = None,
+    raters_per_address: int = RATERS_PER_ADDRESS,
+) -> None:
+    """Serve the study's rating page until Ctrl+C (or until killed: every rating is already
+    stored). public_url: the address raters open through a reverse proxy (docs/study.md)."""
     import uvicorn
 
-    app = create_study_app(study_dir, hosts=None if host in ("0.0.0.0", "::") else (*LOCAL_HOSTS, host))
+    app = create_study_app(
+        study_dir,
+        hosts=None if host in ("0.0.0.0", "::") else (*LOCAL_HOSTS, host),
+        public_url=public_url,
+        raters_per_address=raters_per_address,
+    )
     check_port(host, port)
     if host not in LOCAL_HOSTS:
         warnings.warn(
             f"--host {host}: the rating page is reachable from other machines on that network; "
             "anyone with the address can rate"
         )
-    shown = f"[{host}]" if ":" in host else host
+    link = app.state.public.url if app.state.public else address("http", host, port)
     stimuli = len(app.state.sessions.stimuli)
     print(
-        f"moglow study: send raters to http://{shown}:{port}/  ({stimuli} stimuli; answers in "
+        f"moglow study: send raters to {link}  ({stimuli} stimuli; answers in "
         f"{Path(study_dir) / 'answers.sqlite'}; Ctrl+C stops)"
     )
-    uvicorn.run(app, host=host, port=port, log_level="warning")
+    uvicorn.run(app, host=host, port=port, log_level="warning", access_log=False)
