@@ -86,5 +86,5 @@ def create_study_app(
         app.add_middleware(Prefix, prefix=public.prefix)
         hosts = None if hosts is None else (*hosts, public.host)
     app.add_middleware(LocalOnly, hosts=hosts, origins=() if public is None else (public.origin,))
-    app.state.sessions, app.state.public = sessions, public
+    app.state.sessions, app.state.public, app.state.new_raters = sessions, public, new_raters
     return app
