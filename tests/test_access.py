@@ -73,7 +73,9 @@ def test_studio_without_the_token_is_refused_and_does_no_work(checkpoint, tmp_pa
         assert not (tmp_path / "work" / "uploads").exists() or not any((tmp_path / "work" / "uploads").iterdir())
         assert app.state.jobs.jobs == {}
         page = c.get("/", headers={"accept": "text/html"})
-        assert page.status_code == 401 and "?token=" in page.text and page.headers["content-type"].startswith("text/html")
+        assert (
+            page.status_code == 401 and "?token=" in page.text and page.headers["content-type"].startswith("text/html")
+        )
         # the right one, as a header or a query parameter (scripts), is served
         assert c.get("/api/models", headers={"authorization": f"Bearer {TOKEN}"}).status_code == 200
         assert c.get("/api/models", headers={"authorization": f"token {TOKEN}"}).status_code == 200

@@ -8,6 +8,7 @@ MOGLOW_STUDY_SCREENSHOT=PATH saves a screenshot of the page, a video played and 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -27,10 +28,8 @@ pytestmark = pytest.mark.slow
 CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
 
 
-@pytest.fixture
-def study(tmp_path):
-    import uvicorn
-
+def make_study(tmp_path):
+    """The folder of a study of tiny takes: 1 practice video, then 5 rated (one bottom line)."""
     systems, speech, _ = study_inputs(tmp_path / "in")
     manifest = create_study(
         tmp_path / "study",
@@ -43,19 +42,37 @@ def study(tmp_path):
         training=1,
         size=(256, 320) if os.environ.get("MOGLOW_STUDY_SCREENSHOT") else (64, 80),
     )
+    return manifest.parent
+
+
+def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    server = uvicorn.Server(
-        uvicorn.Config(create_study_app(manifest.parent), host="127.0.0.1", port=port, log_level="warning")
-    )
+        return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def serving(app, port):
+    """uvicorn serving `app` on 127.0.0.1:port in a thread (trusting X-Forwarded-* from 127.0.0.1)."""
+    import uvicorn
+
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", lifespan="off"))
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
     while not server.started:
         time.sleep(0.05)
-    yield manifest.parent, f"http://127.0.0.1:{port}/"
-    server.should_exit = True
-    thread.join(10)
+    try:
+        yield
+    finally:
+        server.should_exit = True
+        thread.join(10)
+
+
+@pytest.fixture
+def study(tmp_path):
+    folder, port = make_study(tmp_path), free_port()
+    with serving(create_study_app(folder), port):
+        yield folder, f"http://127.0.0.1:{port}/"
 
 
 def until(driver, script):
@@ -109,3 +126,34 @@ def test_two_raters_in_a_browser(study, browser):  # noqa: F811
     assert result["raters"] == 2 and len(result["excluded_raters"]) == 1
     assert result["conditions"]["GT"]["mean"] == 4 and result["conditions"]["OTHER"]["mean"] == 3
     assert result["excluded_fraction"] == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("strip", [True, False], ids=["proxy-strips-prefix", "proxy-passes-prefix"])
+def test_a_rater_behind_a_reverse_proxy_at_a_path_prefix(tmp_path, browser, strip):  # noqa: F811
+    """The study at http://127.0.0.1:PROXY/study/ through a reverse proxy (tests/reverse_proxy.py,
+    nginx's defaults: the upstream's Host, X-Forwarded-*) and `public_url`: a rater opens the
+    bare prefix, rates every video and resumes after closing the tab; the rater's address seen
+    by the per-address limit is the forwarded one."""
+    from reverse_proxy import ReverseProxy
+
+    folder, port, proxy_port = make_study(tmp_path), free_port(), free_port()
+    public = f"http://127.0.0.1:{proxy_port}/study/"
+    app = create_study_app(folder, public_url=public)
+    proxy = ReverseProxy(f"http://127.0.0.1:{port}", "/study", strip=strip)
+    with serving(app, port), serving(proxy, proxy_port):
+        browser.get(public[:-1])  # the bare prefix: redirected to /study/
+        until(browser, "document.getElementById('intro-question').textContent")
+        assert browser.current_url == public
+        browser.find_element("id", "start").click()
+        until(browser, "window.study.state && window.study.state.next")
+        assert browser.current_url.startswith(public + "?rater=")
+        rated = [rate_one(browser, lambda n: 3) for _ in range(2)]
+        browser.get(public)  # closed and opened again
+        until(browser, "window.study.state && window.study.state.done === 2")
+        while browser.execute_script("return window.study.state.next !== null"):
+            rated.append(rate_one(browser, lambda n: 3))
+        until(browser, "!document.getElementById('finished').hidden")
+        assert browser.find_element("id", "error").text == ""
+    manifest = json.loads((folder / "study.json").read_text())
+    assert sorted(rated[1:]) == sorted(s["id"] for s in manifest["stimuli"])
+    assert set(app.state.new_raters._events) == {"203.0.113.7"}  # X-Forwarded-For, trusted from 127.0.0.1
