@@ -58,7 +58,8 @@ def test_the_token_a_server_asks_for(monkeypatch):
         assert bad not in str(refused.value)  # the message never repeats a token
 
 
-def test_studio_without_the_token_is_refused_and_does_no_work(checkpoint, tmp_path):
+def test_studio_without_the_token_is_refused_and_does_no_work(checkpoint, tmp_path, caplog):
+    caplog.set_level("DEBUG")
     app = studio(checkpoint, tmp_path / "work", token=TOKEN)
     with TestClient(app, base_url=BASE, follow_redirects=False) as c:
         for headers in ({}, {"authorization": "Bearer wrong-token-0123456789"}, {"cookie": "moglow-token-8000=nope"}):
@@ -83,6 +84,9 @@ def test_studio_without_the_token_is_refused_and_does_no_work(checkpoint, tmp_pa
         assert upload_ok(c, f"/api/speech?name=a.wav&token={TOKEN}")
         assert len(list((tmp_path / "work" / "uploads").glob("*.wav"))) == 1
         assert c.get("/api/models", headers={"origin": "http://evil.example"}).status_code == 403  # still guarded
+    assert TOKEN not in caplog.text  # nor in the logs
+    stored = [p.read_bytes() for p in (tmp_path / "work").rglob("*") if p.is_file()]
+    assert stored and not any(TOKEN.encode() in data for data in stored)  # never in the work folder
 
 
 def upload_ok(client, url):

@@ -134,7 +134,7 @@ class TokenGuard:
         what = "no token" if missing else "a wrong token"
         message = (
             f"{what}: this server needs the token it printed at start; open the address it printed "
-            "(…/?token=TOKEN) or send the header `Authorization: Bearer TOKEN`"
+            "(.../?token=TOKEN) or send the header `Authorization: Bearer TOKEN`"
         )
         headers = {"www-authenticate": 'Bearer realm="moglow"', "cache-control": "no-store"}
         if scope["type"] == "websocket":
