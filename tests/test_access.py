@@ -84,7 +84,8 @@ def test_studio_without_the_token_is_refused_and_does_no_work(checkpoint, tmp_pa
         assert upload_ok(c, f"/api/speech?name=a.wav&token={TOKEN}")
         assert len(list((tmp_path / "work" / "uploads").glob("*.wav"))) == 1
         assert c.get("/api/models", headers={"origin": "http://evil.example"}).status_code == 403  # still guarded
-    assert TOKEN not in caplog.text  # nor in the logs
+    server_logs = [r.getMessage() for r in caplog.records if not r.name.startswith(("httpx", "httpcore"))]
+    assert not any(TOKEN in m for m in server_logs)  # nor in the logs (the test client logs its own requests)
     stored = [p.read_bytes() for p in (tmp_path / "work").rglob("*") if p.is_file()]
     assert stored and not any(TOKEN.encode() in data for data in stored)  # never in the work folder
 
