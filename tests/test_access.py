@@ -257,3 +257,33 @@ def test_the_study_under_a_path_prefix(tmp_path):
     assert c.get("/api/study", headers={"host": "evil.example"}).status_code == 403
     with pytest.raises(ConfigError, match="give the address people open"):
         create_study_app(folder, public_url="raters.example.org/study")
+
+
+def test_the_commands_print_the_tokened_address_and_refuse_a_weak_token(checkpoint, tmp_path, monkeypatch, capsys):
+    import socket
+
+    import uvicorn
+
+    from moglow.cli import main
+
+    served = []
+    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: served.append((app, kw)))
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    monkeypatch.setenv("MOGLOW_TOKEN", TOKEN)
+    work = str(tmp_path / "w")
+    assert main(["studio", str(checkpoint), "--host", "0.0.0.0", "--port", str(port), "--workdir", work]) == 0
+    assert main(["serve", str(checkpoint), "--host", "0.0.0.0", "--port", str(port)]) == 0
+    out = capsys.readouterr().out
+    assert f":{port}/?token={TOKEN}  (1 model(s)" in out and f":{port}/stream?token={TOKEN}  (1 model(s)" in out
+    for app, kw in served:
+        assert kw["access_log"] is False  # no request, and so no ?token=, is logged
+        assert TestClient(app, base_url=f"http://127.0.0.1:{port}").get("/api/models").status_code == 401
+    monkeypatch.delenv("MOGLOW_TOKEN")
+    assert main(["studio", str(checkpoint), "--port", str(port), "--workdir", work]) == 0  # loopback: no token
+    assert TestClient(served[-1][0], base_url=f"http://127.0.0.1:{port}").get("/api/models").status_code == 200
+    assert "token=" not in capsys.readouterr().out
+    assert main(["serve", str(checkpoint), "--host", "0.0.0.0", "--port", str(port), "--token", "weak-one"]) == 2
+    err = capsys.readouterr().err
+    assert "--token: the token given has 8 characters; give at least 16" in err and "weak-one" not in err
