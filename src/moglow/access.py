@@ -31,12 +31,12 @@ from starlette.datastructures import Headers
 from starlette.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
 
 from moglow.errors import ConfigError, MoglowError
+from moglow.localonly import LOCAL_HOSTS
 
 TOKEN_ENV = "MOGLOW_TOKEN"
 TOKEN_PARAM = "token"
 MIN_TOKEN_CHARS = 16
 TOKEN_CHARS = re.compile(r"^[A-Za-z0-9._~-]+$")  # unreserved in URLs and cookies: never escaped
-LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
 def server_token(host: str, token: str | None = None, environ=os.environ) -> str | None:
@@ -44,7 +44,7 @@ def server_token(host: str, token: str | None = None, environ=os.environ) -> str
     one when `host` is not loopback; None (no token) on loopback without either."""
     given = token if token is not None else (environ.get(TOKEN_ENV) or None)
     if given is None:
-        return None if host in LOOPBACK else secrets.token_urlsafe(24)
+        return None if host in LOCAL_HOSTS else secrets.token_urlsafe(24)
     source = "`token`" if token is not None else f"${TOKEN_ENV}"
     if len(given) < MIN_TOKEN_CHARS or not TOKEN_CHARS.match(given):
         raise ConfigError(
