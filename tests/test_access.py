@@ -196,6 +196,27 @@ def test_the_job_queue_is_bounded_per_client_and_in_all(checkpoint, tmp_path):
         jobs.stop()
 
 
+def test_uploads_are_bounded_per_client_and_by_the_free_disk(checkpoint, tmp_path):
+    from moglow.studio.app import create_app
+    from moglow.studio.models import ModelCatalog
+    from moglow.studio.store import Workdir
+
+    app = studio(checkpoint, tmp_path / "work", uploads_per_hour=2)
+    with TestClient(app, base_url=BASE) as c:
+        assert upload_ok(c, "/api/speech") and upload_ok(c, "/api/speech")
+        third = c.post("/api/speech", content=wav_bytes(0.5))
+        assert third.status_code == 429 and "2 uploads from this address" in third.json()["error"]
+        assert int(third.headers["retry-after"]) > 3000
+    full = Workdir(tmp_path / "full", min_free_bytes=2**62)  # more than any disk holds
+    app = create_app(ModelCatalog([checkpoint], threads=1), full)
+    with TestClient(app, base_url=BASE) as c:
+        for url in ("/api/speech", "/api/curves"):
+            answer = c.post(url, content=wav_bytes(0.5))
+            assert answer.status_code == 507 and "GiB free, under its margin" in answer.json()["error"]
+        assert c.post("/api/generate", json={"model": "m0"}).status_code == 507
+    assert not any((tmp_path / "full" / "uploads").iterdir())  # nothing written
+
+
 def test_live_streams_are_bounded_per_client(models):
     from test_serve import closed
 

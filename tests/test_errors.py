@@ -72,7 +72,9 @@ def test_the_command_line_names_the_flag_of_a_bad_value(tmp_path, capsys):
     assert f"moglow train: error: --out {tmp_path / 'file'}: is a file" in capsys.readouterr().err
     args = ["evaluate", str(tmp_path), "--reference", str(tmp_path), "--out", str(tmp_path / "r"), "--fps", "0"]
     assert main(args) == 2
-    assert "moglow evaluate: error: --fps 0: give a finite number at least 1 and at most 1000" in capsys.readouterr().err
+    assert (
+        "moglow evaluate: error: --fps 0: give a finite number at least 1 and at most 1000" in capsys.readouterr().err
+    )
 
 
 def test_every_flag_the_table_names_is_an_option_of_the_command_line():

@@ -22,7 +22,7 @@ from starlette.responses import FileResponse, HTMLResponse, JSONResponse, Respon
 from starlette.routing import Mount, Route, WebSocketRoute
 from starlette.staticfiles import StaticFiles
 
-from moglow.access import TokenGuard, TooBusy, client_address, too_busy
+from moglow.access import RateLimit, TokenGuard, TooBusy, client_address, too_busy
 from moglow.errors import ConfigError, MoglowError
 from moglow.export.gltf import write_gltf
 from moglow.formats.jsonfile import loads
@@ -33,7 +33,7 @@ from moglow.serve.app import LiveServer
 from moglow.studio.generate import GenerationRequest
 from moglow.studio.jobs import JobQueue
 from moglow.studio.models import ModelCatalog
-from moglow.studio.store import NotFound, TooLarge, Workdir, label, new_id, read_store_file
+from moglow.studio.store import DiskFull, NotFound, TooLarge, Workdir, label, new_id, read_store_file
 from moglow.synthesis.output import sample_name
 from moglow.synthesis.root_path import ROOT_COLUMNS
 
@@ -47,6 +47,7 @@ NOT_BUILT = """<!doctype html><meta charset="utf-8"><title>moglow studio</title>
 time) and restart <code>moglow studio</code>.</p>"""
 
 
+UPLOADS_PER_HOUR = 120  # per client address: with the size limit, what one client can add to the disk
 VIDEO_SIZE = (640, 800)  # width, height of a take's MP4 (moglow render's default, 320x400, is too small to judge hands)
 
 
@@ -73,12 +74,15 @@ def create_app(
     start_worker: bool = True,
     token: str | None = None,
     jobs: JobQueue | None = None,
+    uploads_per_hour: int = UPLOADS_PER_HOUR,
 ) -> Starlette:
     """The studio app serving `models` with files in `workdir`. hosts: the host names it
     answers to (None: any, for a server on all interfaces); token: the token every request
     must present (None: none); jobs: the queue with its limits (default JobQueue());
-    start_worker=False leaves the job queue stopped until app.state.jobs.start()."""
+    uploads_per_hour: speech files and curves a client address may add in any hour (429 past
+    it); start_worker=False leaves the job queue stopped until app.state.jobs.start()."""
     jobs = JobQueue() if jobs is None else jobs
+    uploads = RateLimit(uploads_per_hour, 3600.0, "uploads")
     live = LiveServer(models.live_lookup)
 
     def index(request: Request) -> Response:
@@ -90,12 +94,19 @@ def create_app(
     def list_speech(request: Request) -> JSONResponse:
         return JSONResponse({"uploads": workdir.speeches(), "workdir": workdir.workdir_wavs()})
 
+    def uploading(request: Request) -> None:
+        """TooBusy past the client's uploads per hour; DiskFull when the disk is nearly full."""
+        uploads.take(client_address(request.scope))
+        workdir.check_space()
+
     async def upload_speech(request: Request) -> JSONResponse:
+        uploading(request)
         name = label(request.query_params.get("name"), "speech.wav")
         item_id, tmp = await workdir.receive(request.stream(), "uploads", ".wav")
         return JSONResponse(workdir.add_speech(item_id, tmp, name), 201)
 
     async def pick_speech(request: Request) -> JSONResponse:
+        uploading(request)
         body = await _json(request)
         source = workdir.workdir_wav(str(body.get("name", "")))
         item_id = new_id()
@@ -110,6 +121,7 @@ def create_app(
         return FileResponse(workdir.path("uploads", request.path_params["id"], ".wav"), media_type="audio/wav")
 
     async def upload_curve(request: Request) -> JSONResponse:
+        uploading(request)
         root = request.query_params.get("kind") == "root"
         name = label(request.query_params.get("name"), "curve.csv")
         item_id, tmp = await workdir.receive(request.stream(), "curves", ".csv")
@@ -118,6 +130,7 @@ def create_app(
         return JSONResponse(workdir.add_table(item_id, tmp, name), 201)
 
     async def generate(request: Request) -> JSONResponse:
+        workdir.check_space()
         generation = GenerationRequest(await _json(request), models.get, workdir)
         return JSONResponse(jobs.status(jobs.submit("generate", generation.run, client_address(request.scope))), 202)
 
@@ -220,6 +233,7 @@ def create_app(
         exception_handlers={
             NotFound: _error(404),
             TooLarge: _error(413),
+            DiskFull: _error(507),
             TooBusy: too_busy,
             MoglowError: _error(400),
             Exception: _internal,

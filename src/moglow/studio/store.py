@@ -14,6 +14,7 @@ from __future__ import annotations
 import numbers
 import os
 import re
+import shutil
 import uuid
 from collections.abc import AsyncIterator, Sequence
 from pathlib import Path
@@ -29,6 +30,7 @@ from moglow.formats.tables import read_table
 ID = re.compile(r"^[0-9a-f]{12}$")
 MAX_UPLOAD_BYTES = 64 * 2**20
 MAX_SPEECH_SECONDS = 600.0
+MIN_FREE_BYTES = 2**30  # an upload or a generation starts only while this much more is free
 WAVEFORM_BINS = 1000
 
 
@@ -49,6 +51,10 @@ class NotFound(MoglowError):
 
 class TooLarge(MoglowError):
     """An upload over the size limit."""
+
+
+class DiskFull(MoglowError):
+    """The work folder's disk keeps less than the studio's margin free: answered 507."""
 
 
 def new_id() -> str:
@@ -78,11 +84,16 @@ class Workdir:
     """The studio's files under `root` (created if missing)."""
 
     def __init__(
-        self, root: str | Path, max_upload_bytes: int = MAX_UPLOAD_BYTES, max_speech_seconds: float = MAX_SPEECH_SECONDS
+        self,
+        root: str | Path,
+        max_upload_bytes: int = MAX_UPLOAD_BYTES,
+        max_speech_seconds: float = MAX_SPEECH_SECONDS,
+        min_free_bytes: int = MIN_FREE_BYTES,
     ):
         self.root = Path(root)
         self.max_upload_bytes = int(max_upload_bytes)
         self.max_speech_seconds = float(max_speech_seconds)
+        self.min_free_bytes = int(min_free_bytes)
         for sub in ("uploads", "curves", "generations"):
             (self.root / sub).mkdir(parents=True, exist_ok=True)
 
@@ -97,7 +108,9 @@ class Workdir:
         return path
 
     async def receive(self, chunks: AsyncIterator[bytes], kind: str, suffix: str) -> tuple[str, Path]:
-        """Store a streamed upload under a new id; TooLarge past the size limit."""
+        """Store a streamed upload under a new id; TooLarge past the size limit, DiskFull
+        (`check_space`) before a byte is written."""
+        self.check_space()
         item_id = new_id()
         tmp = self.root / kind / f".{item_id}.partial{suffix}"
         size = 0
@@ -115,6 +128,17 @@ class Workdir:
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
+
+    def check_space(self) -> None:
+        """DiskFull unless the work folder's disk has min_free_bytes free beyond the largest
+        upload: no client fills the disk, however many uploads or takes it asks for."""
+        free = shutil.disk_usage(self.root).free
+        if free < self.min_free_bytes + self.max_upload_bytes:
+            raise DiskFull(
+                f"the studio's disk ({self.root}) has {free / 2**30:.2f} GiB free, under its margin of "
+                f"{(self.min_free_bytes + self.max_upload_bytes) / 2**30:.2f} GiB; delete old generations or uploads "
+                "there, or start the studio with a work folder on a larger disk"
+            )
 
     # -- speech ----------------------------------------------------------------------------
     def add_speech(self, item_id: str, tmp: Path, name: str) -> dict:
