@@ -13,7 +13,7 @@ import torch
 from synthesis_checkpoints import TAKE_067, speech_clip, tiny_checkpoint
 from synthetic_motion import turned_z_up
 
-from moglow.errors import AudioError, CheckpointError, ConfigError, StyleError
+from moglow.errors import AudioError, CheckpointError, ConfigError, StyleError, WriteError
 from moglow.formats.checkpoint import read_checkpoint_dict, save_checkpoint
 from moglow.model.config import MoGlowConfig
 from moglow.motion.bvh import read_bvh, write_bvh
@@ -303,7 +303,7 @@ def test_outputs_appear_complete_or_not_at_all(checkpoint_path, wav, tmp_path, m
         real_write(motion, path)
 
     monkeypatch.setattr(output_module, "write_bvh", failing_write)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(WriteError, match="cannot be written.*nothing was written"):  # a clear message, no traceback
         synthesize_to_dir(checkpoint_path, wav, out, samples=2)
     assert list(tmp_path.iterdir()) == [], "a failed run must leave no output and no temporary folder"
     monkeypatch.setattr(output_module, "write_bvh", real_write)
