@@ -5,13 +5,13 @@ study served under a path prefix."""
 
 from __future__ import annotations
 
-import threading
 import time
 
 import pytest
 from starlette.testclient import TestClient, WebSocketDenialResponse
 from studio_app import BASE, saved_checkpoint, wav_bytes
 from test_study_serve import fake_study
+from uvicorn_thread import serving
 
 from moglow.access import RateLimit, TooBusy, server_token
 from moglow.errors import ConfigError
@@ -131,22 +131,10 @@ def test_live_server_without_the_token_is_refused_before_opening(models):
 
 
 def test_the_python_client_sends_the_token_over_uvicorn(models, monkeypatch):
-    import socket
-
-    import uvicorn
-
     from moglow.serve.client import LiveClient, LiveError
 
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
     app = live_app(models, token=TOKEN)
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    while not server.started:
-        time.sleep(0.05)
-    try:
+    with serving(app) as port:
         url = f"ws://127.0.0.1:{port}/stream"
         monkeypatch.delenv("MOGLOW_TOKEN", raising=False)
         with pytest.raises(LiveError, match="no token: this server needs the token") as refused, LiveClient(url):
@@ -162,9 +150,6 @@ def test_the_python_client_sends_the_token_over_uvicorn(models, monkeypatch):
         with LiveClient(url) as live:
             assert live.skeleton["type"] == "skeleton"
         assert app.state.live.opened == 3
-    finally:
-        server.should_exit = True
-        thread.join(10)
 
 
 def test_the_job_queue_is_bounded_per_client_and_in_all(checkpoint, tmp_path):

@@ -4,7 +4,6 @@ style change), and every kind of bad client gets its own clear close while the o
 from __future__ import annotations
 
 import json
-import threading
 import time
 import tracemalloc
 
@@ -14,6 +13,7 @@ import soundfile as sf
 from starlette.testclient import TestClient
 from studio_app import saved_checkpoint
 from synthesis_checkpoints import speech_clip
+from uvicorn_thread import serving
 
 from moglow.audio import SpeechFeatureConfig
 from moglow.audio.features import DEFAULT_LEVEL_RANGE
@@ -326,22 +326,10 @@ def test_a_long_stream_holds_constant_memory(models):
 
 
 def test_the_python_client_over_uvicorn(models, paths, tmp_path):
-    import socket
-
-    import uvicorn
-
     from moglow.serve.client import LiveClient, LiveError, stream_wav
 
     pcm, rate, wav = speech_wav(tmp_path, seconds=2.0)
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    server = uvicorn.Server(uvicorn.Config(create_app(models), host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    while not server.started:
-        time.sleep(0.05)
-    try:
+    with serving(create_app(models)) as port:
         url = f"ws://127.0.0.1:{port}/stream"
         skeleton, frames = stream_wav(url, pcm, rate, checkpoint="m0", seed=3)
         (offline,) = Synthesizer(paths["upper"]).synthesize(wav, seed=3)
@@ -353,6 +341,3 @@ def test_the_python_client_over_uvicorn(models, paths, tmp_path):
         ):
             pass
         assert refused.value.code == 4400
-    finally:
-        server.should_exit = True
-        thread.join(10)

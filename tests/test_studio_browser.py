@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import os
 import shutil
-import socket
-import threading
 import time
 
 import numpy as np
 import pytest
 from studio_app import saved_checkpoint, wav_bytes
+from uvicorn_thread import serving
 
 from moglow.motion.bvh import read_bvh
 from moglow.studio import ModelCatalog, create_app
@@ -31,21 +30,10 @@ CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
 def server(tmp_path):
     if not page_built():
         pytest.skip("the studio page is not built (make studio)")
-    import uvicorn
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
     checkpoints = [saved_checkpoint(tmp_path / "tiny.pt"), saved_checkpoint(tmp_path / "fbc.pt", "full", True)]
     app = create_app(ModelCatalog(checkpoints, threads=1), Workdir(tmp_path / "work"))
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    while not server.started:
-        time.sleep(0.05)
-    yield f"http://127.0.0.1:{port}/"
-    server.should_exit = True
-    thread.join(10)
+    with serving(app) as port:
+        yield f"http://127.0.0.1:{port}/"
 
 
 def chromium(tmp_path, *flags):
@@ -201,7 +189,9 @@ def test_studio_in_a_browser(server, browser, tmp_path):
         times.append(browser.execute_script("return window.studio.audio.currentTime"))
         time.sleep(0.1)
     browser.find_element(By.ID, "play").click()
-    assert 0.15 < min(times) and max(times) < 0.85
+    # within the loop (unlooped it would reach 2 s), wrapping back at least once; the wrap may lag
+    # a loaded machine's frame by a few hundred ms
+    assert 0.15 < min(times) and max(times) < 0.95 and any(b < a for a, b in zip(times, times[1:]))
 
     if os.environ.get("MOGLOW_STUDIO_SCREENSHOT"):
         browser.save_screenshot(os.environ["MOGLOW_STUDIO_SCREENSHOT"])

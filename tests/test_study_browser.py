@@ -9,18 +9,15 @@ MOGLOW_STUDY_SCREENSHOT=PATH saves a screenshot of the page, a video played and 
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import shutil
-import socket
-import threading
-import time
 
 import pytest
 from study_takes import study_inputs
 from test_studio_browser import browser  # noqa: F401  (the fixture)
 from test_studio_browser import until as _until
+from uvicorn_thread import free_port, serving
 
 from moglow.study import analyse_study, create_study
 from moglow.study.app import create_study_app
@@ -46,33 +43,10 @@ def make_study(tmp_path):
     return manifest.parent
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@contextlib.contextmanager
-def serving(app, port):
-    """uvicorn serving `app` on 127.0.0.1:port in a thread (trusting X-Forwarded-* from 127.0.0.1)."""
-    import uvicorn
-
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", lifespan="off"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    while not server.started:
-        time.sleep(0.05)
-    try:
-        yield
-    finally:
-        server.should_exit = True
-        thread.join(10)
-
-
 @pytest.fixture
 def study(tmp_path):
     folder, port = make_study(tmp_path), free_port()
-    with serving(create_study_app(folder), port):
+    with serving(create_study_app(folder), port, lifespan="off"):
         yield folder, f"http://127.0.0.1:{port}/"
 
 
@@ -191,7 +165,7 @@ def test_a_rater_behind_a_reverse_proxy_at_a_path_prefix(tmp_path, browser, stri
     public = f"http://127.0.0.1:{proxy_port}/study/"
     app = create_study_app(folder, public_url=public)
     proxy = ReverseProxy(f"http://127.0.0.1:{port}", "/study", strip=strip)
-    with serving(app, port), serving(proxy, proxy_port):
+    with serving(app, port, lifespan="off"), serving(proxy, proxy_port, lifespan="off"):
         browser.get(public[:-1])  # the bare prefix: redirected to /study/
         until(browser, "document.getElementById('intro-question').textContent")
         assert browser.current_url == public

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 from starlette.testclient import TestClient
+from uvicorn_thread import free_port
 
 from moglow.errors import ConfigError
 from moglow.formats.atomic import write_json
@@ -168,12 +169,6 @@ def test_refusals_and_guard(tmp_path):
     assert c.get("/stimuli/v999.mp4").status_code == 404
     assert c.post("/api/raters", headers={"host": "evil.example"}).status_code == 403
     assert c.post("/api/raters", headers={"origin": "http://evil.example"}).status_code == 403
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def serve(folder, port):
