@@ -13,6 +13,7 @@ import soundfile as sf
 from conftest import ZEGGS_067, ZEGGS_9J
 
 from moglow.audio import SpeechFeatureConfig, load_wav, speech_features
+from moglow.audio.features import DEFAULT_LEVEL_RANGE
 from moglow.data import Corpus, WindowDataset, describe_corpus, find_takes, parse_split, prepare_corpus
 from moglow.data.prepare import _speech_per_phase
 from moglow.data.splits import SplitRange, default_split, take_timelines
@@ -190,7 +191,8 @@ def test_prepared_layout_segments_and_variants(two_takes):
     assert m["format_version"] == 1 and m["fps"] == 20.0
     assert {k: m["takes"][k]["frames"] for k in m["takes"]} == {"a_take": 120, "b_take": 100}
     assert m["features"]["style"] == ["height", "speed", "radius", "symmetry"]
-    assert len(m["features"]["speech"]) == 27 and m["speech"] == SpeechFeatureConfig().to_dict()
+    assert len(m["features"]["speech"]) == 27 and m["speech"] == SpeechFeatureConfig.from_settings([]).to_dict()
+    assert m["speech"]["level_range"] == DEFAULT_LEVEL_RANGE  # relative to each recording's level
     assert set(m["style"]["percentiles"]["height"]) == {"5", "15", "50", "85", "95"}
     assert set(m["normalisation"]) == {"motion", "speech", "style"}
     held_out = [s for s in m["segments"] if s["split"] != "train"]
@@ -217,8 +219,9 @@ def test_speech_matches_what_synthesis_computes_from_the_wav(two_takes):
     data, out = two_takes
     corpus = Corpus.load(out)
     samples, rate = load_wav(data / "a_take.wav")
-    expected = speech_features(samples, rate, SpeechFeatureConfig(), num_frames=120)
-    np.testing.assert_allclose(corpus.arrays["arrays/a_take.phase0.npz"]["speech"], expected, atol=1e-5)
+    expected = speech_features(samples, rate, SpeechFeatureConfig.from_settings([]))  # as synthesis, whole WAV
+    assert len(expected) >= 120
+    np.testing.assert_allclose(corpus.arrays["arrays/a_take.phase0.npz"]["speech"], expected[:120], atol=1e-5)
     stats = corpus.manifest["normalisation"]["speech"]
     assert len(stats["mean"]) == 27 and min(stats["std"]) > 0
 

@@ -120,7 +120,10 @@ def test_every_stimulus_at_one_scale(tmp_path, monkeypatch):
     distances = {d for _, d in seen}
     assert len(distances) == 1  # one camera distance for all
     singles = [framing_distance([m], size=(48, 64)) for m, _ in seen]
-    assert distances.pop() == pytest.approx(max(singles)) and min(singles) < max(singles)
+    # the distance that frames them all, one floor disc included: at least each one's own
+    distance = distances.pop()
+    assert distance == pytest.approx(framing_distance(motions, size=(48, 64)))
+    assert distance >= max(singles) - 1e-9 and min(singles) < max(singles)
 
 
 def test_create_errors(tmp_path, capsys):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -42,9 +41,7 @@ def _levels(samples: np.ndarray, rate: int) -> list[str]:
     how far the quietest tenth of the frames lies below it."""
     if len(samples) < rate // 20:
         return []
-    with warnings.catch_warnings():  # band-limited audio: its level is still its level
-        warnings.simplefilter("ignore", UserWarning)
-        loudness = frame_loudness(samples, rate, SpeechFeatureConfig())
+    loudness = frame_loudness(samples, rate, SpeechFeatureConfig())
     level, pauses = speaking_level(loudness), float(np.quantile(loudness, 0.1))
     return [
         f"  speaking:    {level:.2f} log-mel nats (90th percentile of the frames' loudness; stream(speech_level=...))",

@@ -212,8 +212,11 @@ def frame_loudness(
     samples: np.ndarray, sample_rate: int, config: SpeechFeatureConfig, num_frames: int | None = None
 ) -> np.ndarray:
     """Loudness (T,) float32 of the absolute log-mel frames of `speech_features` (the mean over
-    bands, nats): what `speaking_level` reads."""
-    return speech_features(samples, sample_rate, absolute_bands(config), num_frames, source="speaking level").mean(1)
+    bands, nats): what `speaking_level` reads. Band-limited audio is not warned of here: the
+    features of the same audio warn (a level is a level at any bandwidth)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        return speech_features(samples, sample_rate, absolute_bands(config), num_frames).mean(1)
 
 
 def absolute_bands(config: SpeechFeatureConfig) -> SpeechFeatureConfig:
