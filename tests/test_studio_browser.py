@@ -230,7 +230,7 @@ def test_live_view_gestures_as_the_microphone_speaks(server, microphone):
     start = browser.execute_script("return window.studio.state.live.frames")
     time.sleep(1.0)
     browser.find_element(By.CSS_SELECTOR, "input.slider[data-channel=height]").send_keys(Keys.END)  # live style
-    until(browser, f"window.studio.state.live.frames >= {start + 60}", seconds=60)
+    until(browser, f"window.studio.state.live.frames >= {start + 100}", seconds=60)  # 5 s: several 1 s windows
     assert np.abs(bones(browser, 0) - first).max() > 0.1  # cm: the figure gestures
     assert np.abs(pixels(browser) - image).max() > 50  # and is drawn moving
     stats = browser.execute_script("return window.studio.state.live")
