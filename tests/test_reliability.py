@@ -547,6 +547,25 @@ def test_long_speech_streams_from_its_file_in_bounded_memory_and_equals_the_offl
     assert "synthesize" not in capsys.readouterr().err  # short speech: no bar
 
 
+def test_long_speech_at_relative_levels_takes_the_whole_files_level(tmp_path):
+    """A long file streamed block by block takes the level of the whole file (a first pass),
+    so its features equal those of the file featurised in one piece."""
+    from synthesis_checkpoints import tiny_checkpoint
+
+    from moglow.audio import SpeechFeatureConfig, load_wav
+    from moglow.audio.features import DEFAULT_LEVEL_RANGE
+    from moglow.synthesis import Synthesizer
+
+    relative = SpeechFeatureConfig(level_range=DEFAULT_LEVEL_RANGE)
+    synthesizer = Synthesizer(tiny_checkpoint("upper", style=False, speech=relative))
+    wav = _long_wav(tmp_path / "long.wav", 75.0, 16000)
+    streamed = synthesizer.generate(wav, samples=1, seed=3)
+    offline = synthesizer.generate(load_wav(wav), samples=1, seed=3)
+    assert streamed.speech_level == pytest.approx(offline.speech_level, abs=1e-5)
+    np.testing.assert_allclose(streamed.speech, offline.speech, atol=1e-4)
+    np.testing.assert_allclose(streamed.motion, offline.motion, atol=1e-3)
+
+
 def test_absurd_sample_counts_are_refused_with_the_limit_and_why(tmp_path, monkeypatch, capsys, saved_checkpoint):
     path, d = saved_checkpoint
     torch.save(d, path)

@@ -117,6 +117,7 @@ def test_a_relative_model_needs_no_level_shift(relative_synth, tmp_path):
     motion = relative_synth.generate((samples, rate), samples=2, seed=4)
     quiet = relative_synth.generate((0.1 * samples, rate), samples=2, seed=4)
     assert motion.level_shift == quiet.level_shift == 0.0
+    assert quiet.speech_level == pytest.approx(motion.speech_level + 2 * np.log(0.1), abs=1e-4)
     np.testing.assert_allclose(quiet.motion, motion.motion, atol=1e-3)
     level = relative_synth.speech_level((samples, rate))
     assert level == pytest.approx(recording_level(samples, rate, RELATIVE))

@@ -40,10 +40,14 @@ def streamable(path, config: SpeechFeatureConfig) -> bool:
         return False  # load_wav reports it
 
 
-def speech_blocks(path: str | Path, config: SpeechFeatureConfig) -> tuple[int, int, Iterator[np.ndarray]]:
+def speech_blocks(
+    path: str | Path, config: SpeechFeatureConfig, level: float | None = None
+) -> tuple[int, int, Iterator[np.ndarray]]:
     """(sample_rate, num_samples, feature blocks (k, Da) float32) of a speech file, read
-    BLOCK_SECONDS at a time; all blocks together equal `wav_features` of the file."""
-    level = file_level(path, config) if config.relative else None
+    BLOCK_SECONDS at a time; all blocks together equal `wav_features` of the file (relative
+    levels: against `level`, by default the file's, `file_level`)."""
+    if config.relative and level is None:
+        level = file_level(path, config)
     rate, num_samples, blocks = wav_blocks(path, BLOCK_SECONDS)
     warn_if_band_limited(rate, config, str(path))
     stream = StreamingSpeechFeatures(config, rate, level)

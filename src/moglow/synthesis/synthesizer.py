@@ -56,7 +56,9 @@ Progress = Callable[[float], None]
 class Generation:
     """The sampled features of one call: motion (N, T, Dm) standardised, speech (T, Da) raw,
     style (T, S) in signal units, the given root path (FB-C) or None, the speech's duration in
-    seconds, and the loudness shift its speech was matched with (`MoGlow.match_level`)."""
+    seconds, the loudness shift its speech was matched with (`MoGlow.match_level`), and the
+    speaking level its relative-level features were taken against (None: absolute levels or
+    features given)."""
 
     motion: np.ndarray
     speech: np.ndarray
@@ -64,6 +66,7 @@ class Generation:
     root: RootPath | None
     seconds: float
     level_shift: float = 0.0
+    speech_level: float | None = None
 
 
 class Synthesizer:
@@ -118,13 +121,15 @@ class Synthesizer:
         return self.model.config.lookahead / self.fps
 
     # -- inputs -----------------------------------------------------------------------------
-    def speech_features(self, speech: Speech) -> tuple[np.ndarray, float]:
+    def speech_features(self, speech: Speech, level: float | None = None) -> tuple[np.ndarray, float]:
         """Raw speech features (T, Da) of a WAV path, of float samples (N,) or (N, channels)
         in [-1, 1] at the checkpoint's sample rate, or of a (samples, sample_rate) pair,
         T = round(duration * fps); and the duration in seconds. Channels are averaged as
-        `load_wav` does; integer samples are refused (AudioError), not scaled."""
+        `load_wav` does; integer samples are refused (AudioError), not scaled. level: the
+        speaking level of relative-level features (default: the recording's, `speech_level`)."""
         samples, rate, source = self._samples(speech)
-        return speech_features(samples, rate, self.speech_config, source=source), len(samples) / rate
+        features = speech_features(samples, rate, self.speech_config, source=source, level=level)
+        return features, len(samples) / rate
 
     def speech_level(self, speech: Speech) -> float | None:
         """The speaking level (log-mel nats) of a whole recording, against which a relative-level
@@ -238,8 +243,9 @@ class Synthesizer:
         """Sample feature sequences for the whole speech (see `Generation`); request: the fields
         of `Request` (samples, seed, temperature, style, root); progress(fraction) is called
         after each second of speech when given."""
-        frames, seconds, blocks = self.speech_blocks(speech)
-        return self._generate(frames, seconds, blocks, Request.of(request), progress)
+        level = self.speech_level(speech)
+        frames, seconds, blocks = self.speech_blocks(speech, level)
+        return self._generate(frames, seconds, blocks, Request.of(request), progress, level)
 
     def generate_from_features(
         self, features: np.ndarray, seconds: float, *, progress: Progress | None = None, **request
@@ -249,9 +255,16 @@ class Synthesizer:
         return self._generate(len(features), seconds, iter([features]), Request.of(request), progress)
 
     def _generate(
-        self, frames: int, seconds: float, blocks: Iterator[np.ndarray], request: Request, progress
+        self,
+        frames: int,
+        seconds: float,
+        blocks: Iterator[np.ndarray],
+        request: Request,
+        progress,
+        speech_level: float | None = None,
     ) -> Generation:
-        """`generate` of speech features given as blocks (k, Da) totalling `frames`."""
+        """`generate` of speech features given as blocks (k, Da) totalling `frames` (taken
+        against `speech_level`, recorded in the Generation)."""
         plan, path = self.style_plan(request.style), self.root_path(request.root)
         plan.check_arrays(frames)
         style_values = plan.frames(0, frames)
@@ -261,7 +274,7 @@ class Synthesizer:
         if self.baseline:
             features = np.concatenate(list(blocks))
             poses = self._baseline_poses(features, request)
-            return Generation(poses, features, style_values, path, seconds)
+            return Generation(poses, features, style_values, path, seconds, speech_level=speech_level)
         level_shift = 0.0
         if self._shifts_level:  # the whole speech's level sets the shift
             blocks = list(blocks)
@@ -283,20 +296,21 @@ class Synthesizer:
             bar.update(len(poses[-1]))
         poses = torch.cat(poses)
         motion = poses.transpose(0, 1).cpu().numpy()
-        return Generation(motion, np.concatenate(features), style_values, path, seconds, level_shift)
+        return Generation(motion, np.concatenate(features), style_values, path, seconds, level_shift, speech_level)
 
     @property
     def _shifts_level(self) -> bool:
         """Whether the model's dynamics read absolute speech levels, matched by a shift."""
         return not self.baseline and self.model.matches_level
 
-    def speech_blocks(self, speech: Speech) -> tuple[int, float, Iterator[np.ndarray]]:
+    def speech_blocks(self, speech: Speech, level: float | None = None) -> tuple[int, float, Iterator[np.ndarray]]:
         """(frames T, seconds, feature blocks (k, Da) totalling T frames): a long speech file
-        read and featurised block by block (`long_speech`), anything else in one block."""
+        read and featurised block by block (`long_speech`), anything else in one block;
+        level: as `speech_features`."""
         if not streamable(speech, self.speech_config):
-            features, seconds = self.speech_features(speech)
+            features, seconds = self.speech_features(speech, level)
             return len(features), seconds, iter([features])
-        rate, num_samples, blocks = speech_blocks(speech, self.speech_config)
+        rate, num_samples, blocks = speech_blocks(speech, self.speech_config, level)
         self.check_duration(num_samples, rate, str(speech))
         return frame_count(num_samples, rate, self.fps), num_samples / rate, blocks
 
@@ -382,7 +396,7 @@ class Synthesizer:
             "seed": request.seed,
             "temperature": request.temperature,
             "level_shift": generation.level_shift,
-            "speech_level": self.speech_level(speech),
+            "speech_level": generation.speech_level,
             "style": {name: _describe(value) for name, value in style.items()},
             "style_defaults": {name: "50%" for name in self.style_names if name not in style},
             "style_values": {
