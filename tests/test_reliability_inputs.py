@@ -188,7 +188,7 @@ def test_moglows_own_files_tampered_deep_or_oversized_are_one_clear_message(corp
 def test_request_bodies_of_the_studio_and_study_are_bounded_in_size_and_depth(tmp_path):
     pytest.importorskip("starlette")
     from starlette.testclient import TestClient
-    from studio_app import BASE, saved_checkpoint, studio_app
+    from studio_app import BASE, saved_checkpoint, studio_app, wav_bytes
 
     client = TestClient(
         studio_app(saved_checkpoint(tmp_path / "m.pt"), tmp_path / "w", start_worker=False), base_url=BASE
@@ -197,6 +197,10 @@ def test_request_bodies_of_the_studio_and_study_are_bounded_in_size_and_depth(tm
     for body, status, message in ((deep, 400, "not JSON"), (big, 413, "over 1024 KiB")):
         r = client.post("/api/generate", content=body, headers={"content-type": "application/json"})
         assert r.status_code == status and message in r.text
+    speech = client.post("/api/speech", content=wav_bytes(0.5)).json()["id"]
+    for style in ({"height": {"kind": "constant", "value": 1e308}}, {"height": 1e308}):
+        r = client.post("/api/generate", json={"model": "m0", "speech": speech, "style": style})
+        assert r.status_code == 400 and "height" in r.json()["error"], (style, r.text)
 
 
 # --- memory: every read bounded before it allocates ----------------------------------------------
@@ -220,6 +224,16 @@ def test_devices_and_pipes_are_refused_before_any_byte_is_read(data_dir, tmp_pat
     for command in commands:
         assert main(command) == 2, command
         assert "is a device, not a regular file" in _err(capsys), command
+    from synthesis_checkpoints import tiny_checkpoint
+
+    from moglow.errors import MoglowError
+    from moglow.synthesis.root_path import read_root_path
+
+    for suffix in (".bvh", ".csv"):  # `synthesize --root` of an FB-C model reads it so
+        root = tmp_path / f"root{suffix}"
+        root.symlink_to("/dev/zero")
+        with pytest.raises(MoglowError, match="is a device, not a regular file"):
+            read_root_path(root, tiny_checkpoint("full", root_control=True).pipeline)
 
 
 def test_sizes_from_files_and_options_are_bounded_against_the_machine(corpus, checkpoint, tmp_path, capsys):
@@ -385,6 +399,12 @@ def test_a_truncated_wav_is_said_to_be_truncated(data_dir, tmp_path, checkpoint,
         ):
             assert main(command) == 2, command
             assert "is truncated" in _err(capsys), command
+    takes = tmp_path / "takes"
+    takes.mkdir()
+    (takes / "cut.bvh").symlink_to(data_dir / "zeggs-9j" / f"{TAKE}.bvh")
+    (takes / "cut.wav").write_bytes(cut.read_bytes())
+    assert main(["prepare", str(takes), "--out", str(tmp_path / "corpus")]) == 2
+    assert "cut.wav: is truncated" in _err(capsys) and not (tmp_path / "corpus").exists()
 
 
 @pytest.mark.parametrize(

@@ -108,7 +108,7 @@ def test_non_finite_style_values_are_refused(value):
 
 
 def test_missing_curve_file(tmp_path):
-    with pytest.raises(StyleError, match="not found"):
+    with pytest.raises(StyleError, match="none.csv: no such file .*give a CSV with columns"):
         resolve_style({"height": str(tmp_path / "none.csv")}, ["height"], PERCENTILES, 5, FPS)
 
 

@@ -31,7 +31,7 @@ from starlette.datastructures import Headers
 from starlette.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
 
 from moglow.errors import ConfigError, MoglowError
-from moglow.localonly import LOCAL_HOSTS
+from moglow.localonly import ALL_INTERFACES, LOCAL_HOSTS
 
 TOKEN_ENV = "MOGLOW_TOKEN"
 TOKEN_PARAM = "token"
@@ -242,6 +242,6 @@ def address(scheme: str, host: str, port: int, path: str = "/", token: str | Non
     the token as `?token=` where there is one."""
     import socket
 
-    name = socket.gethostname() if host in ("0.0.0.0", "::") else host
+    name = socket.gethostname() if host in ALL_INTERFACES else host
     name = f"[{name}]" if ":" in name else name
     return f"{scheme}://{name}:{port}{path}" + (f"?{TOKEN_PARAM}={token}" if token else "")

@@ -10,6 +10,13 @@ from starlette.responses import JSONResponse
 from moglow.errors import ConfigError
 
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
+ALL_INTERFACES = ("0.0.0.0", "::")
+
+
+def served_hosts(host: str) -> tuple[str, ...] | None:
+    """The Host names a server bound to `host` answers to (`LocalOnly`'s hosts): loopback's
+    and its own, or any (None) for a server on all interfaces."""
+    return None if host in ALL_INTERFACES else (*LOCAL_HOSTS, host)
 
 
 class LocalOnly:

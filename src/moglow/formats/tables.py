@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from moglow.errors import MoglowError
+from moglow.formats.reading import read_bytes
 
 
 def _is_number(text: str) -> bool:
@@ -29,14 +30,11 @@ def read_table(
     strictly, at least `min_rows` rows. Raises `error` naming the file, the line and the fix."""
     path = Path(path)
     layout = ",".join(columns) if columns else "time,..."
+    data = read_bytes(path, error, what="CSV table", fix=f"give a CSV with columns {layout}")
     try:
-        lines = path.read_text(encoding="utf-8-sig").splitlines()
-    except FileNotFoundError:
-        raise error(f"{path}: file not found; give a CSV with columns {layout}") from None
+        lines = data.decode("utf-8-sig").splitlines()
     except UnicodeDecodeError:
         raise error(f"{path}: is not a UTF-8 text file; save it as CSV text with columns {layout}") from None
-    except OSError as exc:
-        raise error(f"{path}: cannot be read ({exc.strerror}); check the path") from None
     rows = [(number, line.strip()) for number, line in enumerate(lines, 1) if line.strip()]
     names = list(columns or ())
     if rows and not all(_is_number(cell) for cell in rows[0][1].split(",")):

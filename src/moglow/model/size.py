@@ -7,7 +7,6 @@ training against this machine's memory, in a checkpoint against the weights the 
 
 from __future__ import annotations
 
-from moglow.limits import memory_bytes  # noqa: F401 (imported from here by training and synthesis)
 from moglow.model.config import MoGlowConfig
 
 TRAIN_BYTES_PER_PARAMETER = 16  # float32 weights, gradients and Adam's two moments

@@ -11,7 +11,7 @@ from starlette.responses import JSONResponse
 from starlette.routing import Route, WebSocketRoute
 
 from moglow.access import TokenGuard, address, server_token
-from moglow.localonly import LOCAL_HOSTS, LocalOnly, check_port
+from moglow.localonly import LOCAL_HOSTS, LocalOnly, check_port, served_hosts
 from moglow.serve.app import Limits, LiveServer
 from moglow.serve.models import LiveModels
 
@@ -53,7 +53,7 @@ def run_serve(
     token = server_token(host, token)
     models = LiveModels(checkpoints, threads=threads, quantize=quantize)
     check_port(host, port)
-    hosts = None if host in ("0.0.0.0", "::") else (*LOCAL_HOSTS, host)
+    hosts = served_hosts(host)
     limits = Limits(max_streams=max_streams, max_streams_per_client=max_streams_per_client)
     app = create_app(models, hosts=hosts, limits=limits, token=token)
     if host not in LOCAL_HOSTS:

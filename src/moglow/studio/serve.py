@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from moglow.access import address, server_token
-from moglow.localonly import LOCAL_HOSTS, check_port
+from moglow.localonly import LOCAL_HOSTS, check_port, served_hosts
 from moglow.studio.app import create_app, page_built
 from moglow.studio.jobs import MAX_JOBS, MAX_JOBS_PER_CLIENT, JobQueue
 from moglow.studio.models import ModelCatalog
@@ -32,7 +32,7 @@ def run_studio(
     checkpoints = list(checkpoints) or sorted(workdir.glob("*.pt"))
     catalog = ModelCatalog(checkpoints, threads=threads)
     check_port(host, port)
-    hosts = None if host in ("0.0.0.0", "::") else (*LOCAL_HOSTS, host)
+    hosts = served_hosts(host)
     jobs = JobQueue(max_jobs=max_jobs, max_per_client=max_jobs_per_client)
     app = create_app(catalog, Workdir(workdir), hosts=hosts, token=token, jobs=jobs)
     if not page_built():

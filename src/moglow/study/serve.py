@@ -6,7 +6,7 @@ import warnings
 from pathlib import Path
 
 from moglow.access import address
-from moglow.localonly import LOCAL_HOSTS, check_port
+from moglow.localonly import LOCAL_HOSTS, check_port, served_hosts
 from moglow.study.app import RATERS_PER_ADDRESS, create_study_app
 
 
@@ -23,7 +23,7 @@ def run_study_server(
 
     app = create_study_app(
         study_dir,
-        hosts=None if host in ("0.0.0.0", "::") else (*LOCAL_HOSTS, host),
+        hosts=served_hosts(host),
         public_url=public_url,
         raters_per_address=raters_per_address,
     )

@@ -22,7 +22,7 @@ from moglow.audio import SpeechFeatureConfig, speaking_level, warn_if_band_limit
 from moglow.audio.features import absolute_bands
 from moglow.audio.wav import wav_blocks
 from moglow.errors import ConfigError
-from moglow.model.size import memory_bytes
+from moglow.limits import memory_bytes
 from moglow.synthesis.speech_stream import StreamingSpeechFeatures
 
 LONG_SECONDS = 60.0  # speech longer than this is streamed from its file and shows a progress bar

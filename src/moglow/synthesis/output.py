@@ -39,13 +39,15 @@ def check_output_dir(out_dir: str | Path) -> Path:
 def check_formats(formats: Sequence[str]) -> list[str]:
     """The formats beside BVH (glb, gltf, fbx) of `formats`; ConfigError for an unknown one, or
     fbx without Blender (`moglow.export.fbx`)."""
-    extra = [f for f in dict.fromkeys(formats) if f != "bvh"]
-    unknown = [f for f in extra if f not in ("glb", "gltf", "fbx")]
-    if unknown:
-        raise ConfigError(f"`format={','.join(formats)}`: {', '.join(unknown)} is not one of bvh, glb, gltf, fbx")
-    if "fbx" in extra:
-        from moglow.export.fbx import NO_BLENDER, find_blender
+    from moglow.export.commands import EXPORT_SUFFIXES
+    from moglow.export.fbx import NO_BLENDER, find_blender
 
+    known = [suffix.lstrip(".") for suffix in EXPORT_SUFFIXES]
+    extra = [f for f in dict.fromkeys(formats) if f != "bvh"]
+    unknown = [f for f in extra if f not in known]
+    if unknown:
+        raise ConfigError(f"`format={','.join(formats)}`: {', '.join(unknown)} is not one of bvh, {', '.join(known)}")
+    if "fbx" in extra:
         if find_blender() is None:
             raise ConfigError(f"`format=fbx`: {NO_BLENDER}")
     return extra
@@ -71,10 +73,10 @@ def write_outputs(
         if extra:
             from moglow.export.commands import write_motion
 
-            for name, motion in zip(list(names), motions):
-                for suffix in extra:
-                    names.append(Path(name).with_suffix(f".{suffix}").name)
-                    write_motion(motion, staging / names[-1])
+            others = [Path(name).with_suffix(f".{suffix}").name for name in names for suffix in extra]
+            for other, motion in zip(others, [m for m in motions for _ in extra]):
+                write_motion(motion, staging / other)
+            names += others
         np.savez(staging / SYNTHESIS_FEATURES, **{k: np.asarray(v) for k, v in arrays.items()})
         (staging / SYNTHESIS_SETTINGS).write_text(json.dumps(settings, indent=2) + "\n")
         names += [SYNTHESIS_FEATURES, SYNTHESIS_SETTINGS]

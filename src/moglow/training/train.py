@@ -38,10 +38,10 @@ from moglow.formats.atomic import write_json
 from moglow.formats.jsonfile import read_json_object
 from moglow.formats.layout import BEST, LAST, LOGS, METRICS, RESUME, RUN_FILES
 from moglow.formats.layout import RUN_CONFIG as CONFIG
-from moglow.limits import cpu_count, fits_in_memory
+from moglow.limits import cpu_count, fits_in_memory, memory_bytes
 from moglow.model.config import MoGlowConfig
 from moglow.model.moglow import MoGlow
-from moglow.model.size import MAX_LAYERS, TRAIN_BYTES_PER_PARAMETER, memory_bytes, min_parameters, sizes
+from moglow.model.size import MAX_LAYERS, TRAIN_BYTES_PER_PARAMETER, min_parameters, sizes
 from moglow.safenames import safe_stem
 from moglow.training import baselines
 from moglow.training.callbacks import RunMonitor, StepProgressBar
