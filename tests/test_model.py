@@ -5,7 +5,7 @@ import torch
 
 from moglow.errors import ConfigError
 from moglow.model.config import MoGlowConfig
-from moglow.model.control import centre_windows, window_blocks
+from moglow.model.control import centre_windows, timing_windows, window_blocks
 from moglow.model.dynamics import LinearDynamics, fit_least_squares
 from moglow.model.moglow import MoGlow
 
@@ -393,6 +393,40 @@ def test_centred_speech_windows_ignore_a_constant_offset_per_band():
     centred = centre_windows(windows, DA)
     torch.testing.assert_close(centred[..., :DA].mean(-2), torch.zeros(2, 3, DA), rtol=0, atol=1e-6)
     torch.testing.assert_close(centred[..., DA:], windows[..., DA:])  # the given channels are kept
+
+
+def test_timing_speech_hears_when_not_how_the_voice_sounds():
+    """With flow_speech="timing" the flow reads each speech frame's loudness and onset strength
+    only: the bands swapped in every frame (another spectrum with the same loudness and rises)
+    leave the likelihood and the frame step unchanged, with the speech drive too; with "bands"
+    (the paper's) they do not."""
+    perm = torch.randperm(DA, generator=torch.Generator().manual_seed(0))
+    motion, speech, style = _windows(seed=4, given_dim=2)
+    for flow_speech in ("timing", "bands"):
+        model = _model(
+            given_dim=2, flow_speech=flow_speech, speech_window_centred=True, linear_dynamics=True, speech_dynamics=True
+        )
+        model.set_normalisation(torch.zeros(DA), torch.ones(DA), model.style_mean, model.style_std)
+        with torch.no_grad():
+            same = model.log_likelihood(motion, speech, style)
+            swapped = model.log_likelihood(motion, speech[..., perm], style)
+            stepped = model.log_likelihood(motion, speech[..., perm], style, frames=model.frame_flow())
+        torch.testing.assert_close(stepped, swapped, rtol=0, atol=1e-4)  # the frame step agrees
+        assert torch.allclose(same, swapped, atol=1e-4) == (flow_speech == "timing")
+        channels = 2 if flow_speech == "timing" else DA
+        assert model.config.control_dim == TAU * DM + (TAU + R + 1) * (channels + 2) + S
+
+
+def test_timing_windows_are_loudness_and_onset():
+    windows = torch.randn(2, 3, 7, DA + 2)
+    timing = timing_windows(windows, DA)
+    speech = windows[..., :DA]
+    torch.testing.assert_close(timing[..., 0], speech.mean(-1))
+    rise = (speech[..., 1:, :] - speech[..., :-1, :]).clamp(min=0).mean(-1)
+    torch.testing.assert_close(timing[..., 1], torch.cat([torch.zeros(2, 3, 1), rise], -1))
+    assert torch.equal(timing[..., 2:], windows[..., DA:])  # the given channels are kept
+    with pytest.raises(ConfigError, match="flow_speech"):
+        MoGlowConfig(motion_dim=DM, speech_dim=DA, flow_speech="pitch")
 
 
 def test_speech_dropout_zeroes_whole_speech_frames():

@@ -9,6 +9,8 @@ from moglow.errors import ConfigError
 CONDITIONERS = ("lstm", "gru", "mlp")
 LINEARS = ("lu", "plain")
 PRIORS = ("gaussian", "student-t")
+FLOW_SPEECH = ("bands", "timing")  # what of each speech frame the flow reads (MoGlowConfig.flow_speech)
+TIMING_CHANNELS = 2  # loudness and onset strength per frame (flow_speech = "timing")
 SIZES = ("motion_dim", "speech_dim", "style_dim", "given_dim", "speech_level_matched")  # from the corpus (`sized`)
 OLD_NAMES = {"lstm_layers": "conditioner_layers"}  # old field name -> name (runs and checkpoints saved before)
 
@@ -37,6 +39,11 @@ class MoGlowConfig:
     speech_window_centred: each frame's standardised speech window (tau + r + 1 frames) enters the
     control minus its own mean per channel, so a constant per-band offset of the speech (another
     speaker, microphone or loudness) does not move the control off the training distribution.
+    flow_speech: what of each speech frame the flow's control reads: "bands" (its standardised
+    speech channels, the paper's) or "timing" (two channels: its loudness, the mean of those
+    channels, and its onset strength, their mean rise over the frame before in the window): the
+    conditioners then hear when and how strongly someone speaks, not how the voice sounds
+    (docs/speech.md). The dynamics' drive reads the channels either way.
     speech_level_matched: with speech_dynamics, synthesis shifts a recording's loudness to the
     training speech's speaking level (`MoGlow.match_level`); False when the speech features
     are already relative to each recording's level (`SpeechFeatureConfig.level_range`).
@@ -65,6 +72,7 @@ class MoGlowConfig:
     speech_dynamics: bool = False
     dynamics_style_scale: bool = False
     speech_window_centred: bool = False
+    flow_speech: str = "bands"
     speech_level_matched: bool = True
 
     def __post_init__(self) -> None:
@@ -81,6 +89,10 @@ class MoGlowConfig:
             raise ConfigError(
                 f"model config fields motion_dim = {self.motion_dim}, given_dim = {self.given_dim}: "
                 "the coupling needs >= 2 sampled channels: give fewer channels or more features"
+            )
+        if self.flow_speech not in FLOW_SPEECH:
+            raise ConfigError(
+                f"model config field 'flow_speech' = {self.flow_speech!r}: use one of {', '.join(FLOW_SPEECH)}"
             )
         for name in ("data_dropout", "speech_dropout"):
             if not 0.0 <= getattr(self, name) <= 1.0:
@@ -154,6 +166,12 @@ class MoGlowConfig:
         return self.speech_dim + self.given_dim
 
     @property
+    def flow_external_dim(self) -> int:
+        """Channels per frame of the external window as the flow reads it (`flow_speech`)."""
+        speech = self.speech_dim if self.flow_speech == "bands" else TIMING_CHANNELS
+        return speech + self.given_dim
+
+    @property
     def speech_window(self) -> int:
         """Speech frames in one frame's control: t - tau .. t + lookahead."""
         return self.tau + self.lookahead + 1
@@ -161,7 +179,7 @@ class MoGlowConfig:
     @property
     def control_dim(self) -> int:
         """Channels of the control c_t: tau past poses, the speech (and given) window, the style at t."""
-        return self.tau * self.pose_dim + self.speech_window * self.external_dim + self.style_dim
+        return self.tau * self.pose_dim + self.speech_window * self.flow_external_dim + self.style_dim
 
     def to_dict(self) -> dict:
         """JSON-able form."""

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import torch
 
+from moglow.audio.features import onset_strength
+
 Generators = torch.Generator | Sequence[torch.Generator] | None
 
 
@@ -94,6 +96,18 @@ def centre_windows(windows: torch.Tensor, channels: int) -> torch.Tensor:
     speech = windows[..., :channels]
     centred = speech - speech.mean(dim=-2, keepdim=True)
     return torch.cat([centred, windows[..., channels:]], dim=-1) if channels < windows.shape[-1] else centred
+
+
+def timing_windows(windows: torch.Tensor, channels: int) -> torch.Tensor:
+    """Speech windows (..., L, A) with their first `channels` channels (standardised speech)
+    replaced by two timing channels per frame: the loudness (their mean) and the onset
+    strength (their mean rise over the window's frame before; 0 at its first frame), so
+    (..., L, 2 + A - channels): when and how strongly someone speaks, not how the voice sounds."""
+    speech = windows[..., :channels]
+    loudness = speech.mean(dim=-1, keepdim=True)
+    rise = onset_strength(speech[..., :-1, :], speech[..., 1:, :])[..., None] / channels
+    onset = torch.cat([torch.zeros_like(rise[..., :1, :]), rise], dim=-2)
+    return torch.cat([loudness, onset, windows[..., channels:]], dim=-1)
 
 
 def window_blocks(

@@ -47,6 +47,7 @@ from moglow.model.control import (
     centre_windows,
     drop_frames,
     groups,
+    timing_windows,
     window_blocks,
 )
 from moglow.model.dynamics import DRIVE_FRAMES, LinearDynamics, fit_gate, fit_least_squares
@@ -147,7 +148,10 @@ class MoGlow(nn.Module):
 
     def _external(self, windows: torch.Tensor, dropout: float, generator: Generators) -> External:
         """`external` of windows whose speech is standardised already."""
-        flow = centre_windows(windows, self.config.speech_dim) if self.config.speech_window_centred else windows
+        c = self.config
+        flow = windows if c.flow_speech == "bands" else timing_windows(windows, c.speech_dim)
+        if c.speech_window_centred:  # the speech's level: the first channel of timing windows
+            flow = centre_windows(flow, c.speech_dim if c.flow_speech == "bands" else 1)
         return External(drop_frames(flow, dropout, generator).flatten(-2), self._drive_slice(windows))
 
     def control(
@@ -265,7 +269,7 @@ class MoGlow(nn.Module):
         (CPU only), "reference" `StackFrames` (the FlowStack itself). A FrameFlow is a snapshot
         of the weights: make a new one after training more."""
         c = self.config
-        grouped = groups(c.tau, c.pose_dim, c.external_dim, c.speech_window, c.style_dim)
+        grouped = groups(c.tau, c.pose_dim, c.flow_external_dim, c.speech_window, c.style_dim)
         if kind == "reference":
             return StackFrames(self.flow, grouped)
         if kind not in FRAME_FLOWS:
