@@ -207,3 +207,30 @@ def test_folds_and_seeds_resume_after_an_interruption_and_report_intervals(data_
     assert "height control (MG-H, scott.wav)" in report and " [" in report
     with pytest.raises(ConfigError, match="number of folds or of seeds"):
         run_experiment(corpus, out, takes, **{**kwargs, "seeds": 3})
+
+
+def test_jobs_run_the_folds_side_by_side_with_the_same_results(data_dir, tmp_path):
+    """`jobs=2` makes the runs in two worker processes; with the same threads per training the
+    results equal one job's, and a bad value names the argument."""
+    from moglow.data.prepare import prepare_corpus
+    from moglow.experiment import run_experiment
+
+    takes = _short_takes(data_dir, tmp_path / "takes", 24.0)
+    split = "val=003_Neutral_2_x_1_0:12-18,test=003_Neutral_2_x_1_0:18-24"
+    corpus = prepare_corpus(takes, tmp_path / "corpus", split=split, progress=False)
+    kwargs = dict(preset="tiny", systems=["MG"], samples=1, folds=2, seeds=1)
+    kwargs["overrides"] = ["progress_bar=false", "dev_samples=0", "threads=1"]
+    states = []
+    for jobs in (1, 2):
+        run_experiment(corpus, tmp_path / f"jobs{jobs}", takes, jobs=jobs, **kwargs)
+        states.append(json.loads((tmp_path / f"jobs{jobs}" / "experiment.json").read_text()))
+    assert [r["fold"] for r in states[1]["runs"]] == [0, 1]
+
+    def results(state):  # every figure but the training's wall time
+        return [
+            {n: {k: v for k, v in row.items() if k != "train s"} for n, row in r["rows"].items()} for r in state["runs"]
+        ]
+
+    assert results(states[0]) == results(states[1]) and states[0]["notes"] == states[1]["notes"]
+    with pytest.raises(ConfigError, match="jobs=0"):
+        run_experiment(corpus, tmp_path / "jobs0", takes, jobs=0, **kwargs)

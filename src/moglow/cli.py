@@ -175,6 +175,7 @@ def _experiment(args: argparse.Namespace) -> None:
         folds=args.folds,
         seeds=args.seeds,
         speech=args.speech,
+        jobs=args.jobs,
     )
     print(f"experiment report: {report}")
 
@@ -417,6 +418,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seeds", type=int, default=1, help="training seeds per system and fold")
     p.add_argument("--speech", default=None, metavar="WAV_DIR", help="held-out speakers' WAVs every system samples too")
+    p.add_argument(
+        "--jobs", type=int, default=1, help="runs (fold, seed) side by side, each with its share of the cores"
+    )
     p.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="training config override for every system"
     )

@@ -27,13 +27,16 @@ On a full-body corpus the systems are FB-U and FB-C.
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import shutil
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import soundfile as sf
+import torch
 from tqdm import tqdm
 
 from moglow.audio import SpeechFeatureConfig, load_wav
@@ -44,6 +47,7 @@ from moglow.data.prepare import prepare_corpus
 from moglow.data.takes import find_takes
 from moglow.errors import ConfigError, CorpusError
 from moglow.evaluation.evaluate import evaluate
+from moglow.evaluation.fgd import gesture_encoder
 from moglow.evaluation.nll import flow_nll
 from moglow.evaluation.report import REPORT_JSON
 from moglow.experiment import summary
@@ -278,11 +282,13 @@ def _unit(
     samples: int,
     seed: int,
     wavs: list[Path],
-    notes: list[str],
-    bar: tqdm,
+    bar: tqdm | None = None,
 ) -> dict:
     """Train, sample and evaluate every system in one run (one fold's corpus, one seed); its
-    test interval, training records, evaluation report and, per held-out speech, its report."""
+    test interval, training records, evaluation report, per held-out speech its report, and
+    notes for the report. `bar` (None in a worker process) advances by len(chosen) + 2."""
+    notes: list[str] = []
+    tick = bar.update if bar is not None else (lambda: None)
     corpus = Corpus.load(corpus_dir)
     full_body = corpus.pipeline.config.root == "deltas"
     take, start, end = _conditions(corpus, data_dir, fold / "conditions")
@@ -292,15 +298,16 @@ def _unit(
         (unit / sub).mkdir(parents=True, exist_ok=True)
     records: dict[str, dict] = {}
     for system in chosen:
-        bar.set_postfix_str(f"{unit.name} train {system.name}")
+        if bar is not None:
+            bar.set_postfix_str(f"{unit.name} train {system.name}")
         records[system.name] = _train(system, corpus_dir, unit / "runs", preset, overrides + [f"seed={seed}"])
-        bar.update()
+        tick()
     work = [(s, level) for s in chosen for level in s.levels]
     _sample_all(records, work, speech, unit / "samples", truth, samples, seed)
     heard = [(s, level) for s, level in work if not s.root_control]  # a root path belongs to the test speech
     for wav in wavs:
         _sample_all(records, heard, wav, unit / "speech-samples" / wav.stem, None, samples, seed)
-    bar.update()
+    tick()
     for system in chosen:
         if system.model == "moglow" and "test_nll" not in records[system.name]:
             records[system.name]["test_nll"] = flow_nll(records[system.name]["checkpoint"], corpus, "test")
@@ -322,9 +329,31 @@ def _unit(
         )
         for wav in wavs
     }
-    bar.update()
+    tick()
     test = {"take": take, "start_seconds": start, "end_seconds": end}
-    return {"test": test, "records": records, "report": report, "speech": speech_reports}
+    return {"test": test, "records": records, "report": report, "speech": speech_reports, "notes": notes}
+
+
+def _worker_threads(threads: int) -> None:
+    """A worker process's start: `threads` torch threads (its share of the cores)."""
+    torch.set_num_threads(threads)
+
+
+def _run_units(calls: list[tuple], jobs: int, bar: tqdm) -> list[dict]:
+    """`_unit(*call)` of every call, in order: here one after another, or with jobs > 1 that
+    many at a time in worker processes, each with its share of the cores as torch threads
+    (unless the overrides set `threads`)."""
+    if jobs == 1:
+        return [_unit(*call, bar) for call in calls]
+    threads = max(1, (os.cpu_count() or 1) // jobs)
+    context = multiprocessing.get_context("spawn")
+    results = []
+    with ProcessPoolExecutor(jobs, mp_context=context, initializer=_worker_threads, initargs=(threads,)) as pool:
+        futures = [pool.submit(_unit, *call) for call in calls]
+        for future in futures:
+            results.append(future.result())
+            bar.update(bar.total // len(calls))
+    return results
 
 
 def run_experiment(
@@ -339,13 +368,16 @@ def run_experiment(
     folds: int = 1,
     seeds: int = 1,
     speech: str | Path | None = None,
+    jobs: int = 1,
 ) -> Path:
     """Run (or resume) the study of `systems` (default: all of the corpus's study) on the corpus
     prepared from `data_dir`, into `out`, over `folds` folds (1: the corpus's own split) and
     `seeds` seeds (seed index i trains and samples with seed + i); speech: a folder of
-    held-out speakers' WAVs every system is sampled for too. Returns out/report.md."""
+    held-out speakers' WAVs every system is sampled for too; jobs: runs (fold, seed) made side
+    by side in worker processes, each with cores / jobs torch threads unless the overrides set
+    `threads` (the same thread count gives the same results as one job). Returns out/report.md."""
     corpus_dir, out, data_dir = Path(corpus_dir), Path(out), Path(data_dir)
-    for name, value in (("folds", folds), ("seeds", seeds)):
+    for name, value in (("folds", folds), ("seeds", seeds), ("jobs", jobs)):
         if value < 1:
             raise ConfigError(f"`{name}={value}`: give 1 or more")
     wavs = _speech_files(None if speech is None else Path(speech))
@@ -365,26 +397,30 @@ def run_experiment(
     state.update({"corpus": str(corpus_dir), "corpus_sha256": fingerprint, "preset": preset, "notes": []})
     state.update({"folds": folds, "seeds": seeds, "speech": [str(w) for w in wavs]})
     corpora = fold_corpora(corpus, data_dir, out, folds)
+    for k, fold_corpus in enumerate(corpora):  # what a fold's runs share, made before they run
+        fold = _unit_dirs(out, folds, seeds, k, 0)[0]
+        _conditions(Corpus.load(fold_corpus), data_dir, fold / "conditions")
+        gesture_encoder(fold_corpus, fold / "fgd_encoder.pt")
     units = [(k, s) for k in range(folds) for s in range(seeds)]
     bar = tqdm(total=len(units) * (len(chosen) + 2), desc="experiment", disable=None)
-    runs = []
-    for k, s in units:
-        fold, unit = _unit_dirs(out, folds, seeds, k, s)
-        result = _unit(
+    calls = [
+        (
             chosen,
             corpora[k],
             data_dir,
-            fold,
-            unit,
+            *_unit_dirs(out, folds, seeds, k, s),
             preset,
             list(overrides or []),
             samples,
             seed + s,
             wavs,
-            state["notes"],
-            bar,
         )
-        runs.append({"fold": k, "seed": seed + s, "corpus": str(corpora[k]), "folder": str(unit), **result})
+        for k, s in units
+    ]
+    runs = []
+    for (k, s), call, result in zip(units, calls, _run_units(calls, jobs, bar)):
+        state["notes"] += result.pop("notes")
+        runs.append({"fold": k, "seed": seed + s, "corpus": str(corpora[k]), "folder": str(call[4]), **result})
     bar.close()
     state["notes"] = sorted(set(state["notes"]))
     variant = "full-body" if full_body else "hip-centric"
