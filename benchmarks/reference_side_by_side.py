@@ -47,7 +47,8 @@ avx512_bf16 and avx2 flags, threads, torch) and the tables; progress goes to std
 
 Runtime shims for the authors' code on torch 2.13 / numpy 2: none were needed (their
 `Permute2d` uses the removed `np.long`, but only for the "shuffle" and "reverse" permutations,
-not their hparams' "invconv"). Their files are not modified: bytecode is not written into DIR
+not their hparams' "invconv"; Python's DeprecationWarnings for invalid escape sequences in their
+glow/utils.py are harmless). Their files are not modified: bytecode is not written into DIR
 and their constructors' prints go to stderr.
 """
 
