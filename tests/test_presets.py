@@ -17,6 +17,7 @@ from moglow.training.presets import FOLDER, PRESETS, load_preset, preset_config
 FIXTURES = Path(__file__).parent / "fixtures"
 BEFORE = json.loads((FIXTURES / "presets-0625140.json").read_text())
 OLD_LISTS = ("interaction_styles", "scale_styles", "no_speech_dynamics_styles")
+CHANGED = {"cpu-small": {"flow_speech": "timing"}}  # recipe changes since 0625140 (docs/speech.md)
 
 
 def _flat(config: TrainConfig, key: str):
@@ -32,9 +33,11 @@ def _flat(config: TrainConfig, key: str):
 @pytest.mark.parametrize("name", sorted(BEFORE))
 def test_each_preset_file_gives_todays_settings(name):
     config, before = preset_config(name), BEFORE[name]["train"]
-    flat = {**{k: v for k, v in before.items() if k not in OLD_LISTS and k != "moglow"}, **before["moglow"]}
+    changed = CHANGED.get(name, {})
+    flat = {**{k: v for k, v in before.items() if k not in OLD_LISTS and k != "moglow"}, **before["moglow"], **changed}
     assert {k: _flat(config, k) for k in flat} == flat
-    assert config == TrainConfig.from_dict(before)  # the old lists read as the file's style tables
+    old = TrainConfig.from_dict(before)  # the old lists read as the file's style tables
+    assert config == replace(old, moglow=replace(old.moglow, **changed))
     assert replace(config, model="cvae").baseline_config(45, 27).to_dict() == BEFORE[name]["baseline"]
 
 
