@@ -7,7 +7,9 @@ the test speech's samples, the held-out speakers' samples, and the evaluations (
 the first). Prints the machine (CPU model, cores, torch threads), the load average and the
 seconds of every stage of every run; a stage already done by an earlier call shows 0.
 `--stages OUT` prints the stages of a finished experiment folder without running anything
-(from the time its fold corpora were ready).
+(from the time its fold corpora were ready). With `--jobs J` (J > 1) runs overlap, so a stage's
+seconds are from the latest stage before it in any run: read the wall time and each
+training's own seconds.
 
     .venv/bin/python benchmarks/experiment_time.py -- CORPUS --data DIR --out OUT --folds 2 ...
     .venv/bin/python benchmarks/experiment_time.py --stages OUT
