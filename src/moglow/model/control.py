@@ -5,8 +5,9 @@ Layout of the flow's control c_t (C = tau*P + (tau+r+1)*A + S channels), oldest 
 within each block:
     [x_{t-tau}, ..., x_{t-1} | a_{t-tau}, ..., a_{t+r} | s_t]
 x are the P sampled pose channels and a the A external channels of a frame: its standardised
-speech features, followed, for a model with g given channels (FB-C's root motion), by those
-(a_k = [speech_k, given_k], A = Da + g). The external window does not depend on the samples,
+speech features (or, with flow_speech = "timing", its loudness and onset strength:
+`timing_windows`), followed, for a model with g given channels (FB-C's root motion), by those
+(a_k = [speech_k, given_k], A = Da + g, or 2 + g). The external window does not depend on the samples,
 so a sampler builds it for many frames ahead (`External`), and the past poses and style at
 each frame (`Control`). The linear dynamics' context comes with them (`Control.dynamics`).
 """
