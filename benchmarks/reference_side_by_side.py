@@ -219,28 +219,9 @@ def moglow_sample(args) -> dict:
 
 
 def moglow_train_command(args, precision: str) -> list[str]:
-    return [
-        sys.executable,
-        str(HERE / "train_throughput.py"),
-        "--one",
-        args.preset,
-        "--corpus",
-        str(args.corpus),
-        "--threads",
-        str(args.threads),
-        "--steps",
-        str(args.steps),
-        "--warmup",
-        str(args.warmup),
-        "--window",
-        str(args.window),
-        "--batch",
-        str(args.batch),
-        "--accelerator",
-        "cpu",
-        "--set",
-        f"precision={precision}",
-    ]
+    import train_throughput
+
+    return train_throughput.one_command(args.preset, args.corpus, args, "cpu", [f"precision={precision}"])
 
 
 # ---- the run --------------------------------------------------------------------------------

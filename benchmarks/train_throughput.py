@@ -114,6 +114,18 @@ def run_one(args) -> dict:
     }
 
 
+def one_command(preset: str, corpus, args, accelerator: str, sets: list[str]) -> list[str]:
+    """The command that times `preset` on `corpus` in a process of its own, at args.threads,
+    steps, warmup, window and batch; its last stdout line is its figures as JSON."""
+    command = [sys.executable, str(Path(__file__).resolve()), "--one", preset, "--corpus", str(corpus)]
+    for option in ("threads", "steps", "warmup", "window", "batch"):
+        command += [f"--{option}", str(getattr(args, option))]
+    command += ["--accelerator", accelerator]
+    for item in sets:
+        command += ["--set", item]
+    return command
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--presets", default="preferred")
@@ -138,28 +150,7 @@ def main() -> None:
             args.corpus = prepare_corpus(DATA, Path(tmp) / "corpus", progress=False)  # upper body
         rows = []
         for preset in args.presets.split(","):
-            command = [
-                sys.executable,
-                __file__,
-                "--one",
-                preset,
-                "--corpus",
-                str(args.corpus),
-                "--threads",
-                str(args.threads),
-                "--steps",
-                str(args.steps),
-                "--warmup",
-                str(args.warmup),
-                "--window",
-                str(args.window),
-                "--batch",
-                str(args.batch),
-                "--accelerator",
-                args.accelerator,
-            ]
-            for item in args.set:
-                command += ["--set", item]
+            command = one_command(preset, args.corpus, args, args.accelerator, args.set)
             out = subprocess.run(command, check=True, capture_output=True, text=True).stdout
             rows.append(json.loads(out.strip().splitlines()[-1]))
 
