@@ -286,9 +286,9 @@ def _unit(
 ) -> dict:
     """Train, sample and evaluate every system in one run (one fold's corpus, one seed); its
     test interval, training records, evaluation report, per held-out speech its report, and
-    notes for the report. `bar` (None in a worker process) advances by len(chosen) + 2."""
+    notes for the report. `bar` (None in a worker process: none) advances by len(chosen) + 2."""
     notes: list[str] = []
-    tick = bar.update if bar is not None else (lambda: None)
+    bar = tqdm(disable=True) if bar is None else bar
     corpus = Corpus.load(corpus_dir)
     full_body = corpus.pipeline.config.root == "deltas"
     take, start, end = _conditions(corpus, data_dir, fold / "conditions")
@@ -298,16 +298,15 @@ def _unit(
         (unit / sub).mkdir(parents=True, exist_ok=True)
     records: dict[str, dict] = {}
     for system in chosen:
-        if bar is not None:
-            bar.set_postfix_str(f"{unit.name} train {system.name}")
+        bar.set_postfix_str(f"{unit.name} train {system.name}")
         records[system.name] = _train(system, corpus_dir, unit / "runs", preset, overrides + [f"seed={seed}"])
-        tick()
+        bar.update()
     work = [(s, level) for s in chosen for level in s.levels]
     _sample_all(records, work, speech, unit / "samples", truth, samples, seed)
     heard = [(s, level) for s, level in work if not s.root_control]  # a root path belongs to the test speech
     for wav in wavs:
         _sample_all(records, heard, wav, unit / "speech-samples" / wav.stem, None, samples, seed)
-    tick()
+    bar.update()
     for system in chosen:
         if system.model == "moglow" and "test_nll" not in records[system.name]:
             records[system.name]["test_nll"] = flow_nll(records[system.name]["checkpoint"], corpus, "test")
@@ -329,7 +328,7 @@ def _unit(
         )
         for wav in wavs
     }
-    tick()
+    bar.update()
     test = {"take": take, "start_seconds": start, "end_seconds": end}
     return {"test": test, "records": records, "report": report, "speech": speech_reports, "notes": notes}
 

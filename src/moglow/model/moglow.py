@@ -149,9 +149,12 @@ class MoGlow(nn.Module):
     def _external(self, windows: torch.Tensor, dropout: float, generator: Generators) -> External:
         """`external` of windows whose speech is standardised already."""
         c = self.config
-        flow = windows if c.flow_speech == "bands" else timing_windows(windows, c.speech_dim)
-        if c.speech_window_centred:  # the speech's level: the first channel of timing windows
-            flow = centre_windows(flow, c.speech_dim if c.flow_speech == "bands" else 1)
+        if c.flow_speech == "bands":
+            flow, levels = windows, c.speech_dim
+        else:  # timing windows: the loudness (their first channel) is the level to centre
+            flow, levels = timing_windows(windows, c.speech_dim), 1
+        if c.speech_window_centred:
+            flow = centre_windows(flow, levels)
         return External(drop_frames(flow, dropout, generator).flatten(-2), self._drive_slice(windows))
 
     def control(
