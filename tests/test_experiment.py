@@ -48,6 +48,8 @@ def test_tiny_experiment_runs_and_resumes(data_dir, tmp_path, capsys, monkeypatc
         "tiny",
         "--systems",
         "MG,MG-H",
+        "--variant",
+        "MG-F=MG:train_dynamics=false,linear_dynamics=true",
         "--samples",
         "2",
         "--set",
@@ -57,11 +59,13 @@ def test_tiny_experiment_runs_and_resumes(data_dir, tmp_path, capsys, monkeypatc
     ]
     assert main(args) == 0, capsys.readouterr().err
     state = json.loads((out / "experiment.json").read_text())
-    assert set(state["systems"]) == {"MG", "MG-H"}
+    assert set(state["systems"]) == {"MG", "MG-H", "MG-F"}
     assert state["systems"]["MG"]["parameters"] > 0 and "test_nll" in state["systems"]["MG"]
-    assert {p.name for p in (out / "samples").iterdir()} == {"MG", "MG-H_15", "MG-H_50", "MG-H_85"}
+    variant = json.loads((out / "runs" / "MG-F" / "config.json").read_text())
+    assert variant["train"]["train_dynamics"] is False and variant["train"]["moglow"]["linear_dynamics"] is True
+    assert {p.name for p in (out / "samples").iterdir()} == {"MG", "MG-F", "MG-H_15", "MG-H_50", "MG-H_85"}
     report = json.loads((out / "evaluation" / "report.json").read_text())
-    assert set(report["groups"]) == {"MG", "MG-H_15", "MG-H_50", "MG-H_85", "GT", "MM", "mean-pose"}
+    assert set(report["groups"]) == {"MG", "MG-F", "MG-H_15", "MG-H_50", "MG-H_85", "GT", "MM", "mean-pose"}
     assert report["kinematics"]["groups"]["GT"]["ratio"]["hip-centric"]["hands"]["speed"] == pytest.approx(1.0)
     assert report["kinematics"]["groups"]["mean-pose"]["stats"]["hip-centric"]["hands"]["speed"] == pytest.approx(0.0)
     [style] = report["style"]
@@ -78,6 +82,27 @@ def test_tiny_experiment_runs_and_resumes(data_dir, tmp_path, capsys, monkeypatc
     monkeypatch.setattr("moglow.experiment.run.train", no_training)
     assert main(args) == 0, capsys.readouterr().err  # everything done: nothing is redone
     assert json.loads((out / "evaluation" / "report.json").read_text()) == report
+
+
+def test_a_variant_is_its_base_with_settings_and_bad_ones_name_the_argument(data_dir, tmp_path, capsys):
+    [mg, variant] = select_systems(False, ["MG-H"], ["MG-H-D=mg-h:flow_speech=none, train_dynamics=false"])
+    assert (variant.name, variant.style, variant.model) == ("MG-H-D", "height", "moglow")
+    assert variant.overrides() == ["flow_speech=none", "train_dynamics=false"] and not mg.settings
+    for text, says in (
+        ("MG-X=MG", "NAME=BASE:KEY=VALUE"),
+        ("MG-X=MG:hidden", "NAME=BASE:KEY=VALUE"),
+        ("MG X=MG:hidden=8", "NAME=BASE:KEY=VALUE"),
+        ("MG-X=GPT:hidden=8", "unknown GPT"),
+        ("mg-h=MG:hidden=8", "name mg-h is taken"),
+    ):
+        with pytest.raises(ConfigError, match=says):
+            select_systems(False, ["MG-H"], [text])
+    from moglow.data.prepare import prepare_corpus
+
+    corpus = prepare_corpus(data_dir / "zeggs-9j", tmp_path / "corpus", split=SPLIT, progress=False)
+    args = ["experiment", str(corpus), "--data", str(data_dir / "zeggs-9j"), "--out", str(tmp_path / "exp")]
+    assert main(args + ["--systems", "MG", "--variant", "MG-X=MG:no_such_key=1"]) == 2  # before any training
+    assert "no_such_key" in capsys.readouterr().err and not (tmp_path / "exp" / "runs").exists()
 
 
 def test_a_systems_settings_reach_its_training(tmp_path, monkeypatch):

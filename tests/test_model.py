@@ -417,6 +417,24 @@ def test_timing_speech_hears_when_not_how_the_voice_sounds():
         assert model.config.control_dim == TAU * DM + (TAU + R + 1) * (channels + 2) + S
 
 
+@pytest.mark.parametrize("given_dim", [0, 2])
+def test_flow_speech_none_hears_no_speech(given_dim):
+    """With flow_speech="none" the flow's control holds no speech (with g = 0 its external window
+    is empty): other speech leaves the likelihood and the frame step unchanged; the speech drive
+    still hears it."""
+    motion, speech, style = _windows(seed=5, given_dim=given_dim)
+    other = torch.randn_like(speech)
+    for drive in (False, True):
+        model = _model(given_dim=given_dim, flow_speech="none", linear_dynamics=True, speech_dynamics=drive)
+        with torch.no_grad():
+            same = model.log_likelihood(motion, speech, style)
+            changed = model.log_likelihood(motion, other, style)
+            stepped = model.log_likelihood(motion, other, style, frames=model.frame_flow())
+        torch.testing.assert_close(stepped, changed, rtol=0, atol=1e-4)  # the frame step agrees
+        assert torch.allclose(same, changed, atol=1e-4) != drive
+        assert model.config.control_dim == TAU * DM + (TAU + R + 1) * given_dim + S
+
+
 def test_timing_windows_are_loudness_and_onset():
     windows = torch.randn(2, 3, 7, DA + 2)
     timing = timing_windows(windows, DA)

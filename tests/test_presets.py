@@ -17,7 +17,8 @@ from moglow.training.presets import FOLDER, PRESETS, load_preset, preset_config
 FIXTURES = Path(__file__).parent / "fixtures"
 BEFORE = json.loads((FIXTURES / "presets-0625140.json").read_text())
 OLD_LISTS = ("interaction_styles", "scale_styles", "no_speech_dynamics_styles")
-CHANGED = {"cpu-small": {"flow_speech": "timing"}}  # recipe changes since 0625140 (docs/speech.md)
+# recipe changes since 0625140 (docs/speech.md, docs/training.md), model and training fields alike
+CHANGED = {"cpu-small": {"flow_speech": "timing", "motion_check_seconds": 60.0}}
 
 
 def _flat(config: TrainConfig, key: str):
@@ -37,7 +38,9 @@ def test_each_preset_file_gives_todays_settings(name):
     flat = {**{k: v for k, v in before.items() if k not in OLD_LISTS and k != "moglow"}, **before["moglow"], **changed}
     assert {k: _flat(config, k) for k in flat} == flat
     old = TrainConfig.from_dict(before)  # the old lists read as the file's style tables
-    assert config == replace(old, moglow=replace(old.moglow, **changed))
+    model = {k: v for k, v in changed.items() if k in MODEL_FIELDS}
+    train = {k: v for k, v in changed.items() if k not in MODEL_FIELDS}
+    assert config == replace(old, moglow=replace(old.moglow, **model), **train)
     assert replace(config, model="cvae").baseline_config(45, 27).to_dict() == BEFORE[name]["baseline"]
 
 

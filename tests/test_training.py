@@ -606,6 +606,26 @@ def test_hardware_settings_lightning_refuses_are_a_config_error_naming_them(corp
     assert f"--set {setting}" in error_message(refused.value)
 
 
+def test_train_dynamics_false_keeps_the_least_squares_fit(corpus, tmp_path):
+    """train_dynamics=false: the fitted linear dynamics (prediction and gate) keep their values
+    however long the flow trains; trained, they move."""
+    model = ["linear_dynamics=true", "speech_dynamics=true", "checkpoint_every=100"]
+    states = {}
+    for name, steps, trained in (("short", 10, "false"), ("frozen", 20, "false"), ("trained", 20, "true")):
+        overrides = QUIET + model + [f"max_steps={steps}", f"train_dynamics={trained}"]
+        train(corpus, tmp_path / name, preset="tiny", overrides=overrides)
+        states[name] = _state(tmp_path / name / "last.pt")
+    dynamics = [
+        k for k in states["frozen"] if k.startswith("dynamics.") and k.split(".")[1] in ("weight", "bias", "gate")
+    ]
+    assert len(dynamics) == 3 and states["frozen"]["dynamics.weight"].abs().sum() > 0  # fitted, not zeros
+    for k in dynamics:
+        torch.testing.assert_close(states["frozen"][k], states["short"][k], rtol=0, atol=0)
+        assert not torch.equal(states["frozen"][k], states["trained"][k])
+    flow = [k for k in states["frozen"] if k.startswith("flow.") and states["frozen"][k].is_floating_point()]
+    assert any(not torch.equal(states["frozen"][k], states["short"][k]) for k in flow)  # the flow learns
+
+
 def test_selection_by_motion_prefers_the_checkpoint_whose_motion_passes(corpus, tmp_path, monkeypatch):
     """select_by=motion: best.pt is the lowest-NLL validation among those whose samples pass the
     free-running check, not the lowest NLL; the check's figures are saved with the checkpoint."""
@@ -681,6 +701,38 @@ def test_motion_check_scores_the_style_iqr_against_the_gaps_between_requests(cor
     assert not scored.iqr_narrower and scored.nll == -1.0 and scored.grade < 2
     unchecked = MotionCheck(data.pipeline, window["speech"], window["motion"], {"height": packed}, (0, 1), [])
     assert unchecked.score(model, -1.0).iqr_narrower  # a channel held to its order only
+
+
+def test_motion_check_repeats_the_speech_and_the_worst_pass_counts(corpus, monkeypatch):
+    """motion_check_seconds: the speech is repeated back to back until the samples are that long,
+    and each pass is scored against the truth: motion that is the truth for 20 s and jitters
+    after passes a single pass and fails the long check."""
+    import moglow.training.motion_check as motion_check
+    from moglow.data.corpus import Corpus
+
+    data = Corpus.load(corpus)
+    segment = data.segments("val")[0]
+    window = data.window(segment, 0, segment.length)
+    truth, frames = np.asarray(window["motion"], dtype=np.float32), segment.length
+    asked = []
+
+    def truth_then_jitter(model, speech, style, start, seeds, frames=None):
+        asked.append(len(speech))
+        passes = len(speech) // len(truth)
+        jitter = np.random.default_rng(0).normal(0.0, 0.5, truth.shape).astype(np.float32)
+        take = np.concatenate([truth] + [truth + jitter] * (passes - 1))
+        return [torch.from_numpy(take) for _ in seeds]
+
+    monkeypatch.setattr(motion_check, "sample", truth_then_jitter)
+    model = type("Stub", (), {"frame_flow": lambda self: None})()
+    seconds = 2.5 * frames / data.fps  # three passes
+    once = motion_check.MotionCheck(data.pipeline, window["speech"], truth, {}, (0,))
+    long = motion_check.MotionCheck(data.pipeline, window["speech"], truth, {}, (0,), seconds=seconds)
+    assert once.score(model, -1.0).worst_ratio == pytest.approx(1.0) and once.score(model, -1.0).passes
+    scored = long.score(model, -1.0)
+    assert asked[-1] == 3 * frames and not scored.passes and scored.worst_ratio > motion_check.RATIO_LIMIT
+    with pytest.raises(ConfigError, match="motion_check_seconds"):
+        TrainConfig(motion_check_seconds=-1.0)
 
 
 def test_style_overrides_set_the_model_of_the_runs_with_that_channel():

@@ -169,6 +169,7 @@ def _experiment(args: argparse.Namespace) -> None:
         Path(args.data),
         preset=args.preset,
         systems=systems,
+        variants=args.variant,
         samples=args.samples,
         seed=args.seed,
         overrides=args.set,
@@ -411,6 +412,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="experiment folder (runs, samples, evaluation, report.md); resumes")
     p.add_argument("--preset", default="cpu-small", choices=PRESET_NAMES, help="training preset of every system")
     p.add_argument("--systems", default=None, help="comma-separated subset, e.g. MG,MG-H (default: all)")
+    p.add_argument(
+        "--variant",
+        action="append",
+        default=[],
+        metavar="NAME=BASE:KEY=VALUE,...",
+        help="also a system BASE trained with these settings, e.g. MG-D=MG:flow_speech=none,train_dynamics=false",
+    )
     p.add_argument("--samples", type=int, default=5, help="samples per system and style level")
     p.add_argument("--seed", type=int, default=0, help="the first seed: seed index i trains and samples with SEED + i")
     p.add_argument(

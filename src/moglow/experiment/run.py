@@ -59,6 +59,8 @@ from moglow.motion.skeleton import Motion
 from moglow.style.channels import StyleChannel
 from moglow.synthesis import synthesize_to_dir
 from moglow.synthesis.checkpoint import load_checkpoint
+from moglow.training.overrides import apply_overrides
+from moglow.training.presets import preset_config
 from moglow.training.train import train
 
 STATE = "experiment.json"
@@ -361,6 +363,7 @@ def run_experiment(
     data_dir: str | Path,
     preset: str = "cpu-small",
     systems: list[str] | None = None,
+    variants: list[str] = (),
     samples: int = 5,
     seed: int = 0,
     overrides: list[str] | None = None,
@@ -369,8 +372,8 @@ def run_experiment(
     speech: str | Path | None = None,
     jobs: int = 1,
 ) -> Path:
-    """Run (or resume) the study of `systems` (default: all of the corpus's study) on the corpus
-    prepared from `data_dir`, into `out`, over `folds` folds (1: the corpus's own split) and
+    """Run (or resume) the study of `systems` (default: all of the corpus's study) and `variants`
+    (`moglow.experiment.systems.variant`: "NAME=BASE:KEY=VALUE,...") on the corpus prepared from `data_dir`, into `out`, over `folds` folds (1: the corpus's own split) and
     `seeds` seeds (seed index i trains and samples with seed + i); speech: a folder of
     held-out speakers' WAVs every system is sampled for too; jobs: runs (fold, seed) made side
     by side in worker processes, each with cores / jobs torch threads unless the overrides set
@@ -383,7 +386,9 @@ def run_experiment(
     corpus = Corpus.load(corpus_dir)
     fingerprint = corpus_fingerprint(corpus_dir)
     full_body = corpus.pipeline.config.root == "deltas"
-    chosen = select_systems(full_body, systems)
+    chosen = select_systems(full_body, systems, variants)
+    for system in chosen:  # a bad setting fails now, not after the other systems' training
+        apply_overrides(preset_config(preset), system.overrides() + list(overrides or []))
     out.mkdir(parents=True, exist_ok=True)
     state_path = out / STATE
     state = read_json_object(state_path, STATE_FIX, ConfigError) if state_path.is_file() else {}

@@ -9,8 +9,9 @@ differs per style channel is in the preset's style tables).
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from moglow.errors import ConfigError
 
@@ -60,11 +61,38 @@ UPPER_BODY = (
 FULL_BODY = (System("FB-U"), System("FB-C", root_control=True))
 
 
-def select_systems(full_body: bool, names: list[str] | None = None) -> list[System]:
-    """The study's systems (the full-body study on a full-body corpus), or those `names`."""
+VARIANT = re.compile(r"(?P<name>[A-Za-z0-9][A-Za-z0-9_-]*)=(?P<base>[^:]+):(?P<settings>.+)")
+
+
+def select_systems(full_body: bool, names: list[str] | None = None, variants: list[str] = ()) -> list[System]:
+    """The study's systems (the full-body study on a full-body corpus), or those `names`, followed
+    by the `variants` (`variant`)."""
     systems = FULL_BODY if full_body else UPPER_BODY
-    if not names:
-        return list(systems)
+    chosen = _named(systems, names) if names else list(systems)
+    for text in variants:
+        chosen.append(variant(text, systems))
+        if [s.name.lower() for s in chosen].count(chosen[-1].name.lower()) > 1:
+            raise ConfigError(f"`--variant {text}`: the name {chosen[-1].name} is taken; give the variant another")
+    return chosen
+
+
+def variant(text: str, systems=UPPER_BODY) -> System:
+    """The system NAME of "NAME=BASE:KEY=VALUE,KEY=VALUE": BASE (one of `systems`) trained with
+    these settings on top of its own (e.g. "MG-D=MG:flow_speech=none,train_dynamics=false")."""
+    match = VARIANT.fullmatch(text.strip())
+    pairs = [p.partition("=") for p in match["settings"].split(",")] if match else []
+    if not match or not pairs or any(not k.strip() or not sep or not v.strip() for k, sep, v in pairs):
+        raise ConfigError(
+            f"`--variant {text}`: write NAME=BASE:KEY=VALUE[,KEY=VALUE...], e.g. "
+            "MG-D=MG:flow_speech=none,train_dynamics=false (NAME: letters, digits, - and _)"
+        )
+    base = _named(systems, [match["base"].strip()])[0]
+    settings = {**base.settings, **{k.strip(): v.strip() for k, _, v in pairs}}
+    return replace(base, name=match["name"], settings=settings)
+
+
+def _named(systems, names: list[str]) -> list[System]:
+    """The `systems` called `names` (any case), in the order of `names`."""
     known = {s.name.lower(): s for s in systems}
     unknown = [n for n in names if n.lower() not in known]
     if unknown:

@@ -9,7 +9,7 @@ from moglow.errors import ConfigError
 CONDITIONERS = ("lstm", "gru", "mlp")
 LINEARS = ("lu", "plain")
 PRIORS = ("gaussian", "student-t")
-FLOW_SPEECH = ("bands", "timing")  # what of each speech frame the flow reads (MoGlowConfig.flow_speech)
+FLOW_SPEECH = ("bands", "timing", "none")  # what of each speech frame the flow reads (MoGlowConfig.flow_speech)
 TIMING_CHANNELS = 2  # loudness and onset strength per frame (flow_speech = "timing")
 SIZES = ("motion_dim", "speech_dim", "style_dim", "given_dim", "speech_level_matched")  # from the corpus (`sized`)
 OLD_NAMES = {"lstm_layers": "conditioner_layers"}  # old field name -> name (runs and checkpoints saved before)
@@ -43,7 +43,8 @@ class MoGlowConfig:
     speech channels, the paper's) or "timing" (two channels: its loudness, the mean of those
     channels, and its onset strength, their mean rise over the frame before in the window): the
     conditioners then hear when and how strongly someone speaks, not how the voice sounds
-    (docs/speech.md). The dynamics' drive reads the channels either way.
+    (docs/speech.md), or "none" (the flow hears no speech: only the dynamics' drive does, and
+    the window holds the given channels alone). The dynamics' drive reads the channels either way.
     speech_level_matched: with speech_dynamics, synthesis shifts a recording's loudness to the
     training speech's speaking level (`MoGlow.match_level`); False when the speech features
     are already relative to each recording's level (`SpeechFeatureConfig.level_range`).
@@ -168,7 +169,7 @@ class MoGlowConfig:
     @property
     def flow_external_dim(self) -> int:
         """Channels per frame of the external window as the flow reads it (`flow_speech`)."""
-        speech = self.speech_dim if self.flow_speech == "bands" else TIMING_CHANNELS
+        speech = {"bands": self.speech_dim, "timing": TIMING_CHANNELS, "none": 0}[self.flow_speech]
         return speech + self.given_dim
 
     @property

@@ -151,9 +151,11 @@ class MoGlow(nn.Module):
         c = self.config
         if c.flow_speech == "bands":
             flow, levels = windows, c.speech_dim
-        else:  # timing windows: the loudness (their first channel) is the level to centre
+        elif c.flow_speech == "timing":  # the loudness (the first channel) is the level to centre
             flow, levels = timing_windows(windows, c.speech_dim), 1
-        if c.speech_window_centred:
+        else:  # no speech: the given channels alone
+            flow, levels = windows[..., c.speech_dim :], 0
+        if c.speech_window_centred and levels:
             flow = centre_windows(flow, levels)
         return External(drop_frames(flow, dropout, generator).flatten(-2), self._drive_slice(windows))
 

@@ -37,7 +37,8 @@ class Rollout:
 
     model: a MoGlow; frames: its frame flow (`MoGlow.frame_flow`); initial_pose: (Dm,)
     standardised features of the start pose; generators: one per sample (the batch size);
-    style(start, stop) -> (stop - start, S) raw style of frames [start, stop); given(start,
+    style(start, stop) -> (stop - start, S) raw style of frames [start, stop) (or (.., B, S),
+    one per sample); given(start,
     stop) -> (stop - start, g) their given standardised channels (the FB-C root), or given is
     None (g = 0). Both raise a MoglowError for frames they do not cover."""
 
@@ -98,7 +99,7 @@ class Rollout:
 
     @torch.inference_mode()
     def _frame(self, external_t, style_t: torch.Tensor, given_t: torch.Tensor) -> torch.Tensor:
-        """Frame t from its row of `MoGlow.prepare`, raw style (S,) and given channels (g,):
+        """Frame t from its row of `MoGlow.prepare`, raw style (S,) or (B, S) and given channels (g,):
         x_t = [given_t, sampled pose], (B, Dm)."""
         batch = self.past.shape[0]
         style_t = style_t.expand(batch, -1)
@@ -141,9 +142,9 @@ def sample(
 ) -> torch.Tensor:
     """Motion features (B, T, Dm) for whole recordings, as offline synthesis samples them: raw
     speech (T, Da) (matched to the training speech's level: `MoGlow.match_level`), raw style
-    (T, S), the given standardised channels (T, g) (FB-C) or None; sample i with noise from a
-    CPU torch.Generator seeded with seeds[i]; frames: the frame flow (default the fast float32
-    one)."""
+    (T, S) or one per sample (T, B, S), the given standardised channels (T, g) (FB-C) or None;
+    sample i with noise from a CPU torch.Generator seeded with seeds[i]; frames: the frame flow
+    (default the fast float32 one)."""
     generators = [torch.Generator().manual_seed(int(s)) for s in seeds]
     rollout = Rollout(
         model,

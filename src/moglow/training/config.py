@@ -65,7 +65,9 @@ class TrainConfig:
     batch_size windows of window_frames frames, max_steps, micro_batch windows per forward/backward
     pass, accumulated into one batch (0: auto, the whole batch on GPU and at most CPU_MICRO_BATCH
     on CPU, which bounds memory at no cost in speed), Adam at peak lr after warmup_steps (Noam
-    decay, never below lr_floor) with decoupled weight_decay (AdamW; 0: plain Adam, as the paper),
+    decay, never below lr_floor) with decoupled weight_decay (AdamW; 0: plain Adam, as the paper);
+    train_dynamics: whether the least-squares linear dynamics (weights, bias, gate) train with the
+    flow (False: they keep their fitted values, only the flow learns),
     gradients clipped to +-grad_clip_value and then to norm grad_clip_norm (0 disables either).
     Monitoring: validation NLL every val_every steps on val_windows fixed windows; checkpoints
     every checkpoint_every steps and on the best validation; select_by: what makes a validation
@@ -74,7 +76,8 @@ class TrainConfig:
     order the realised style like the requests; the lowest NLL among those that do,
     `moglow.training.motion_check`; among those, one whose realised style IQRs are narrower than
     the gaps between the requests wins first, judged for the channels in iqr_styles (default:
-    every computed signal); motion_samples seeded samples per level; baselines
+    every computed signal); motion_samples seeded samples per level, each the validation speech
+    repeated back to back to at least motion_check_seconds (0: once; the worst pass counts); baselines
     and root_control runs select by their score alone); early stop after patience validations without a better one
     (0: run all max_steps); dev_samples BVH samples of
     dev_sample_seconds at each validation (0 disables). System: seed; num_workers data-loader
@@ -105,6 +108,7 @@ class TrainConfig:
     lr_floor: float = 1.5e-4
     warmup_steps: int = 3000
     weight_decay: float = 0.0
+    train_dynamics: bool = True
     grad_clip_value: float = 5.0
     grad_clip_norm: float = 100.0
     val_every: int = 1000
@@ -113,6 +117,7 @@ class TrainConfig:
     patience: int = 0
     select_by: str = "nll"
     motion_samples: int = 1
+    motion_check_seconds: float = 0.0
     iqr_styles: tuple[str, ...] = STYLE_SIGNALS
     dev_samples: int = 2
     dev_sample_seconds: float = 10.0
@@ -152,6 +157,7 @@ class TrainConfig:
             "patience",
             "dev_samples",
             "dev_sample_seconds",
+            "motion_check_seconds",
             "seed",
             "num_workers",
             "threads",

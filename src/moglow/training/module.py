@@ -157,7 +157,17 @@ class MoGlowModule(pl.LightningModule):
             )
         self.log("train/grad_norm", norm)
 
+    def trained_parameters(self) -> list[torch.nn.Parameter]:
+        """The parameters the optimiser updates: all of the model's, less the linear dynamics'
+        with train_dynamics = False (their gradients are not computed either)."""
+        frozen = set() if self.config.train_dynamics else set(self.model.dynamics.parameters())
+        for p in frozen:
+            p.requires_grad_(False)
+        return [p for p in self.model.parameters() if p not in frozen]
+
     def configure_optimizers(self):
-        optimizer = torch.optim.AdamW(self.model.parameters(), lr=self.config.lr, weight_decay=self.config.weight_decay)
+        optimizer = torch.optim.AdamW(
+            self.trained_parameters(), lr=self.config.lr, weight_decay=self.config.weight_decay
+        )
         scheduler = noam_scheduler(optimizer, self.config.warmup_steps, self.config.lr, self.config.lr_floor)
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}

@@ -3,15 +3,18 @@ and obey the style? The likelihood is teacher-forced (true past poses) and canno
 `--set select_by=motion` picks best.pt by this check as well (docs/motion-quality.md, "Selection by motion").
 
 At each validation the model samples the validation speech through the one rollout (seeded, so
-steps compare), at the 15, 50 and 85 % level of each of its style channels (once without style);
+steps compare), at the 15, 50 and 85 % level of each of its style channels (once without style),
+the speech repeated back to back until the samples are at least `seconds` long: a model can
+move well for 20 s and drift after 30, and users sample minutes. For each pass over the speech
 the hands' and forearms' hip-centric mean speed, acceleration and jerk are compared with the
-truth's, and the 4 s style signal the samples realise with the requested levels: its medians
+truth's (the worst pass counts), and the 4 s style signal the samples realise with the requested levels: its medians
 (ordered like the requests?) and inter-quartile ranges (each narrower than the gaps to the
 neighbouring requests? the paper's Figure 4 criterion, `style_accuracy.channel_accuracy`).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,20 +71,30 @@ class MotionCheck:
     standardised features; style_levels: {channel: [raw value at 15, 50, 85 %]} of the model's
     style channels in its order (empty: speech only); seeds: one sample per seed and level (the
     IQRs of one 20 s sample are noisy: more seeds steady them at the cost of a larger batch);
-    iqr_channels: the channels whose IQRs `Validation.iqr_narrower` judges (the others: order only)."""
+    iqr_channels: the channels whose IQRs `Validation.iqr_narrower` judges (the others: order
+    only); seconds: the speech is repeated until the samples are at least this long (0: once)."""
 
     def __init__(
-        self, pipeline, speech: np.ndarray, truth: np.ndarray, style_levels: dict, seeds=(0,), iqr_channels=()
+        self,
+        pipeline,
+        speech: np.ndarray,
+        truth: np.ndarray,
+        style_levels: dict,
+        seeds=(0,),
+        iqr_channels=(),
+        seconds: float = 0.0,
     ):
         from moglow.evaluation.kinematics import kinematic_stats  # here: moglow.evaluation imports training
 
         self.pipeline = pipeline
-        self.speech = torch.from_numpy(np.asarray(speech, dtype=np.float32))
+        self.fps = float(pipeline.config.fps)
+        self.pass_frames = len(speech)
+        self.passes = max(1, math.ceil(seconds * self.fps / self.pass_frames))
+        self.speech = torch.from_numpy(np.tile(np.asarray(speech, dtype=np.float32), (self.passes, 1)))
         self.truth_stats = kinematic_stats([pipeline.inverse(np.asarray(truth, dtype=np.float32))], pipeline.config.fps)
         self.style_levels = {name: [float(v) for v in values] for name, values in style_levels.items()}
         self.seeds = [int(s) for s in seeds]
         self.iqr_channels = set(iqr_channels)
-        self.fps = float(pipeline.config.fps)
 
     def requests(self) -> list[tuple[str | None, int, np.ndarray]]:
         """(channel or None, level index, raw style (S,)) of each sampled condition: each channel at
@@ -101,24 +114,35 @@ class MotionCheck:
     @torch.no_grad()
     def score(self, model, nll: float) -> Validation:
         """The Validation of `model` (a MoGlow, in eval mode) whose validation NLL is `nll`."""
-        from moglow.evaluation.kinematics import kinematic_ratios, kinematic_stats
+        from moglow.evaluation.kinematics import kinematic_stats
         from moglow.evaluation.style_accuracy import channel_accuracy, level_stats, realised_style
 
-        frames = model.frame_flow()
+        requests = self.requests()
+        styles = np.repeat(np.stack([style for _, _, style in requests]), len(self.seeds), axis=0)  # (R n, S)
+        curve = torch.from_numpy(styles).expand(len(self.speech), -1, -1)  # every request in one batch
         start = torch.from_numpy(start_pose(self.pipeline)).to(self.speech)
-        motions, realised = [], {}
-        for name, level, style in self.requests():
-            curve = torch.from_numpy(style).expand(len(self.speech), -1)
-            features = sample(model, self.speech, curve, start, self.seeds, frames=frames)
-            takes = [self.pipeline.inverse(f.numpy()) for f in features]
-            motions += takes
+        seeds = self.seeds * len(requests)
+        features = sample(model, self.speech, curve, start, seeds, frames=model.frame_flow()).numpy()
+        passes, realised, n = [[] for _ in range(self.passes)], {}, len(self.seeds)
+        for r, (name, level, _) in enumerate(requests):
+            cuts = [slice(k * self.pass_frames, (k + 1) * self.pass_frames) for k in range(self.passes)]
+            takes = [[self.pipeline.inverse(f[cut]) for f in features[r * n : (r + 1) * n]] for cut in cuts]
+            for motions, pass_takes in zip(passes, takes):
+                motions += pass_takes
             if name is not None:
-                values = np.concatenate([realised_style(m, [name], self.fps)[:, 0] for m in takes])
+                values = np.concatenate([realised_style(m, [name], self.fps)[:, 0] for t in takes for m in t])
                 realised.setdefault(name, {})[LEVELS[level]] = level_stats(values, self.style_levels[name][level])
-        ratios = kinematic_ratios(kinematic_stats(motions, self.fps), self.truth_stats)["hip-centric"]
-        values = [ratios[g][q] for g in ("hands", "arms") for q in QUANTITIES]
-        worst = max(max(r, 1.0 / r) if r > 0 else float("inf") for r in values)
+        worst = max(self._worst_ratio(kinematic_stats(motions, self.fps)) for motions in passes)
         accuracy = {name: channel_accuracy(levels) for name, levels in realised.items()}
         ordered = all(a["ordered"] for a in accuracy.values())
         narrow = all(a["iqr_narrower"] for name, a in accuracy.items() if name in self.iqr_channels)
         return Validation(float(nll), float(worst), ordered, narrow)
+
+    def _worst_ratio(self, stats: dict) -> float:
+        """max(r, 1 / r) over the hands' and arms' hip-centric kinematic ratios r of `stats`
+        (`kinematic_stats`) to the truth's (inf where one is 0)."""
+        from moglow.evaluation.kinematics import kinematic_ratios
+
+        ratios = kinematic_ratios(stats, self.truth_stats)["hip-centric"]
+        values = [ratios[g][q] for g in ("hands", "arms") for q in QUANTITIES]
+        return max(max(r, 1.0 / r) if r > 0 else float("inf") for r in values)

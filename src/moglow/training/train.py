@@ -454,7 +454,7 @@ def _validation_windows(corpus: Corpus, config: TrainConfig):
 
 def _motion_check(corpus: Corpus, config: TrainConfig) -> MotionCheck | None:
     """select_by=motion: the free-running check on the first validation segment (its whole
-    speech and truth), at the corpus's 15/50/85 % levels of the run's style channels; None for
+    speech and truth, the speech repeated to motion_check_seconds), at the corpus's 15/50/85 % levels of the run's style channels; None for
     the other selection, baselines and root_control runs (their own score picks best.pt)."""
     if config.select_by != "motion" or config.model != "moglow" or config.root_control:
         return None
@@ -463,7 +463,13 @@ def _motion_check(corpus: Corpus, config: TrainConfig) -> MotionCheck | None:
     percentiles = corpus.manifest["style"]["percentiles"]
     levels = {name: [percentiles[name][p] for p in LEVELS] for name in config.style}
     return MotionCheck(
-        corpus.pipeline, window["speech"], window["motion"], levels, range(config.motion_samples), config.iqr_styles
+        corpus.pipeline,
+        window["speech"],
+        window["motion"],
+        levels,
+        range(config.motion_samples),
+        config.iqr_styles,
+        config.motion_check_seconds,
     )
 
 
