@@ -92,8 +92,10 @@ def test_a_variant_is_its_base_with_settings_and_bad_ones_name_the_argument(data
         ("MG-X=MG", "NAME=BASE:KEY=VALUE"),
         ("MG-X=MG:hidden", "NAME=BASE:KEY=VALUE"),
         ("MG X=MG:hidden=8", "NAME=BASE:KEY=VALUE"),
-        ("MG-X=GPT:hidden=8", "unknown GPT"),
+        ("MG-X=GPT:hidden=8", "variant MG-X=GPT:hidden=8`: unknown base GPT"),
         ("mg-h=MG:hidden=8", "name mg-h is taken"),
+        ("MG-V=MG:hidden=8", "name MG-V is taken"),  # a study system's runs/MG-V, chosen or not
+        ("GT=MG:hidden=8", "name GT is taken"),  # the report's truth group
     ):
         with pytest.raises(ConfigError, match=says):
             select_systems(False, ["MG-H"], [text])
@@ -125,6 +127,11 @@ def test_a_systems_settings_reach_its_training(tmp_path, monkeypatch):
         _train(system, tmp_path, tmp_path, "tiny", ["seed=1"])
     assert seen["overrides"] == ["style.radius.speech_dynamics=true", "seed=1"]
     assert (seen["style"], seen["model"], seen["preset"]) == (["radius"], "moglow", "tiny")
+    (tmp_path / "MG-X.done.json").write_text(json.dumps({"step": 5, "settings": {"hidden": "8"}}))
+    with pytest.raises(ConfigError, match="MG-X was trained with"):  # a variant renamed to another recipe
+        _train(system, tmp_path, tmp_path, "tiny", ["seed=1"])
+    (tmp_path / "MG-X.done.json").write_text(json.dumps({"step": 5}))  # a record from before: kept
+    assert _train(system, tmp_path, tmp_path, "tiny", ["seed=1"]) == {"step": 5}
 
 
 def test_intervals_are_the_mean_and_t_interval_of_the_per_run_values():

@@ -430,7 +430,9 @@ def test_flow_speech_none_hears_no_speech(given_dim):
             same = model.log_likelihood(motion, speech, style)
             changed = model.log_likelihood(motion, other, style)
             stepped = model.log_likelihood(motion, other, style, frames=model.frame_flow())
+            int8 = model.log_likelihood(motion, other, style, frames=model.frame_flow("int8"))
         torch.testing.assert_close(stepped, changed, rtol=0, atol=1e-4)  # the frame step agrees
+        torch.testing.assert_close(int8, changed, rtol=0, atol=0.05)  # so does the int8 one (no empty product)
         assert torch.allclose(same, changed, atol=1e-4) != drive
         assert model.config.control_dim == TAU * DM + (TAU + R + 1) * given_dim + S
 

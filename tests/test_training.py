@@ -721,7 +721,7 @@ def test_motion_check_repeats_the_speech_and_the_worst_pass_counts(corpus, monke
         passes = len(speech) // len(truth)
         jitter = np.random.default_rng(0).normal(0.0, 0.5, truth.shape).astype(np.float32)
         take = np.concatenate([truth] + [truth + jitter] * (passes - 1))
-        return [torch.from_numpy(take) for _ in seeds]
+        return torch.from_numpy(take).expand(len(seeds), -1, -1)  # (B, T, Dm), as sample returns
 
     monkeypatch.setattr(motion_check, "sample", truth_then_jitter)
     model = type("Stub", (), {"frame_flow": lambda self: None})()

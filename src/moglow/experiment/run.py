@@ -149,7 +149,13 @@ def _train(system: System, corpus_dir: Path, runs: Path, preset: str, overrides:
     """Train (or resume) one system (the preset, then its settings, then `overrides`); its done record."""
     done = runs / f"{system.name}.done.json"
     if done.is_file():
-        return read_json_object(done, STATE_FIX, ConfigError)
+        record = read_json_object(done, STATE_FIX, ConfigError)
+        if record.get("settings", dict(system.settings)) != dict(system.settings):  # older records: none
+            raise ConfigError(
+                f"{done}: {system.name} was trained with {record['settings']}, not {dict(system.settings)}; "
+                "give the variant another name or a new `out` folder"
+            )
+        return record
     run = runs / system.name
     progress = runs / f"{system.name}.seconds"
     before = float(progress.read_text()) if progress.is_file() else 0.0
@@ -177,6 +183,7 @@ def _train(system: System, corpus_dir: Path, runs: Path, preset: str, overrides:
         "tau": checkpoint.model_config.tau,
         "lookahead": checkpoint.model_config.lookahead,
         "steps_run": _steps_run(run),
+        "settings": dict(system.settings),
     }
     _write_json(done, record)
     return record

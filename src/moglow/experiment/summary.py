@@ -17,6 +17,7 @@ from scipy import stats
 from moglow.evaluation.inputs import load_group
 from moglow.evaluation.report import fmt, table
 from moglow.evaluation.style_accuracy import channel_accuracy, level_stats, realised_style
+from moglow.experiment.systems import CONDITIONS
 from moglow.render.figures import control_figure
 
 CONFIDENCE = 0.95
@@ -116,7 +117,6 @@ def pooled_style(folders: dict[str, list[Path]], channel: str, plot: Path) -> di
     return {"channel": channel, "plot": plot.name, **channel_accuracy(levels)}
 
 
-CONDITIONS = ("GT", "MM", "mean-pose")
 SPEECH_METRICS = (
     "hand speed x",
     "hand accel x",

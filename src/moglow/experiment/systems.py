@@ -61,6 +61,7 @@ UPPER_BODY = (
 FULL_BODY = (System("FB-U"), System("FB-C", root_control=True))
 
 
+CONDITIONS = ("GT", "MM", "mean-pose")  # the report's reference groups beside the systems'
 VARIANT = re.compile(r"(?P<name>[A-Za-z0-9][A-Za-z0-9_-]*)=(?P<base>[^:]+):(?P<settings>.+)")
 
 
@@ -69,16 +70,19 @@ def select_systems(full_body: bool, names: list[str] | None = None, variants: li
     by the `variants` (`variant`)."""
     systems = FULL_BODY if full_body else UPPER_BODY
     chosen = _named(systems, names) if names else list(systems)
+    taken = {s.name.lower() for s in systems} | {c.lower() for c in CONDITIONS}  # chosen or not: runs/NAME
     for text in variants:
         chosen.append(variant(text, systems))
-        if [s.name.lower() for s in chosen].count(chosen[-1].name.lower()) > 1:
+        if chosen[-1].name.lower() in taken:
             raise ConfigError(f"`--variant {text}`: the name {chosen[-1].name} is taken; give the variant another")
+        taken.add(chosen[-1].name.lower())
     return chosen
 
 
 def variant(text: str, systems=UPPER_BODY) -> System:
     """The system NAME of "NAME=BASE:KEY=VALUE,KEY=VALUE": BASE (one of `systems`) trained with
-    these settings on top of its own (e.g. "MG-D=MG:flow_speech=none,train_dynamics=false")."""
+    these settings on top of its own (e.g. "MG-D=MG:flow_speech=none,train_dynamics=false"); the
+    experiment's `--set` overrides come after them, for every system alike."""
     match = VARIANT.fullmatch(text.strip())
     pairs = [p.partition("=") for p in match["settings"].split(",")] if match else []
     if not match or not pairs or any(not k.strip() or not sep or not v.strip() for k, sep, v in pairs):
@@ -86,7 +90,12 @@ def variant(text: str, systems=UPPER_BODY) -> System:
             f"`--variant {text}`: write NAME=BASE:KEY=VALUE[,KEY=VALUE...], e.g. "
             "MG-D=MG:flow_speech=none,train_dynamics=false (NAME: letters, digits, - and _)"
         )
-    base = _named(systems, [match["base"].strip()])[0]
+    base = {s.name.lower(): s for s in systems}.get(match["base"].strip().lower())
+    if base is None:
+        raise ConfigError(
+            f"`--variant {text}`: unknown base {match['base'].strip()}; this corpus's study has "
+            f"{', '.join(s.name for s in systems)}"
+        )
     settings = {**base.settings, **{k.strip(): v.strip() for k, _, v in pairs}}
     return replace(base, name=match["name"], settings=settings)
 

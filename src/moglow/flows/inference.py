@@ -181,9 +181,13 @@ class FrameFlow(nn.Module):
             rows = None if rows is None else rows.repeat(self.steps)
             bias = torch.cat([b for _, b in first]).detach()
             self.first_bias = (bias if rows is None else bias * rows).unflatten(0, (self.steps, -1))  # (K, G)
-            last = len(self.groups) - 1  # its projection carries the first layers' biases
+            # the last group with channels carries the first layers' biases; an empty group (e.g. no
+            # external channels: flow_speech = "none" without given ones) has no product: fbgemm's
+            # int8 product over 0 columns returns uninitialised memory, not its bias
+            last = max((i for i, g in enumerate(self.groups) if g), default=-1)
             self.projections = [
-                _add_product(loop, weight[:, g], bias if i == last else None, rows) for i, g in enumerate(self.groups)
+                _add_product(loop, weight[:, g], bias if i == last else None, rows) if g else None
+                for i, g in enumerate(self.groups)
             ]
             # the ActNorms' and linear maps' share of log|det|, the same every frame
             self.log_det = sum(step.actnorm.log_scale.sum() + step.linear.log_abs_det() for step in stack.steps)
@@ -208,6 +212,9 @@ class FrameFlow(nn.Module):
         own layout), plus `add` (n or 1, K, G) if given, e.g. the other groups' shares; the
         last group's share includes that layer's biases, so the sum over the groups is the
         whole input."""
+        if self.projections[group] is None:  # no channels: no share
+            share = self.first_bias.new_zeros(len(values), *self.first_bias.shape)
+            return share if add is None else share + add
         add = None if add is None else add.flatten(-2)
         return self.loop.product(values, self.projections[group], add).unflatten(1, (self.steps, -1))
 

@@ -95,6 +95,8 @@ class MoGlowModule(pl.LightningModule):
         self.train_windows = train_windows
         self.register_buffer("style_columns", torch.tensor(style_columns, dtype=torch.long), persistent=False)
         self.start_step = start_step
+        if not config.train_dynamics:  # here, before Lightning wraps the module in DDP: DDP's reducer
+            self.model.dynamics.requires_grad_(False)  # waits for every parameter that requires grad
 
     def select_style(self, style: torch.Tensor) -> torch.Tensor | None:
         """The model's channels of corpus style (..., S_corpus), or None for a speech-only model."""
@@ -157,17 +159,8 @@ class MoGlowModule(pl.LightningModule):
             )
         self.log("train/grad_norm", norm)
 
-    def trained_parameters(self) -> list[torch.nn.Parameter]:
-        """The parameters the optimiser updates: all of the model's, less the linear dynamics'
-        with train_dynamics = False (their gradients are not computed either)."""
-        frozen = set() if self.config.train_dynamics else set(self.model.dynamics.parameters())
-        for p in frozen:
-            p.requires_grad_(False)
-        return [p for p in self.model.parameters() if p not in frozen]
-
     def configure_optimizers(self):
-        optimizer = torch.optim.AdamW(
-            self.trained_parameters(), lr=self.config.lr, weight_decay=self.config.weight_decay
-        )
+        trained = [p for p in self.model.parameters() if p.requires_grad]  # less the frozen dynamics
+        optimizer = torch.optim.AdamW(trained, lr=self.config.lr, weight_decay=self.config.weight_decay)
         scheduler = noam_scheduler(optimizer, self.config.warmup_steps, self.config.lr, self.config.lr_floor)
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}

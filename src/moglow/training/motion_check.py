@@ -7,7 +7,7 @@ steps compare), at the 15, 50 and 85 % level of each of its style channels (once
 the speech repeated back to back until the samples are at least `seconds` long: a model can
 move well for 20 s and drift after 30, and users sample minutes. For each pass over the speech
 the hands' and forearms' hip-centric mean speed, acceleration and jerk are compared with the
-truth's (the worst pass counts), and the 4 s style signal the samples realise with the requested levels: its medians
+truth's (the worst pass counts), and the 4 s style signal the samples realise (pooled over the passes) with the requested levels: its medians
 (ordered like the requests?) and inter-quartile ranges (each narrower than the gaps to the
 neighbouring requests? the paper's Figure 4 criterion, `style_accuracy.channel_accuracy`).
 """
