@@ -733,6 +733,8 @@ def test_motion_check_repeats_the_speech_and_the_worst_pass_counts(corpus, monke
     assert asked[-1] == 3 * frames and not scored.passes and scored.worst_ratio > motion_check.RATIO_LIMIT
     with pytest.raises(ConfigError, match="motion_check_seconds"):
         TrainConfig(motion_check_seconds=-1.0)
+    with pytest.raises(ConfigError, match="train_dynamics.*linear_dynamics=true"):
+        TrainConfig(train_dynamics=False)
 
 
 def test_style_overrides_set_the_model_of_the_runs_with_that_channel():

@@ -197,6 +197,11 @@ class TrainConfig:
                     f"train config: style override of {channel!r}: unknown model field(s) {', '.join(unknown)}; "
                     f"a style channel's runs can set {', '.join(MODEL_FIELDS)}"
                 )
+        if not self.train_dynamics and self.model == "moglow" and not self.moglow.linear_dynamics:
+            raise ConfigError(
+                "train config field 'train_dynamics' = False keeps the linear dynamics fixed, but this model "
+                "has none: set linear_dynamics=true too, or leave train_dynamics at true"
+            )
         if self.model not in MODELS:
             raise ConfigError(f"`model={self.model}`: use one of {', '.join(MODELS)}")
         if self.model != "moglow":
