@@ -624,6 +624,8 @@ def test_train_dynamics_false_keeps_the_least_squares_fit(corpus, tmp_path):
         assert not torch.equal(states["frozen"][k], states["trained"][k])
     flow = [k for k in states["frozen"] if k.startswith("flow.") and states["frozen"][k].is_floating_point()]
     assert any(not torch.equal(states["frozen"][k], states["short"][k]) for k in flow)  # the flow learns
+    with pytest.raises(ConfigError, match="train_dynamics.*linear_dynamics=true"):
+        TrainConfig(train_dynamics=False)  # nothing to keep fixed
 
 
 def test_selection_by_motion_prefers_the_checkpoint_whose_motion_passes(corpus, tmp_path, monkeypatch):
@@ -728,13 +730,12 @@ def test_motion_check_repeats_the_speech_and_the_worst_pass_counts(corpus, monke
     seconds = 2.5 * frames / data.fps  # three passes
     once = motion_check.MotionCheck(data.pipeline, window["speech"], truth, {}, (0,))
     long = motion_check.MotionCheck(data.pipeline, window["speech"], truth, {}, (0,), seconds=seconds)
-    assert once.score(model, -1.0).worst_ratio == pytest.approx(1.0) and once.score(model, -1.0).passes
+    single = once.score(model, -1.0)
+    assert single.worst_ratio == pytest.approx(1.0) and single.passes
     scored = long.score(model, -1.0)
     assert asked[-1] == 3 * frames and not scored.passes and scored.worst_ratio > motion_check.RATIO_LIMIT
     with pytest.raises(ConfigError, match="motion_check_seconds"):
         TrainConfig(motion_check_seconds=-1.0)
-    with pytest.raises(ConfigError, match="train_dynamics.*linear_dynamics=true"):
-        TrainConfig(train_dynamics=False)
 
 
 def test_style_overrides_set_the_model_of_the_runs_with_that_channel():

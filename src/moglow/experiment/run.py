@@ -31,6 +31,7 @@ import multiprocessing
 import os
 import shutil
 import time
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -370,7 +371,7 @@ def run_experiment(
     data_dir: str | Path,
     preset: str = "cpu-small",
     systems: list[str] | None = None,
-    variants: list[str] = (),
+    variants: Sequence[str] = (),
     samples: int = 5,
     seed: int = 0,
     overrides: list[str] | None = None,
@@ -380,7 +381,8 @@ def run_experiment(
     jobs: int = 1,
 ) -> Path:
     """Run (or resume) the study of `systems` (default: all of the corpus's study) and `variants`
-    (`moglow.experiment.systems.variant`: "NAME=BASE:KEY=VALUE,...") on the corpus prepared from `data_dir`, into `out`, over `folds` folds (1: the corpus's own split) and
+    (`moglow.experiment.systems.variant`: "NAME=BASE:KEY=VALUE,...") on the corpus prepared
+    from `data_dir`, into `out`, over `folds` folds (1: the corpus's own split) and
     `seeds` seeds (seed index i trains and samples with seed + i); speech: a folder of
     held-out speakers' WAVs every system is sampled for too; jobs: runs (fold, seed) made side
     by side in worker processes, each with cores / jobs torch threads unless the overrides set

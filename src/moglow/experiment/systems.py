@@ -10,7 +10,7 @@ differs per style channel is in the preset's style tables).
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 from moglow.errors import ConfigError
@@ -65,7 +65,7 @@ CONDITIONS = ("GT", "MM", "mean-pose")  # the report's reference groups beside t
 VARIANT = re.compile(r"(?P<name>[A-Za-z0-9][A-Za-z0-9_-]*)=(?P<base>[^:]+):(?P<settings>.+)")
 
 
-def select_systems(full_body: bool, names: list[str] | None = None, variants: list[str] = ()) -> list[System]:
+def select_systems(full_body: bool, names: list[str] | None = None, variants: Sequence[str] = ()) -> list[System]:
     """The study's systems (the full-body study on a full-body corpus), or those `names`, followed
     by the `variants` (`variant`)."""
     systems = FULL_BODY if full_body else UPPER_BODY

@@ -37,10 +37,9 @@ class Rollout:
 
     model: a MoGlow; frames: its frame flow (`MoGlow.frame_flow`); initial_pose: (Dm,)
     standardised features of the start pose; generators: one per sample (the batch size);
-    style(start, stop) -> (stop - start, S) raw style of frames [start, stop) (or (.., B, S),
-    one per sample); given(start,
-    stop) -> (stop - start, g) their given standardised channels (the FB-C root), or given is
-    None (g = 0). Both raise a MoglowError for frames they do not cover."""
+    style(start, stop) -> (stop - start, S) raw style of frames [start, stop) (or
+    (stop - start, B, S), one per sample); given(start, stop) -> (stop - start, g) their given
+    standardised channels (the FB-C root), or given is None (g = 0). Both raise a MoglowError for frames they do not cover."""
 
     def __init__(
         self,

@@ -77,7 +77,8 @@ class TrainConfig:
     `moglow.training.motion_check`; among those, one whose realised style IQRs are narrower than
     the gaps between the requests wins first, judged for the channels in iqr_styles (default:
     every computed signal); motion_samples seeded samples per level, each the validation speech
-    repeated back to back to at least motion_check_seconds (0: once; the worst pass's kinematics count, the style is pooled over the passes); baselines
+    repeated back to back to at least motion_check_seconds (0: once; the worst pass's kinematics
+    count, the style is pooled over the passes); baselines
     and root_control runs select by their score alone); early stop after patience validations without a better one
     (0: run all max_steps); dev_samples BVH samples of
     dev_sample_seconds at each validation (0 disables). System: seed; num_workers data-loader

@@ -7,9 +7,10 @@ steps compare), at the 15, 50 and 85 % level of each of its style channels (once
 the speech repeated back to back until the samples are at least `seconds` long: a model can
 move well for 20 s and drift after 30, and users sample minutes. For each pass over the speech
 the hands' and forearms' hip-centric mean speed, acceleration and jerk are compared with the
-truth's (the worst pass counts), and the 4 s style signal the samples realise (pooled over the passes) with the requested levels: its medians
-(ordered like the requests?) and inter-quartile ranges (each narrower than the gaps to the
-neighbouring requests? the paper's Figure 4 criterion, `style_accuracy.channel_accuracy`).
+truth's (the worst pass counts), and the 4 s style signal the samples realise (pooled over the
+passes) with the requested levels: its medians (ordered like the requests?) and inter-quartile
+ranges (each narrower than the gaps to the neighbouring requests? the paper's Figure 4
+criterion, `style_accuracy.channel_accuracy`).
 """
 
 from __future__ import annotations
@@ -91,7 +92,7 @@ class MotionCheck:
         self.pass_frames = len(speech)
         self.passes = max(1, math.ceil(seconds * self.fps / self.pass_frames))
         self.speech = torch.from_numpy(np.tile(np.asarray(speech, dtype=np.float32), (self.passes, 1)))
-        self.truth_stats = kinematic_stats([pipeline.inverse(np.asarray(truth, dtype=np.float32))], pipeline.config.fps)
+        self.truth_stats = kinematic_stats([pipeline.inverse(np.asarray(truth, dtype=np.float32))], self.fps)
         self.style_levels = {name: [float(v) for v in values] for name, values in style_levels.items()}
         self.seeds = [int(s) for s in seeds]
         self.iqr_channels = set(iqr_channels)
@@ -124,8 +125,8 @@ class MotionCheck:
         seeds = self.seeds * len(requests)
         features = sample(model, self.speech, curve, start, seeds, frames=model.frame_flow()).numpy()
         passes, realised, n = [[] for _ in range(self.passes)], {}, len(self.seeds)
+        cuts = [slice(k * self.pass_frames, (k + 1) * self.pass_frames) for k in range(self.passes)]
         for r, (name, level, _) in enumerate(requests):
-            cuts = [slice(k * self.pass_frames, (k + 1) * self.pass_frames) for k in range(self.passes)]
             takes = [[self.pipeline.inverse(f[cut]) for f in features[r * n : (r + 1) * n]] for cut in cuts]
             for motions, pass_takes in zip(passes, takes):
                 motions += pass_takes

@@ -454,8 +454,8 @@ def _validation_windows(corpus: Corpus, config: TrainConfig):
 
 def _motion_check(corpus: Corpus, config: TrainConfig) -> MotionCheck | None:
     """select_by=motion: the free-running check on the first validation segment (its whole
-    speech and truth, the speech repeated to motion_check_seconds), at the corpus's 15/50/85 % levels of the run's style channels; None for
-    the other selection, baselines and root_control runs (their own score picks best.pt)."""
+    speech and truth, the speech repeated to motion_check_seconds), at the corpus's 15/50/85 %
+    levels of the run's style channels; None for the other selection, baselines and root_control runs (their own score picks best.pt)."""
     if config.select_by != "motion" or config.model != "moglow" or config.root_control:
         return None
     segment = corpus.segments("val")[0]
