@@ -57,6 +57,7 @@ def _retarget(args: argparse.Namespace) -> None:
 
 def _prepare(args: argparse.Namespace) -> None:
     from moglow.audio import SpeechFeatureConfig
+    from moglow.audio.augment import SpeechAugmentConfig
     from moglow.data.prepare import prepare_corpus
     from moglow.style import DEFAULT_CHANNELS
 
@@ -69,6 +70,7 @@ def _prepare(args: argparse.Namespace) -> None:
         style=list(DEFAULT_CHANNELS) + args.style_channel,
         fps=args.fps,
         speech=SpeechFeatureConfig.from_settings(args.speech, args.fps) if args.speech else None,
+        augment=SpeechAugmentConfig.from_settings(args.augment),
         metadata=args.metadata,
     )
     print(f"corpus written to {out}")
@@ -302,6 +304,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="KEY=VALUE",
         help="a speech feature setting (SpeechFeatureConfig), e.g. prosody=true, onset=true, log_mel=false, num_mels=8",
+    )
+    p.add_argument(
+        "--augment",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="augmented copies of the training speech (SpeechAugmentConfig), e.g. copies=2, speed=0.05, noise_db=null",
     )
     p.set_defaults(run=_prepare)
 

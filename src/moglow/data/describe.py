@@ -44,10 +44,19 @@ def _describe(directory: Path, m: dict) -> str:
         frames[s["split"]] += s["stop"] - s["start"]
         if s["variant"] == "phase0":
             original[s["split"]] += s["stop"] - s["start"]
-    lines.append("  splits (frames of the original take; with phase offsets and mirrored copies):")
+    lines.append("  splits (frames of the original take; with phase offsets, mirrored and augmented copies):")
     for split in SPLITS:
         lines.append(
             f"    {split:<5}  {original[split]:>7} frames ({original[split] / fps:.1f} s); {frames[split]:>7} in all"
+        )
+    augment = m.get("augment") or {}
+    if augment.get("copies"):
+        noise = augment["noise_db"]
+        lines.append(
+            f"  augmented copies: {augment['copies']} per take (training speech; seed {augment['seed']}): "
+            f"gain +-{augment['gain_db']:g} dB, tilt +-{augment['tilt_db']:g} dB/octave, "
+            f"noise {'none' if noise is None else f'{noise[0]:g}-{noise[1]:g} dB below speech'}, "
+            f"speed 1 +- {augment['speed']:g}"
         )
     speech = m["speech"]
     lines.append(

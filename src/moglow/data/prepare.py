@@ -3,11 +3,14 @@
 Steps: pair takes by stem; read and align each take; convert the motion to the target rate
 (phase-offset sequences); split every take's timeline into train / val / test; fit the motion
 pipeline on the training frames; write, per take and variant (`phase<p>` and, for training,
-`phase<p>-mirrored`), the motion features, speech features and style channels of the frames
-the variant is used for, then pipeline.json and manifest.json. The original `phase0` variant
-holds the whole take; the augmented variants (other phases, mirrored copies) hold only its
-training segments, back to back (segments never cross). CSV and constant style channels are
-the same for a take's mirrored copies; computed signals are computed from the mirrored motion.
+`phase<p>-mirrored`; with `augment`, `aug<i>` and `aug<i>-mirrored`), the motion features,
+speech features and style channels of the frames the variant is used for, then pipeline.json
+and manifest.json. The original `phase0` variant holds the whole take; the augmented variants
+(other phases, mirrored copies, augmented speech) hold only its training segments, back to
+back (segments never cross). CSV and constant style channels are the same for a take's
+mirrored copies; computed signals are computed from the mirrored motion. An augmented copy
+(`moglow.audio.augment`) is the take's audio with its draws applied and its motion stretched
+alike, resampled to the target rate; its segments' times are the take's.
 
 Speech and style arrays keep their own units (log-mel, style units); their training-split
 mean and std are recorded under `normalisation`, as are the style percentiles (over every
@@ -32,6 +35,7 @@ from typing import NamedTuple
 import numpy as np
 from tqdm import tqdm
 
+from moglow.audio.augment import Augmentation, SpeechAugmentConfig, augment_speech, draw
 from moglow.audio.features import ONSET_LAG_SECONDS, SpeechFeatureConfig, recording_level, speech_features
 from moglow.audio.wav import load_wav
 from moglow.data.align import Alignment, align
@@ -47,6 +51,7 @@ from moglow.limits import frame_rate
 from moglow.motion.bvh import read_bvh
 from moglow.motion.describe import check_y_up
 from moglow.motion.pipeline import MotionPipeline, PipelineConfig
+from moglow.motion.resample import resample
 from moglow.motion.skeleton import Motion
 from moglow.style.channels import (
     DEFAULT_CHANNELS,
@@ -125,16 +130,29 @@ class _StyleSetup:
 
 
 @dataclass
+class _Sequence:
+    """One target-rate sequence of a take with its raw speech features: a phase (`phase<p>`)
+    or an augmented copy (`aug<i>`). offset: the take's seconds at frame 0; time_scale: take
+    seconds per second of the sequence (an augmented copy's speed factor)."""
+
+    name: str
+    motion: Motion
+    speech: np.ndarray
+    offset: float
+    time_scale: float = 1.0
+    augmentation: Augmentation | None = None
+
+
+@dataclass
 class _LoadedTake:
-    """A take read and aligned: target-rate phase sequences, their time offsets (seconds of
-    frame 0) and raw speech features, and its style CSV."""
+    """A take read and aligned: its target-rate phase sequences and augmented copies, and its
+    style CSV."""
 
     take: Take
     alignment: Alignment
     source_fps: float
-    sequences: list[Motion]
-    offsets: list[float]
-    speech: list[np.ndarray]
+    phases: list[_Sequence]
+    copies: list[_Sequence]
     csv: StyleCSV | None
 
 
@@ -158,11 +176,31 @@ def _speech_per_phase(
     return [features[p::k][: seq.num_frames] for p, seq in enumerate(sequences)]
 
 
+def _augmented_copies(
+    take: Take, motion: Motion, samples: np.ndarray, rate: int, speech: SpeechFeatureConfig, augment
+) -> list[_Sequence]:
+    """The take's augmented copies `aug1` .. (aligned motion at its source rate and samples)."""
+    copies = []
+    for i in range(1, augment.copies + 1):
+        aug = draw(augment, take.name, i)
+        stretched = Motion(motion.skeleton, motion.fps * float(aug.speed), motion.rotations, motion.positions)
+        seq = resample(stretched, speech.fps)
+        audio = augment_speech(samples, rate, aug, augment, take.name, i)
+        features = _speech_per_phase(audio, rate, speech, [seq], motion.fps, f"{take.wav} (augmented copy {i})")[0]
+        copies.append(_Sequence(f"aug{i}", seq, features, 0.0, float(aug.speed), aug))
+    return copies
+
+
 def _read_takes(
-    takes: list[Take], config: PipelineConfig, speech: SpeechFeatureConfig, max_mismatch: float, bar: tqdm
+    takes: list[Take],
+    config: PipelineConfig,
+    speech: SpeechFeatureConfig,
+    augment: SpeechAugmentConfig,
+    max_mismatch: float,
+    bar: tqdm,
 ) -> tuple[MotionPipeline, list[_LoadedTake]]:
-    """Every take read, aligned and at the target rate; an unfitted pipeline on the first
-    take's skeleton (all takes must share it)."""
+    """Every take read, aligned and at the target rate, with its augmented copies; an unfitted
+    pipeline on the first take's skeleton (all takes must share it)."""
     pipeline, loaded = None, []
     for take in takes:
         bar.set_postfix_str(f"reading {take.name}")
@@ -184,14 +222,15 @@ def _read_takes(
         motion, samples, alignment = align(take, motion, samples, rate, max_mismatch)
         sequences = pipeline.to_target_rate(motion)
         offsets = [p / source_fps for p in range(len(sequences))] if len(sequences) > 1 else [0.0]
+        features = _speech_per_phase(samples, rate, speech, sequences, source_fps, str(take.wav))
+        phases = [_Sequence(f"phase{p}", *row) for p, row in enumerate(zip(sequences, features, offsets))]
         loaded.append(
             _LoadedTake(
                 take,
                 alignment,
                 source_fps,
-                sequences,
-                offsets,
-                _speech_per_phase(samples, rate, speech, sequences, source_fps, str(take.wav)),
+                phases,
+                _augmented_copies(take, motion, samples, rate, speech, augment),
                 read_style_csv(take.csv) if take.csv else None,
             )
         )
@@ -226,14 +265,20 @@ def _pieces(timeline, offset: float, fps: float, num_frames: int, splits: Iterab
     return out
 
 
+def _sequence_pieces(seq: _Sequence, timeline, fps: float, splits: Iterable[str]) -> list[_Piece]:
+    """`_pieces` of a sequence at `fps` frames per second of its own time."""
+    return _pieces(timeline, seq.offset, fps / seq.time_scale, seq.motion.num_frames, splits)
+
+
 def _fit(pipeline: MotionPipeline, loaded: list[_LoadedTake], timelines: dict, split: str | None) -> None:
-    """Fit the pipeline on the training frames of every phase sequence (it adds mirrored copies)."""
+    """Fit the pipeline on the training frames of every phase sequence (it adds mirrored
+    copies; augmented copies are left out)."""
     fps = pipeline.config.fps
     training = [
-        seq.slice(piece.start, piece.stop)
+        seq.motion.slice(piece.start, piece.stop)
         for t in loaded
-        for seq, off in zip(t.sequences, t.offsets)
-        for piece in _pieces(timelines[t.take.name], off, fps, seq.num_frames, ["train"])
+        for seq in t.phases
+        for piece in _sequence_pieces(seq, timelines[t.take.name], fps, ["train"])
     ]
     if not training:
         raise CorpusError(f"`split={split}`: leaves no training data; hold out less")
@@ -241,11 +286,10 @@ def _fit(pipeline: MotionPipeline, loaded: list[_LoadedTake], timelines: dict, s
 
 
 def _variant_arrays(
-    pipeline: MotionPipeline, t: _LoadedTake, phase: int, mirrored: bool, keep: np.ndarray, style: _StyleSetup
+    pipeline: MotionPipeline, t: _LoadedTake, seq: _Sequence, mirrored: bool, keep: np.ndarray, style: _StyleSetup
 ) -> dict[str, np.ndarray]:
     """Motion features, speech features and style channels of frames `keep` of one variant."""
-    seq = t.sequences[phase]
-    motion = pipeline.mirror(seq) if mirrored else seq
+    motion = pipeline.mirror(seq.motion) if mirrored else seq.motion
     values = channel_values(
         style.channels,
         pipeline.hip_centric_positions(motion),
@@ -253,34 +297,35 @@ def _variant_arrays(
         *pipeline.hand_joints,
         pipeline.lateral_axis,
         take=t.take.name,
-        time_offset=t.offsets[phase],
+        time_offset=seq.offset,
+        time_scale=seq.time_scale,
         csv_table=t.csv,
         metadata=style.metadata,
         metadata_path=style.metadata_path,
         window_seconds=style.window_seconds,
     )
-    return {"motion": pipeline.transform(motion)[keep], "speech": t.speech[phase][keep], "style": values[keep]}
+    return {"motion": pipeline.transform(motion)[keep], "speech": seq.speech[keep], "style": values[keep]}
 
 
 def _write_arrays(
     tmp: Path, loaded: list[_LoadedTake], pipeline: MotionPipeline, timelines: dict, style: _StyleSetup, bar: tqdm
 ) -> tuple[list[dict], dict, list[np.ndarray], list[np.ndarray]]:
     """Write every take's variants to tmp/arrays; return the segments, the files' sizes and
-    the training frames' speech (originals only) and style (all variants)."""
+    the training frames' speech (phases, not mirrored, not augmented) and style (all variants)."""
     segments, files, speech_train, style_train = [], {}, [], []
     (tmp / ARRAYS).mkdir()
     for t in loaded:
         bar.set_postfix_str(f"writing {t.take.name}")
-        for phase, (seq, offset) in enumerate(zip(t.sequences, t.offsets)):
+        for seq in t.phases + t.copies:
             for mirrored in (False, True) if pipeline.config.mirror else (False,):
-                original = phase == 0 and not mirrored
+                original = seq.name == "phase0" and not mirrored
                 splits = ["train", "val", "test"] if original else ["train"]
-                pieces = _pieces(timelines[t.take.name], offset, pipeline.config.fps, seq.num_frames, splits)
+                pieces = _sequence_pieces(seq, timelines[t.take.name], pipeline.config.fps, splits)
                 if not pieces:
                     continue
                 keep = np.concatenate([np.arange(piece.start, piece.stop) for piece in pieces])
-                arrays = _variant_arrays(pipeline, t, phase, mirrored, keep, style)
-                variant = f"phase{phase}" + ("-mirrored" if mirrored else "")
+                arrays = _variant_arrays(pipeline, t, seq, mirrored, keep, style)
+                variant = seq.name + ("-mirrored" if mirrored else "")
                 file = f"{ARRAYS}/{t.take.name}.{variant}.npz"
                 with writing(tmp / file):
                     save_npz(tmp / file, arrays)
@@ -295,7 +340,7 @@ def _write_arrays(
                     )
                     if piece.split == "train":
                         style_train.append(arrays["style"][start:stop])
-                        if not mirrored:
+                        if not mirrored and seq.augmentation is None:
                             speech_train.append(arrays["speech"][start:stop])
                     start = stop
         bar.update()
@@ -357,6 +402,7 @@ def prepare_corpus(
     *,
     fps: float = 20.0,
     speech: SpeechFeatureConfig | None = None,
+    augment: SpeechAugmentConfig | None = None,
     metadata: str | os.PathLike | None = None,
     style_window_seconds: float = 4.0,
     percentiles: Sequence[float] = DEFAULT_PERCENTILES,
@@ -367,7 +413,8 @@ def prepare_corpus(
     preset: 'upper-body' or 'full-body'; split: a split spec (`moglow.data.splits`), None for
     the default; max_mismatch_seconds: the largest motion/audio length difference trimmed;
     style: style channel definitions (`moglow.style.channels`); fps: target frame rate;
-    speech: speech feature config (its fps must be `fps`); metadata: the file of per-take
+    speech: speech feature config (its fps must be `fps`); augment: augmented copies of the
+    training speech (`moglow.audio.augment`; None: none); metadata: the file of per-take
     constants (default: metadata.json or metadata.csv in data_dir); style_window_seconds:
     the style signals' centred window; percentiles: those saved (0-100).
     """
@@ -375,6 +422,7 @@ def prepare_corpus(
     _check_options(max_mismatch_seconds, style_window_seconds, percentiles)
     fps = frame_rate(fps)
     speech = speech or SpeechFeatureConfig.from_settings([], fps)
+    augment = augment or SpeechAugmentConfig()
     if abs(speech.fps - fps) > 1e-9 * fps:
         raise ConfigError(f"speech feature config: fps={speech.fps:g} must equal the corpus fps {fps:g}")
     if speech.onset and fps * ONSET_LAG_SECONDS > 1 + 1e-9:
@@ -394,6 +442,7 @@ def prepare_corpus(
                 channels,
                 split,
                 speech,
+                augment,
                 metadata,
                 preset,
                 max_mismatch_seconds,
@@ -416,6 +465,7 @@ def _prepare(
     channels: list[StyleChannel],
     split: str | None,
     speech: SpeechFeatureConfig,
+    augment: SpeechAugmentConfig,
     metadata,
     preset: str,
     max_mismatch_seconds: float,
@@ -435,7 +485,7 @@ def _prepare(
         _staging(out_dir) as tmp,
         tqdm(total=2 * len(takes), desc=f"prepare {out_dir.name}", unit="step", disable=not progress) as bar,
     ):
-        pipeline, loaded = _read_takes(takes, config, speech, max_mismatch_seconds, bar)
+        pipeline, loaded = _read_takes(takes, config, speech, augment, max_mismatch_seconds, bar)
         durations = {t.take.name: t.alignment.seconds for t in loaded}
         timelines = take_timelines(durations, default_split(durations) if ranges is None else ranges)
         _fit(pipeline, loaded, timelines, split)
@@ -451,6 +501,7 @@ def _prepare(
             "files": files,
             "features": {"motion": pipeline.feature_names, "speech": speech.feature_names, "style": style_names},
             "speech": speech.to_dict(),
+            "augment": augment.to_dict(),
             "style": {
                 "channels": [c.to_dict() for c in channels],
                 "window_seconds": style_window_seconds,
@@ -471,8 +522,9 @@ def _take_entry(t: _LoadedTake, timeline: list) -> dict:
         "bvh": t.take.bvh.name,
         "wav": t.take.wav.name,
         "source_fps": t.source_fps,
-        "frames": int(t.sequences[0].num_frames),
-        "phases": len(t.sequences),
+        "frames": int(t.phases[0].motion.num_frames),
+        "phases": len(t.phases),
+        "augmented": {seq.name: seq.augmentation.to_dict() for seq in t.copies},
         "duration_seconds": t.alignment.seconds,
         "motion_seconds": t.alignment.motion_seconds,
         "audio_seconds": t.alignment.audio_seconds,

@@ -41,6 +41,7 @@ import torch
 from tqdm import tqdm
 
 from moglow.audio import SpeechFeatureConfig, load_wav
+from moglow.audio.augment import SpeechAugmentConfig
 from moglow.data.corpus import Corpus
 from moglow.data.fingerprint import corpus_fingerprint
 from moglow.data.folds import fold_ranges, split_spec
@@ -225,6 +226,7 @@ def _prepare_options(manifest: dict) -> dict:
         "style": channels,
         "fps": manifest["fps"],
         "speech": SpeechFeatureConfig.from_dict(manifest["speech"]),
+        "augment": SpeechAugmentConfig.from_dict(manifest.get("augment", {})),
         "style_window_seconds": manifest["style"]["window_seconds"],
         **({"percentiles": sorted(float(q) for q in percentiles)} if percentiles else {}),
     }

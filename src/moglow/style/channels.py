@@ -174,18 +174,20 @@ def channel_values(
     *,
     take: str,
     time_offset: float = 0.0,
+    time_scale: float = 1.0,
     csv_table: StyleCSV | None = None,
     metadata: Mapping[str, Mapping[str, float]] | None = None,
     metadata_path: Path | None = None,
     window_seconds: float = 4.0,
 ) -> np.ndarray:
     """Values (T, S) float32 of `channels` for one take: computed signals from hip-centric
-    positions (T, J, 3) at `fps`; CSV columns at the frame times time_offset + t / fps seconds;
+    positions (T, J, 3) at `fps`; CSV columns at the take times time_offset + time_scale * t /
+    fps seconds (time_scale: take seconds per second of `positions`, a stretched copy's speed);
     constants from `metadata[take]`."""
     T = positions.shape[0]
     signal_names = [c.key for c in channels if c.kind == "signal"]
     signals = style_signals(positions, fps, right_hand, left_hand, lateral_axis, signal_names, window_seconds)
-    times = time_offset + np.arange(T) / fps
+    times = time_offset + time_scale * np.arange(T) / fps
     out = np.empty((T, len(channels)), dtype=np.float32)
     for i, channel in enumerate(channels):
         if channel.kind == "signal":
