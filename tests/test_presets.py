@@ -18,7 +18,7 @@ FIXTURES = Path(__file__).parent / "fixtures"
 BEFORE = json.loads((FIXTURES / "presets-0625140.json").read_text())
 OLD_LISTS = ("interaction_styles", "scale_styles", "no_speech_dynamics_styles")
 # recipe changes since 0625140 (docs/speech.md, docs/training.md), model and training fields alike
-CHANGED = {"cpu-small": {"flow_speech": "timing", "motion_check_seconds": 60.0}}
+CHANGED = {"cpu-small": {"flow_speech": "timing", "motion_check_seconds": 60.0, "calibrate_temperature": True}}
 
 
 def _flat(config: TrainConfig, key: str):

@@ -738,6 +738,79 @@ def test_motion_check_repeats_the_speech_and_the_worst_pass_counts(corpus, monke
         TrainConfig(motion_check_seconds=-1.0)
 
 
+def _small_model_and_validation(corpus):
+    """An untrained small MG-H, the corpus and its validation window."""
+    from moglow.data.corpus import Corpus
+    from moglow.model.config import MoGlowConfig
+
+    data = Corpus.load(corpus)
+    segment = data.segments("val")[0]
+    window = data.window(segment, 0, segment.length)
+    dims = data.dims()
+    config = MoGlowConfig(
+        motion_dim=dims["motion"], speech_dim=dims["speech"], style_dim=1, num_steps=2, hidden=8, tau=2, lookahead=2
+    )
+    return MoGlow(config, generator=0).eval(), data, window
+
+
+def test_temperatures_per_sample_and_the_sampling_scale(corpus):
+    """A rollout takes one temperature per sample (each sample as if sampled alone at its own),
+    and a model's sampling_scale multiplies every temperature."""
+    model, data, window = _small_model_and_validation(corpus)
+    speech, start = torch.from_numpy(window["speech"][:60]), torch.zeros(model.config.motion_dim)
+    style = torch.zeros(60, 1)
+    both = sample(model, speech, style, start, [0, 1], temperature=[0.5, 1.0])
+    torch.testing.assert_close(both[0], sample(model, speech, style, start, [0], temperature=0.5)[0])
+    torch.testing.assert_close(both[1], sample(model, speech, style, start, [1], temperature=1.0)[0])
+    model.sampling_scale = 0.5  # scale 0.5 at temperature 1 is temperature 0.5 at scale 1
+    torch.testing.assert_close(sample(model, speech, style, start, [0])[0], both[0])
+    torch.testing.assert_close(sample(model, speech, style, start, [1], temperature=2.0)[0], both[1])
+
+
+def test_calibration_finds_the_scale_at_which_the_samples_move_like_the_truth(corpus):
+    """A truth sampled by the model itself at prior scale 0.7 (another seed): the calibration
+    recovers 0.7 from the kinematics, whatever the model's sampling_scale was before."""
+    from moglow.training.motion_check import SCALES, MotionCheck
+
+    model, data, window = _small_model_and_validation(corpus)
+    speech = torch.from_numpy(window["speech"])
+    height = data.manifest["style"]["percentiles"]["height"]
+    levels = [height[q] for q in ("15", "50", "85")]
+    start = torch.from_numpy(data.pipeline.transform(data.pipeline.mean_pose())[0])
+    style = torch.full((len(speech), 1), float(levels[1]))
+    truth = sample(model, speech, style, start, [99], temperature=0.7)[0].numpy()
+    check = MotionCheck(data.pipeline, window["speech"], truth, {"height": levels}, (0, 1))
+    scale, ratios = check.calibrate(model)
+    assert list(ratios) == list(SCALES) and ratios[0.4] < 1 < ratios[1.2]
+    assert scale == pytest.approx(0.7, abs=0.06)
+    model.sampling_scale = 2.0
+    assert check.calibrate(model)[0] == pytest.approx(scale, abs=1e-6)  # absolute scales
+
+
+def test_a_calibrated_run_writes_its_sampling_scale_into_best_pt(corpus, tmp_path):
+    run = tmp_path / "calibrated"
+    settings = ["max_steps=20", "select_by=motion", "calibrate_temperature=true", "dev_samples=0"]
+    best = train(corpus, run, preset="tiny", style="height", overrides=QUIET + settings)
+    scale = load_checkpoint(best).model.sampling_scale
+    assert 0.4 <= scale <= 1.2 and scale != 1.0
+    assert load_checkpoint(run / "last.pt").model.sampling_scale == 1.0  # only best.pt is calibrated
+    assert f"prior scale {scale:.3g} at temperature 1 (calibrated" in describe_checkpoint(best)
+    d = torch.load(best, weights_only=True)
+    d["sampling_scale"] = -1.0
+    torch.save(d, tmp_path / "bad.pt")
+    with pytest.raises(CheckpointError, match="sampling_scale -1.0 is not a positive number"):
+        load_checkpoint(tmp_path / "bad.pt")
+    del d["sampling_scale"]  # a checkpoint from before calibration
+    torch.save(d, tmp_path / "old.pt")
+    assert load_checkpoint(tmp_path / "old.pt").model.sampling_scale == 1.0
+    from moglow.data.corpus import Corpus
+    from moglow.training.train import _motion_check
+
+    by_nll = TrainConfig(select_by="nll", calibrate_temperature=True)
+    assert _motion_check(Corpus.load(corpus), by_nll) is not None  # calibrated whatever selects best.pt
+    assert _motion_check(Corpus.load(corpus), TrainConfig(model="lstm", calibrate_temperature=True)) is None
+
+
 def test_style_overrides_set_the_model_of_the_runs_with_that_channel():
     from dataclasses import replace
 

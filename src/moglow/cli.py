@@ -351,7 +351,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder (one BVH per sample, .npz, settings JSON)")
     p.add_argument("--samples", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--temperature", type=float, default=1.0, help="scales the prior's standard deviation")
+    p.add_argument(
+        "--temperature",
+        type=float,
+        default=1.0,
+        help="scales the prior's standard deviation (times the checkpoint's calibrated sampling scale)",
+    )
     p.add_argument("--style", action="append", default=[], metavar="NAME=VALUE|NAME=PCT%|NAME=curve.csv")
     p.add_argument(
         "--root",

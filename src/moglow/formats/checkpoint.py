@@ -2,9 +2,10 @@
 
 Keys: format_version, moglow_version, model_config, state_dict (name -> tensor), pipeline
 (MotionPipeline.to_dict()), speech_config (SpeechFeatureConfig.to_dict()), style (names,
-channel definitions, percentiles, window_seconds), train_config, step, metrics, and model_kind
+channel definitions, percentiles, window_seconds), train_config, step, metrics, model_kind
 ("moglow", or a baseline: "lstm", "cvae", "arp", whose model_config is a BaselineConfig; a
-checkpoint without it is a MoGlow's). It loads with
+checkpoint without it is a MoGlow's) and sampling_scale (the prior's scale at temperature 1,
+calibrated on the validation motion; without it 1). It loads with
 torch.load(weights_only=True), so a checkpoint from a stranger cannot run code. Writes are
 atomic (`moglow.formats.atomic`). The loaded form, with the model built, is
 `moglow.synthesis.checkpoint.load_checkpoint`'s.
@@ -76,6 +77,7 @@ def checkpoint_dict(
         "model_config": model.config.to_dict(),
         "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
         "step": int(step),
+        "sampling_scale": float(getattr(model, "sampling_scale", 1.0)),
         **plain,
     }
 

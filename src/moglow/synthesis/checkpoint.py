@@ -59,6 +59,13 @@ def check_weights(path, model_config: MoGlowConfig, state_dict) -> None:
         )
 
 
+def _sampling_scale(path, value) -> float:
+    """A checkpoint's sampling_scale, checked: a positive finite number."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < float("inf"):
+        raise CheckpointError(f"{path}: sampling_scale {value!r} is not a positive number; the file is damaged")
+    return float(value)
+
+
 def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
     """Load a checkpoint written by `save_checkpoint` (CheckpointError if it is missing,
     corrupt, unsafe or of another format version)."""
@@ -74,6 +81,7 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
             model_config = BaselineConfig.from_dict(d["model_config"], source=f"{path}: model_config")
             model = build_baseline(model_config)
         model.load_state_dict(d["state_dict"])
+        model.sampling_scale = _sampling_scale(path, d.get("sampling_scale", 1.0))
         pipeline = MotionPipeline.from_dict(d["pipeline"])
         if speech_config.num_features != model_config.speech_dim:
             raise CheckpointError(
@@ -145,6 +153,8 @@ def describe_checkpoint(path: str | os.PathLike) -> str:
         f"  validation: {metrics}",
         f"  model: MoGlow, K={m.num_steps} flow steps, {m.conditioner.upper()} {m.conditioner_layers} x {m.hidden}, "
         f"{m.linear} linear, {m.prior} prior, {parameters:,} parameters",
+        f"  sampling: prior scale {ckpt.model.sampling_scale:.3g} at temperature 1"
+        + (" (calibrated on the validation motion)" if ckpt.model.sampling_scale != 1 else ""),
         f"  control: tau={m.tau} past poses (data dropout {m.data_dropout:g}), speech t-{m.tau}..t+{m.lookahead}, "
         f"{m.style_dim} style channel(s){given}; {m.control_dim} channels",
         f"  motion: {m.motion_dim} features at {pipe.config.fps:g} fps: {len(pipe.selected)} of the skeleton's "

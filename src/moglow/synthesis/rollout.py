@@ -39,7 +39,9 @@ class Rollout:
     standardised features of the start pose; generators: one per sample (the batch size);
     style(start, stop) -> (stop - start, S) raw style of frames [start, stop) (or
     (stop - start, B, S), one per sample); given(start, stop) -> (stop - start, g) their given
-    standardised channels (the FB-C root), or given is None (g = 0). Both raise a MoglowError for frames they do not cover."""
+    standardised channels (the FB-C root), or given is None (g = 0). Both raise a MoglowError for frames they do not cover.
+    temperature: the prior's scale relative to the model's `sampling_scale`, one for all
+    samples or one per sample."""
 
     def __init__(
         self,
@@ -49,7 +51,7 @@ class Rollout:
         generators: Sequence[torch.Generator],
         style: Frames,
         given: Frames | None = None,
-        temperature: float = 1.0,
+        temperature: float | Sequence[float] = 1.0,
     ):
         config = self.config = model.config
         if (given is None) != (config.given_dim == 0):
@@ -58,7 +60,9 @@ class Rollout:
             )
         self.model, self.frames = model, frames
         self.generators = list(generators)
-        self.temperature = float(temperature)
+        scale = model.sampling_scale
+        per_sample = np.broadcast_to(np.asarray(temperature, dtype=np.float64), (len(self.generators),))
+        self.temperatures = [scale * float(t) for t in per_sample]
         self.style = style
         self.given = given
         start = initial_pose[config.given_dim :]
@@ -93,7 +97,10 @@ class Rollout:
     def _noise(self) -> torch.Tensor:
         """One frame's prior noise (B, P): a (1, P) draw from each sample's generator."""
         prior, past = self.model.prior, self.past
-        draws = [prior.sample((1,), g, self.temperature, device=past.device, dtype=past.dtype) for g in self.generators]
+        draws = [
+            prior.sample((1,), g, t, device=past.device, dtype=past.dtype)
+            for g, t in zip(self.generators, self.temperatures)
+        ]
         return draws[0] if len(draws) == 1 else torch.cat(draws)
 
     @torch.inference_mode()
@@ -136,14 +143,14 @@ def sample(
     initial_pose: torch.Tensor,
     seeds: Sequence[int],
     given: torch.Tensor | None = None,
-    temperature: float = 1.0,
+    temperature: float | Sequence[float] = 1.0,
     frames=None,
 ) -> torch.Tensor:
     """Motion features (B, T, Dm) for whole recordings, as offline synthesis samples them: raw
     speech (T, Da) (matched to the training speech's level: `MoGlow.match_level`), raw style
     (T, S) or one per sample (T, B, S), the given standardised channels (T, g) (FB-C) or None;
-    sample i with noise from a CPU torch.Generator seeded with seeds[i]; frames: the frame flow
-    (default the fast float32 one)."""
+    sample i with noise from a CPU torch.Generator seeded with seeds[i]; temperature: as
+    `Rollout`'s; frames: the frame flow (default the fast float32 one)."""
     generators = [torch.Generator().manual_seed(int(s)) for s in seeds]
     rollout = Rollout(
         model,

@@ -78,8 +78,11 @@ class TrainConfig:
     the gaps between the requests wins first, judged for the channels in iqr_styles (default:
     every computed signal); motion_samples seeded samples per level, each the validation speech
     repeated back to back to at least motion_check_seconds (0: once; the worst pass's kinematics
-    count, the style is pooled over the passes); baselines
-    and root_control runs select by their score alone); early stop after patience validations without a better one
+    count, the style is pooled over the passes); calibrate_temperature: after training, best.pt's
+    prior scale at temperature 1 (`sampling_scale`) is set to the one at which its free-running
+    samples of the validation speech (as the motion check samples it) move like the truth
+    (`MotionCheck.calibrate`; False: 1); baselines
+    and root_control runs select by their score alone and are not calibrated); early stop after patience validations without a better one
     (0: run all max_steps); dev_samples BVH samples of
     dev_sample_seconds at each validation (0 disables). System: seed; num_workers data-loader
     processes; threads torch CPU threads (0: torch's default); accelerator (ACCELERATORS), devices
@@ -120,6 +123,7 @@ class TrainConfig:
     motion_samples: int = 1
     motion_check_seconds: float = 0.0
     iqr_styles: tuple[str, ...] = STYLE_SIGNALS
+    calibrate_temperature: bool = False
     dev_samples: int = 2
     dev_sample_seconds: float = 10.0
     log_every: int = 50

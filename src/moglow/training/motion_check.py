@@ -24,6 +24,7 @@ import torch
 from moglow.synthesis.rollout import sample, start_pose
 
 LEVELS = ("15", "50", "85")  # percentiles of the style requests
+SCALES = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2)  # the prior scales `MotionCheck.calibrate` tries
 RATIO_LIMIT = 1.5  # kinematic ratios within [1 / limit, limit] (0.67-1.5x) pass
 QUANTITIES = ("speed", "acceleration", "jerk")
 
@@ -138,6 +139,35 @@ class MotionCheck:
         ordered = all(a["ordered"] for a in accuracy.values())
         narrow = all(a["iqr_narrower"] for name, a in accuracy.items() if name in self.iqr_channels)
         return Validation(float(nll), float(worst), ordered, narrow)
+
+    @torch.no_grad()
+    def calibrate(self, model, scales=SCALES) -> tuple[float, dict[float, float]]:
+        """The prior scale at which `model`'s free-running samples (every style channel at 50 %)
+        move like the validation truth, and {scale: ratio} of the scales tried (increasing). The
+        ratio: the geometric mean of the hands' and arms' speed, acceleration and jerk ratios
+        over all passes; the scale: where it crosses 1 (linear between the first two scales
+        that straddle 1; the nearest end when none do). Scales are absolute: model.sampling_scale
+        does not enter."""
+        from moglow.evaluation.kinematics import kinematic_ratios, kinematic_stats
+
+        style = np.array([levels[1] for levels in self.style_levels.values()], dtype=np.float32)
+        n, scales = len(self.seeds), [float(s) for s in scales]
+        curve = torch.from_numpy(style).expand(len(self.speech), 1, -1).expand(-1, n * len(scales), -1)
+        start = torch.from_numpy(start_pose(self.pipeline)).to(self.speech)
+        temperatures = [s / model.sampling_scale for s in scales for _ in range(n)]
+        features = sample(model, self.speech, curve, start, self.seeds * len(scales), None, temperatures).numpy()
+        ratios = {}
+        for k, scale in enumerate(scales):
+            motions = [self.pipeline.inverse(f) for f in features[k * n : (k + 1) * n]]
+            r = kinematic_ratios(kinematic_stats(motions, self.fps), self.truth_stats)["hip-centric"]
+            ratios[scale] = float(
+                np.exp(np.mean([np.log(max(r[g][q], 1e-12)) for g in ("hands", "arms") for q in QUANTITIES]))
+            )
+        logs = np.log([ratios[s] for s in scales])
+        for k in range(len(scales) - 1):
+            if logs[k] <= 0 < logs[k + 1]:
+                return float(scales[k] + (scales[k + 1] - scales[k]) * -logs[k] / (logs[k + 1] - logs[k])), ratios
+        return (scales[0] if logs[0] > 0 else scales[-1]), ratios
 
     def _worst_ratio(self, stats: dict) -> float:
         """max(r, 1 / r) over the hands' and arms' hip-centric kinematic ratios r of `stats`

@@ -180,8 +180,14 @@ def _fit(
         "style": _style_entry(corpus, config.style),
         "train_config": config.to_dict(),
     }
+    check = _motion_check(corpus, config)
     monitor = (baselines.BaselineMonitor if baseline else RunMonitor)(
-        out, payload, val_windows, _dev_inputs(corpus, config), corpus.pipeline, _motion_check(corpus, config)
+        out,
+        payload,
+        val_windows,
+        _dev_inputs(corpus, config),
+        corpus.pipeline,
+        check if config.select_by == "motion" else None,
     )
     gpu = _uses_cuda(config)
     module = (baselines.BaselineModule if baseline else MoGlowModule)(
@@ -196,7 +202,28 @@ def _fit(
             model, corpus, train_windows, config.batch_size * trainer.num_devices * trainer.num_nodes, style_columns
         )
     trainer.fit(module, ckpt_path=out / RESUME if resume else None, weights_only=True)
+    if config.calibrate_temperature and check is not None and not secondary_rank():
+        calibrate_checkpoint(out / BEST, check)
     return out / BEST
+
+
+def calibrate_checkpoint(path: Path, check: MotionCheck) -> float:
+    """Set the checkpoint at `path`'s sampling_scale to the prior scale at which its samples of
+    the check's validation speech move like the truth (`MotionCheck.calibrate`); returns it."""
+    from moglow.formats.checkpoint import atomic_save, read_checkpoint_dict
+    from moglow.synthesis.checkpoint import load_checkpoint
+
+    scale, ratios = check.calibrate(load_checkpoint(path).model)
+    d = read_checkpoint_dict(path)
+    d["sampling_scale"] = scale = float(scale)
+    atomic_save(d, path)
+    tried = ", ".join(f"{s:g}: {r:.2f}x" for s, r in ratios.items())
+    print(
+        f"{path.name}: sampling scale {scale:.3g}, at which free-running samples of the validation speech move like "
+        f"its truth (hand and forearm kinematics against the truth's, by scale: {tried})",
+        file=sys.stderr,
+    )
+    return scale
 
 
 def _uses_cuda(config: TrainConfig) -> bool:
@@ -453,10 +480,15 @@ def _validation_windows(corpus: Corpus, config: TrainConfig):
 
 
 def _motion_check(corpus: Corpus, config: TrainConfig) -> MotionCheck | None:
-    """select_by=motion: the free-running check on the first validation segment (its whole
-    speech and truth, the speech repeated to motion_check_seconds), at the corpus's 15/50/85 %
-    levels of the run's style channels; None for the other selection, baselines and root_control runs (their own score picks best.pt)."""
-    if config.select_by != "motion" or config.model != "moglow" or config.root_control:
+    """The free-running check on the first validation segment (its whole speech and truth, the
+    speech repeated to motion_check_seconds), at the corpus's 15/50/85 % levels of the run's
+    style channels, for select_by=motion and calibrate_temperature; None without either, and
+    for baselines and root_control runs (their own score picks best.pt; they are not calibrated)."""
+    if (
+        config.model != "moglow"
+        or config.root_control
+        or not (config.select_by == "motion" or config.calibrate_temperature)
+    ):
         return None
     segment = corpus.segments("val")[0]
     window = corpus.window(segment, 0, segment.length)
