@@ -395,6 +395,7 @@ class Synthesizer:
             "samples": request.samples,
             "seed": request.seed,
             "temperature": request.temperature,
+            "sampling_scale": getattr(self.model, "sampling_scale", 1.0),
             "level_shift": generation.level_shift,
             "speech_level": generation.speech_level,
             "style": {name: _describe(value) for name, value in style.items()},
