@@ -16,7 +16,6 @@ Each augmented copy of a take draws, from a generator seeded by (seed, copy, tak
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import zlib
 from dataclasses import dataclass
@@ -28,7 +27,7 @@ import scipy.fft
 from scipy.signal import resample_poly
 
 from moglow.errors import ConfigError
-from moglow.formats.jsonfile import loads
+from moglow.formats.settings import config_from_dict, settings_dict
 
 MAX_COPIES = 16
 _FLAT_BELOW_HZ = 50.0  # tilt and pink noise are flat below this
@@ -63,32 +62,15 @@ class SpeechAugmentConfig:
     @classmethod
     def from_dict(cls, d: dict) -> SpeechAugmentConfig:
         """Inverse of `to_dict`; missing keys take their defaults, unknown keys are refused."""
-        if not isinstance(d, dict):
-            raise ConfigError(f"speech augmentation: must be a JSON object, got {type(d).__name__}")
-        known = [f.name for f in dataclasses.fields(cls)]
-        unknown = sorted(set(d) - set(known))
-        if unknown:
-            raise ConfigError(
-                f"speech augmentation: unknown key(s) {', '.join(map(repr, unknown))}; known keys: {', '.join(known)}"
-            )
-        return cls(**d)
+        return config_from_dict(cls, d, "speech augmentation")
 
     @classmethod
     def from_settings(cls, items: list[str]) -> SpeechAugmentConfig:
         """The config with `key=value` items (the command line's `--augment`) applied, each
         value read as JSON, e.g. ['copies=2', 'noise_db=[20,40]', 'speed=0.05']."""
-        d: dict = {}
-        for item in items:
-            key, sep, text = item.partition("=")
-            if not sep:
-                raise ConfigError(f"speech augmentation setting {item!r}: expected key=value, e.g. `copies=2`")
-            try:
-                d[key.strip()] = loads(text.strip())
-            except json.JSONDecodeError:
-                raise ConfigError(
-                    f"speech augmentation setting {item!r}: the value must be a number, a list or null"
-                ) from None
-        return cls.from_dict(d)
+        return cls.from_dict(
+            settings_dict(items, "speech augmentation setting", "copies=2", "a number, a list or null")
+        )
 
 
 def _validate(c: SpeechAugmentConfig) -> None:

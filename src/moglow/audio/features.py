@@ -33,7 +33,6 @@ pad_mode="constant"`), so frames asked for beyond the end are silence.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import warnings
 from collections.abc import Callable
@@ -51,7 +50,7 @@ from scipy.signal import get_window, resample_poly
 from moglow.audio.pitch import log_f0_track, yin, yin_frame_length
 from moglow.audio.wav import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE, load_wav
 from moglow.errors import ConfigError
-from moglow.formats.jsonfile import loads
+from moglow.formats.settings import config_from_dict, settings_dict
 from moglow.limits import MAX_FPS, MIN_FPS
 
 MAX_MELS = 512  # mel bands (the paper: 27; librosa's default: 128)
@@ -130,33 +129,15 @@ class SpeechFeatureConfig:
     @classmethod
     def from_dict(cls, d: dict) -> SpeechFeatureConfig:
         """Inverse of `to_dict`; missing keys take their defaults, unknown keys are refused."""
-        if not isinstance(d, dict):
-            raise ConfigError(f"speech feature config must be a JSON object, got {type(d).__name__}")
-        known = [f.name for f in dataclasses.fields(cls)]
-        unknown = sorted(set(d) - set(known))
-        if unknown:
-            raise ConfigError(
-                f"speech feature config: unknown key(s) {', '.join(map(repr, unknown))}; known keys: {', '.join(known)}"
-            )
-        return cls(**d)
+        return config_from_dict(cls, d, "speech feature config")
 
     @classmethod
     def from_settings(cls, items: list[str], fps: float = 20.0) -> SpeechFeatureConfig:
         """The config at `fps` with `key=value` items (the command line's `--speech`) applied,
         each value read as JSON (true, 8, 4000.0, null), e.g. ['prosody=true', 'log_mel=false'];
         the level is relative (DEFAULT_LEVEL_RANGE) unless an item says `level_range=null`."""
-        d: dict = {"fps": fps, "level_range": DEFAULT_LEVEL_RANGE}
-        for item in items:
-            key, sep, text = item.partition("=")
-            if not sep:
-                raise ConfigError(f"speech feature setting {item!r}: expected key=value, e.g. `prosody=true`")
-            try:
-                d[key.strip()] = loads(text.strip())
-            except json.JSONDecodeError:
-                raise ConfigError(
-                    f"speech feature setting {item!r}: the value must be true, false, a number or null"
-                ) from None
-        return cls.from_dict(d)
+        settings = settings_dict(items, "speech feature setting", "prosody=true", "true, false, a number or null")
+        return cls.from_dict({"fps": fps, "level_range": DEFAULT_LEVEL_RANGE} | settings)
 
 
 def _validate(c: SpeechFeatureConfig) -> None:
