@@ -803,6 +803,18 @@ def test_a_calibrated_run_writes_its_sampling_scale_into_best_pt(corpus, tmp_pat
     del d["sampling_scale"]  # a checkpoint from before calibration
     torch.save(d, tmp_path / "old.pt")
     assert load_checkpoint(tmp_path / "old.pt").model.sampling_scale == 1.0
+    import soundfile as sf
+
+    from moglow.synthesis import synthesize_to_dir
+
+    rng = np.random.default_rng(0)
+    sf.write(tmp_path / "speech.wav", 0.1 * rng.standard_normal(32000) * (np.arange(32000) % 8000 < 5000), 16000)
+    calibrated = synthesize_to_dir(best, tmp_path / "speech.wav", tmp_path / "a", samples=1, seed=2)
+    as_before = synthesize_to_dir(
+        tmp_path / "old.pt", tmp_path / "speech.wav", tmp_path / "b", samples=1, seed=2, temperature=scale
+    )
+    assert calibrated[0].read_bytes() == as_before[0].read_bytes()  # temperature 1 samples at the scale, once
+    assert json.loads(calibrated[-1].read_text())["sampling_scale"] == pytest.approx(scale)
     from moglow.data.corpus import Corpus
     from moglow.training.train import _motion_check
 
