@@ -14,7 +14,7 @@ import pytest
 import soundfile as sf
 from test_prepare import FPS, bvh_text, make_take, prepare
 
-from moglow.audio.augment import Augmentation, SpeechAugmentConfig, augment_speech, draw
+from moglow.audio.augment import Augmentation, SpeechAugmentConfig, augment_speech, draw, noise_generator
 from moglow.cli import main
 from moglow.data import Corpus, describe_corpus
 from moglow.errors import ConfigError
@@ -44,17 +44,19 @@ def test_draws_are_seeded_per_take_and_copy_and_stay_in_their_ranges():
         assert abs(d.gain_db) <= 6 and abs(d.tilt_db) <= 2 and 20 <= d.noise_db <= 30
         assert 0.9 <= d.speed <= 1.1 and d.speed.denominator <= 100
     assert draw(SpeechAugmentConfig(copies=1, noise_db=None), "a", 1).noise_db is None
+    noise = [noise_generator(config, take, i).standard_normal(3).tolist() for take in ("a", "b") for i in (1, 2)]
+    assert len({tuple(n) for n in noise}) == 4  # each copy its own noise, independent of the draws
 
 
 def test_gain_alone_scales_the_samples():
     x = _sine(300.0)
-    y = augment_speech(x, RATE, Augmentation(-6.0, 0.0, None, Fraction(1)), SpeechAugmentConfig(), "t", 1)
+    y = augment_speech(x, RATE, Augmentation(-6.0, 0.0, None, Fraction(1)), np.random.default_rng(0))
     np.testing.assert_allclose(y, x * 10 ** (-6 / 20), atol=1e-6)
 
 
 def test_tilt_raises_the_octave_above_1khz_and_lowers_the_one_below():
     x = _sine(500.0) + _sine(1000.0) + _sine(2000.0)
-    y = augment_speech(x, RATE, Augmentation(0.0, 3.0, None, Fraction(1)), SpeechAugmentConfig(), "t", 1)
+    y = augment_speech(x, RATE, Augmentation(0.0, 3.0, None, Fraction(1)), np.random.default_rng(0))
     for hz, expected_db in ((500.0, -3.0), (1000.0, 0.0), (2000.0, 3.0)):
         gain = _band_power_db(y, hz - 20, hz + 20) - _band_power_db(x, hz - 20, hz + 20)
         assert gain == pytest.approx(expected_db, abs=0.05), hz
@@ -62,18 +64,18 @@ def test_tilt_raises_the_octave_above_1khz_and_lowers_the_one_below():
 
 def test_noise_floor_sits_its_level_below_the_speaking_power_and_is_pink():
     speech = np.concatenate([_sine(400.0, 3.0), np.zeros(3 * RATE)])  # half digital silence
-    y = augment_speech(speech, RATE, Augmentation(0.0, 0.0, 30.0, Fraction(1)), SpeechAugmentConfig(), "t", 1)
+    y = augment_speech(speech, RATE, Augmentation(0.0, 0.0, 30.0, Fraction(1)), np.random.default_rng(0))
     pause = y[3 * RATE :].astype(np.float64)
     assert 10 * np.log10(np.mean(pause**2) / np.mean(speech[: 3 * RATE] ** 2)) == pytest.approx(-30.0, abs=0.5)
     octaves = [_band_power_db(pause, f, 2 * f) for f in (250.0, 500.0, 1000.0, 2000.0)]
     assert np.ptp(octaves) < 1.0  # pink: the same power in every octave
-    again = augment_speech(speech, RATE, Augmentation(0.0, 0.0, 30.0, Fraction(1)), SpeechAugmentConfig(), "t", 1)
+    again = augment_speech(speech, RATE, Augmentation(0.0, 0.0, 30.0, Fraction(1)), np.random.default_rng(0))
     np.testing.assert_array_equal(y, again)  # the noise is the copy's own, reproducible
 
 
 def test_speed_shortens_the_take_and_raises_the_pitch_alike():
     x = _sine(400.0)
-    y = augment_speech(x, RATE, Augmentation(0.0, 0.0, None, Fraction(11, 10)), SpeechAugmentConfig(), "t", 1)
+    y = augment_speech(x, RATE, Augmentation(0.0, 0.0, None, Fraction(11, 10)), np.random.default_rng(0))
     assert len(y) == pytest.approx(len(x) * 10 / 11, abs=1)
     f = np.fft.rfftfreq(len(y), 1 / RATE)
     assert f[np.argmax(np.abs(np.fft.rfft(y)))] == pytest.approx(440.0, abs=1.0)
@@ -90,6 +92,8 @@ def test_speed_shortens_the_take_and_raises_the_pitch_alike():
         (["pitch=2"], "unknown key(s) 'pitch'"),
         (["copies"], "expected key=value"),
         (["gain_db=loud"], "must be a number, a list or null"),
+        (["noise_db=5"], "noise_db=5: give [low, high] dB or null"),
+        (["seed=-1"], "seed=-1 is invalid; use 0 or more"),
     ],
 )
 def test_bad_settings_name_the_setting(items, problem):
@@ -173,11 +177,30 @@ def test_augmented_copies_are_training_only_and_recorded(augmented):
         assert s["split"] == "train" and s["end_seconds"] - float(speed) / 20 < train_end[s["take"]]
     assert max(s["end_seconds"] for s in augmented_segments if s["take"] == "b_take") > 3.0  # b's val starts at 3.5 s
     plain = json.loads((prepare(data, data.parent / "plain") / "manifest.json").read_text())
-    assert m["normalisation"]["speech"] == plain["normalisation"]["speech"]  # the corpus's own speech sets it
+    for stats in ("speech", "style"):  # the corpus's own takes set them
+        assert m["normalisation"][stats] == plain["normalisation"][stats]
+    assert m["style"]["percentiles"] == plain["style"]["percentiles"]
     assert not any(s["variant"].startswith("aug") for s in plain["segments"])
     assert plain["augment"]["copies"] == 0
     assert _prepare_options(m)["augment"] == config  # experiment folds are prepared alike
     assert "augmented copies: 3 per take" in describe_corpus(out)
+
+
+def test_training_gaps_of_stretched_copies_are_in_their_own_frames(augmented):
+    """Training windows keep gap_frames of their own frames from a held-out interval: in a
+    stretched copy a frame spans speed / fps seconds of the take, so the gap does too."""
+    _, _, out = augmented
+    corpus = Corpus.load(out)
+    held = corpus.held_out("b_take")[:, 0].min()  # b_take's validation starts at 3.5 s
+    gap = 10
+    for s in corpus.segments("train", gap_frames=gap):
+        if s.take == "b_take" and s.end_seconds > 2.0:
+            step = s.frame_seconds
+            last = s.start_seconds + (s.length - 1) * step
+            assert last < held - gap * step + 1e-6  # far enough, in this copy's frames
+            assert last >= held - (gap + 2) * step  # and no farther: nothing more is cut
+    steps = {round(s.frame_seconds * 20, 6) for s in corpus.segments("train") if s.variant.startswith("aug")}
+    assert len(steps) > 1 and 1.0 not in steps  # the copies really run at other speeds
 
 
 def test_gain_changes_nothing_in_relative_speech(tmp_path):

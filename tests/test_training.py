@@ -815,6 +815,8 @@ def test_a_calibrated_run_writes_its_sampling_scale_into_best_pt(corpus, tmp_pat
     )
     assert calibrated[0].read_bytes() == as_before[0].read_bytes()  # temperature 1 samples at the scale, once
     assert json.loads(calibrated[-1].read_text())["sampling_scale"] == pytest.approx(scale)
+    assert f"temperature 1 (prior scale {scale:g} at temperature 1)" in describe_path(tmp_path / "a")
+    assert load_checkpoint(best).metrics["val_sampling_scale"] == pytest.approx(scale)
     from moglow.data.corpus import Corpus
     from moglow.training.train import _motion_check
 

@@ -189,7 +189,9 @@ def describe_synthesis(folder: Path) -> str:
     style = [f"{k}={v}" for k, v in s.get("style", {}).items()]
     style += [f"{k}={v} (default)" for k, v in s.get("style_defaults", {}).items()]
     lines.append(
-        f"  seeds {seeds}; temperature {_g(s.get('temperature'))}; style {', '.join(style) or 'none'}"
+        f"  seeds {seeds}; temperature {_g(s.get('temperature'))}"
+        + (f" (prior scale {_g(s['sampling_scale'])} at temperature 1)" if s.get("sampling_scale", 1) != 1 else "")
+        + f"; style {', '.join(style) or 'none'}"
         + (f"; root {s['root']}" if s.get("root") else "")
     )
     if samples:

@@ -50,7 +50,7 @@ class SpeechAugmentConfig:
     speed: float = 0.08
 
     def __post_init__(self) -> None:
-        if self.noise_db is not None and not isinstance(self.noise_db, tuple):
+        if isinstance(self.noise_db, list):
             object.__setattr__(self, "noise_db", tuple(self.noise_db))
         _validate(self)
 
@@ -86,13 +86,15 @@ def _validate(c: SpeechAugmentConfig) -> None:
 
     if not 0 <= number(c.copies, "copies", integer=True) <= MAX_COPIES:
         raise ConfigError(f"speech augmentation: copies={c.copies} is invalid; use 0 (none) to {MAX_COPIES}")
-    number(c.seed, "seed", integer=True)
+    if number(c.seed, "seed", integer=True) < 0:
+        raise ConfigError(f"speech augmentation: seed={c.seed} is invalid; use 0 or more")
     for name, high in (("gain_db", 40.0), ("tilt_db", 12.0), ("speed", 0.5)):
         if not 0 <= number(getattr(c, name), name) <= high:
             raise ConfigError(f"speech augmentation: {name}={getattr(c, name)!r} is invalid; use 0 to {high:g}")
     if c.noise_db is not None:
-        if len(c.noise_db) != 2:
-            raise ConfigError(f"speech augmentation: noise_db={list(c.noise_db)!r}: give [low, high] dB or null")
+        if not isinstance(c.noise_db, tuple) or len(c.noise_db) != 2:
+            shown = list(c.noise_db) if isinstance(c.noise_db, tuple) else c.noise_db
+            raise ConfigError(f"speech augmentation: noise_db={shown!r}: give [low, high] dB or null")
         low, high = (number(v, "noise_db") for v in c.noise_db)
         if not 0 <= low <= high:
             raise ConfigError(
@@ -120,13 +122,19 @@ class Augmentation:
         }
 
 
-def _generator(config: SpeechAugmentConfig, take: str, copy: int) -> np.random.Generator:
-    return np.random.default_rng([config.seed, copy, zlib.crc32(take.encode())])
+def _generator(config: SpeechAugmentConfig, take: str, copy: int, stream: int) -> np.random.Generator:
+    """The generator of one copy's draws (stream 0) or noise (stream 1)."""
+    return np.random.default_rng([config.seed, copy, zlib.crc32(take.encode()), stream])
+
+
+def noise_generator(config: SpeechAugmentConfig, take: str, copy: int) -> np.random.Generator:
+    """The generator of copy `copy` of take `take`'s noise (`augment_speech`)."""
+    return _generator(config, take, copy, 1)
 
 
 def draw(config: SpeechAugmentConfig, take: str, copy: int) -> Augmentation:
     """The draws of copy `copy` (1 ..) of take `take`."""
-    rng = _generator(config, take, copy)
+    rng = _generator(config, take, copy, 0)
     gain, tilt, u_noise, u_speed = rng.uniform(-1.0, 1.0, 2).tolist() + rng.uniform(0.0, 1.0, 2).tolist()
     noise = (
         None if config.noise_db is None else config.noise_db[0] + u_noise * (config.noise_db[1] - config.noise_db[0])
@@ -148,21 +156,17 @@ def _octaves(num_samples: int, sample_rate: int) -> np.ndarray:
     return np.log2(np.maximum(f, _FLAT_BELOW_HZ) / 1000.0)
 
 
-def augment_speech(
-    samples: np.ndarray, sample_rate: int, aug: Augmentation, config: SpeechAugmentConfig, take: str, copy: int
-) -> np.ndarray:
-    """Mono float samples (N,) as copy `copy` of take `take` hears them: gain and tilt, noise
-    below the result's speaking power, then the speed change, (round(N / speed),) float32 at the same rate. The
-    noise is drawn from the copy's generator after `draw`'s values, so a copy is reproducible."""
-    rng = _generator(config, take, copy)
-    rng.uniform(size=4)  # the draws
+def augment_speech(samples: np.ndarray, sample_rate: int, aug: Augmentation, noise: np.random.Generator) -> np.ndarray:
+    """Mono float samples (N,) with `aug` applied: gain and tilt, noise drawn from `noise`
+    (`noise_generator`) below the result's speaking power, then the speed change; float32 at the
+    same rate, about N / speed samples (`resample_poly`'s ceil(N q / p) for speed p / q)."""
     x = np.asarray(samples, dtype=np.float64)
     octaves = _octaves(len(x), sample_rate)
     y = scipy.fft.irfft(scipy.fft.rfft(x) * 10.0 ** ((aug.gain_db + aug.tilt_db * octaves) / 20.0), n=len(x))
     if aug.noise_db is not None:
-        noise = scipy.fft.irfft(scipy.fft.rfft(rng.standard_normal(len(x))) * 2.0 ** (-octaves / 2.0), n=len(x))
+        pink = scipy.fft.irfft(scipy.fft.rfft(noise.standard_normal(len(x))) * 2.0 ** (-octaves / 2.0), n=len(x))
         target = _speaking_power(y, sample_rate) * 10.0 ** (-aug.noise_db / 10.0)
-        y += noise * math.sqrt(target / max(float(np.mean(noise**2)), 1e-30))
+        y += pink * math.sqrt(target / max(float(np.mean(pink**2)), 1e-30))
     if aug.speed != 1:
         y = resample_poly(y, aug.speed.denominator, aug.speed.numerator)
     return y.astype(np.float32)

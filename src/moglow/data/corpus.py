@@ -33,7 +33,8 @@ __all__ = ["Corpus", "OrderedWindowDataset", "Segment", "WindowDataset", "descri
 @dataclass(frozen=True)
 class Segment:
     """Frames [start, stop) of array file `file` (at the corpus fps), all of one split; frame
-    start + k is at start_seconds + k / fps in take `take` (end_seconds: just after the last)."""
+    start + k is at start_seconds + k * `frame_seconds` in take `take` (end_seconds: just after
+    the last)."""
 
     file: str
     take: str
@@ -47,6 +48,11 @@ class Segment:
     @property
     def length(self) -> int:
         return self.stop - self.start
+
+    @property
+    def frame_seconds(self) -> float:
+        """Take seconds per frame: 1 / fps, speed / fps in an augmented copy (`moglow.audio.augment`)."""
+        return (self.end_seconds - self.start_seconds) / self.length
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
@@ -186,11 +192,11 @@ class Corpus:
         return np.array(pieces, dtype=np.float64).reshape(-1, 2)
 
     def _outside_gaps(self, segment: Segment, gap_frames: int) -> list[Segment]:
-        """The runs of `segment`'s frames lying at least `gap_frames` frames from every
-        held-out interval of its take (frame k is at start_seconds + k / fps)."""
-        held = self.held_out(segment.take)
-        times = segment.start_seconds + np.arange(segment.length) / self.fps
-        gap, eps = gap_frames / self.fps, 1e-6
+        """The runs of `segment`'s frames lying at least `gap_frames` of its frames from every
+        held-out interval of its take."""
+        held, step = self.held_out(segment.take), segment.frame_seconds
+        times = segment.start_seconds + np.arange(segment.length) * step
+        gap, eps = gap_frames * step, 1e-6
         near = (times[:, None] >= held[:, 0] - gap - eps) & (times[:, None] < held[:, 1] + gap - eps)
         keep = np.concatenate([[False], ~near.any(axis=1), [False]])
         edges = np.flatnonzero(np.diff(keep.astype(np.int8)))
@@ -202,8 +208,8 @@ class Corpus:
                 segment.split,
                 segment.start + a,
                 segment.start + b,
-                segment.start_seconds + a / self.fps,
-                segment.start_seconds + b / self.fps,
+                segment.start_seconds + a * step,
+                segment.start_seconds + b * step,
             )
             for a, b in zip(edges[::2], edges[1::2])
         ]

@@ -14,7 +14,8 @@ alike, resampled to the target rate; its segments' times are the take's.
 
 Speech and style arrays keep their own units (log-mel, style units); their training-split
 mean and std are recorded under `normalisation`, as are the style percentiles (over every
-training variant, mirrored included: what the model is trained on). The corpus is built in a
+phase variant, mirrored included; augmented copies, whose stretched motion is not the
+corpus's, are left out of these statistics as of the pipeline fit). The corpus is built in a
 hidden temporary folder next to `out_dir` and renamed into place when complete; files carry no
 timestamps and JSON keys are sorted, so the same input gives byte-identical output.
 """
@@ -35,7 +36,7 @@ from typing import NamedTuple
 import numpy as np
 from tqdm import tqdm
 
-from moglow.audio.augment import Augmentation, SpeechAugmentConfig, augment_speech, draw
+from moglow.audio.augment import Augmentation, SpeechAugmentConfig, augment_speech, draw, noise_generator
 from moglow.audio.features import ONSET_LAG_SECONDS, SpeechFeatureConfig, recording_level, speech_features
 from moglow.audio.wav import load_wav
 from moglow.data.align import Alignment, align
@@ -185,7 +186,7 @@ def _augmented_copies(
         aug = draw(augment, take.name, i)
         stretched = Motion(motion.skeleton, motion.fps * float(aug.speed), motion.rotations, motion.positions)
         seq = resample(stretched, speech.fps)
-        audio = augment_speech(samples, rate, aug, augment, take.name, i)
+        audio = augment_speech(samples, rate, aug, noise_generator(augment, take.name, i))
         features = _speech_per_phase(audio, rate, speech, [seq], motion.fps, f"{take.wav} (augmented copy {i})")[0]
         copies.append(_Sequence(f"aug{i}", seq, features, 0.0, float(aug.speed), aug))
     return copies
@@ -311,7 +312,8 @@ def _write_arrays(
     tmp: Path, loaded: list[_LoadedTake], pipeline: MotionPipeline, timelines: dict, style: _StyleSetup, bar: tqdm
 ) -> tuple[list[dict], dict, list[np.ndarray], list[np.ndarray]]:
     """Write every take's variants to tmp/arrays; return the segments, the files' sizes and
-    the training frames' speech (phases, not mirrored, not augmented) and style (all variants)."""
+    the training frames' speech (phases, not mirrored) and style (phases, mirrored too): the
+    augmented copies are left out of both."""
     segments, files, speech_train, style_train = [], {}, [], []
     (tmp / ARRAYS).mkdir()
     for t in loaded:
@@ -338,9 +340,9 @@ def _write_arrays(
                             file, t.take.name, variant, piece.split, start, stop, piece.start_seconds, piece.end_seconds
                         ).to_dict()
                     )
-                    if piece.split == "train":
+                    if piece.split == "train" and seq.augmentation is None:
                         style_train.append(arrays["style"][start:stop])
-                        if not mirrored and seq.augmentation is None:
+                        if not mirrored:
                             speech_train.append(arrays["speech"][start:stop])
                     start = stop
         bar.update()

@@ -81,7 +81,7 @@ class MoGlow(nn.Module):
         self.register_buffer("speech_std", torch.ones(c.speech_dim))
         self.register_buffer("style_mean", torch.zeros(c.style_dim))
         self.register_buffer("style_std", torch.ones(c.style_dim))
-        # the prior's scale at temperature 1 (`moglow.training.calibration`); the density is unchanged
+        # the prior's scale at temperature 1 (`moglow.training.motion_check.MotionCheck.calibrate`); the density is unchanged
         self.sampling_scale = 1.0
 
     @torch.no_grad()

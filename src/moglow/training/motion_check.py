@@ -145,9 +145,9 @@ class MotionCheck:
         """The prior scale at which `model`'s free-running samples (every style channel at 50 %)
         move like the validation truth, and {scale: ratio} of the scales tried (increasing). The
         ratio: the geometric mean of the hands' and arms' speed, acceleration and jerk ratios
-        over all passes; the scale: where it crosses 1 (linear between the first two scales
-        that straddle 1; the nearest end when none do). Scales are absolute: model.sampling_scale
-        does not enter."""
+        over all passes (a non-finite one counts as too fast); the scale: where it crosses 1
+        (linear between the first two scales that straddle 1; the nearest end when none do).
+        Scales are absolute: model.sampling_scale does not enter."""
         from moglow.evaluation.kinematics import kinematic_ratios, kinematic_stats
 
         style = np.array([levels[1] for levels in self.style_levels.values()], dtype=np.float32)
@@ -163,7 +163,7 @@ class MotionCheck:
             ratios[scale] = float(
                 np.exp(np.mean([np.log(max(r[g][q], 1e-12)) for g in ("hands", "arms") for q in QUANTITIES]))
             )
-        logs = np.log([ratios[s] for s in scales])
+        logs = np.nan_to_num(np.log([ratios[s] for s in scales]), nan=np.inf)
         for k in range(len(scales) - 1):
             if logs[k] <= 0 < logs[k + 1]:
                 return float(scales[k] + (scales[k + 1] - scales[k]) * -logs[k] / (logs[k + 1] - logs[k])), ratios

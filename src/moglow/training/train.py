@@ -216,11 +216,18 @@ def calibrate_checkpoint(path: Path, check: MotionCheck) -> float:
     scale, ratios = check.calibrate(load_checkpoint(path).model)
     d = read_checkpoint_dict(path)
     d["sampling_scale"] = scale = float(scale)
+    d["metrics"]["val_sampling_scale"] = scale
     atomic_save(d, path)
     tried = ", ".join(f"{s:g}: {r:.2f}x" for s, r in ratios.items())
+    edge = scale in (min(ratios), max(ratios))
     print(
-        f"{path.name}: sampling scale {scale:.3g}, at which free-running samples of the validation speech move like "
-        f"its truth (hand and forearm kinematics against the truth's, by scale: {tried})",
+        f"{path.name}: sampling scale {scale:.3g}, "
+        + (
+            "the end of the range tried: no scale tried moves like the validation truth"
+            if edge
+            else "at which free-running samples of the validation speech move like its truth"
+        )
+        + f" (hand and forearm kinematics against the truth's, by scale: {tried})",
         file=sys.stderr,
     )
     return scale
