@@ -133,15 +133,18 @@ class _StyleSetup:
 @dataclass
 class _Sequence:
     """One target-rate sequence of a take with its raw speech features: a phase (`phase<p>`)
-    or an augmented copy (`aug<i>`). offset: the take's seconds at frame 0; time_scale: take
-    seconds per second of the sequence (an augmented copy's speed factor)."""
+    or an augmented copy (`aug<i>`, with its draws). offset: the take's seconds at frame 0."""
 
     name: str
     motion: Motion
     speech: np.ndarray
     offset: float
-    time_scale: float = 1.0
     augmentation: Augmentation | None = None
+
+    @property
+    def time_scale(self) -> float:
+        """Take seconds per second of the sequence: an augmented copy's speed factor, else 1."""
+        return 1.0 if self.augmentation is None else float(self.augmentation.speed)
 
 
 @dataclass
@@ -188,7 +191,7 @@ def _augmented_copies(
         seq = resample(stretched, speech.fps)
         audio = augment_speech(samples, rate, aug, noise_generator(augment, take.name, i))
         features = _speech_per_phase(audio, rate, speech, [seq], motion.fps, f"{take.wav} (augmented copy {i})")[0]
-        copies.append(_Sequence(f"aug{i}", seq, features, 0.0, float(aug.speed), aug))
+        copies.append(_Sequence(f"aug{i}", seq, features, 0.0, aug))
     return copies
 
 

@@ -152,7 +152,7 @@ class MotionCheck:
 
         style = np.array([levels[1] for levels in self.style_levels.values()], dtype=np.float32)
         n, scales = len(self.seeds), [float(s) for s in scales]
-        curve = torch.from_numpy(style).expand(len(self.speech), 1, -1).expand(-1, n * len(scales), -1)
+        curve = torch.from_numpy(style).expand(len(self.speech), n * len(scales), -1)
         start = torch.from_numpy(start_pose(self.pipeline)).to(self.speech)
         temperatures = [s / model.sampling_scale for s in scales for _ in range(n)]
         features = sample(model, self.speech, curve, start, self.seeds * len(scales), None, temperatures).numpy()
